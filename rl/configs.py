@@ -1,0 +1,301 @@
+"""Agent configurations for the landing task, as rsl_rl 5.5 ``OnPolicyRunner`` config dicts.
+
+Five algorithms (SPEC section 4), differing only in what the ablation is about:
+
+============  ==========  =====================  ===============================  ==================
+name          algorithm   actor                  critic                           role
+============  ==========  =====================  ===============================  ==================
+``ppo``       PPO         MLP on ``policy``      MLP on ``policy`` (symmetric)    baseline
+``rpo``       RPO         MLP on ``policy``      MLP on ``policy`` (symmetric)    + mean perturbation
+``rpo_critic`` RPO        MLP on ``policy``      MLP on ``critic`` (asymmetric)   + privileged critic
+``rpo_lstm``  RPO         LSTM on ``policy``     MLP on ``policy`` (symmetric)    + memory
+``rpo_full``  RPO         LSTM on ``policy``     MLP on ``critic`` (asymmetric)   RPO-LSTM (default)
+============  ==========  =====================  ===============================  ==================
+
+Everything else (rollout length, PPO hyper-parameters, network sizes, std initialisation, the tanh-bounded
+mean) is shared, so a difference in results is attributable to the ablated component.
+
+Environment observation groups (``tasks.make_env``): ``policy`` (13, possibly corrupted by the scenario) and
+``critic`` (23, always the true state plus privileged extras). ``obs_groups`` maps rsl_rl's observation sets
+``actor``/``critic`` to these groups.
+
+The actor's Gaussian mean is ``tanh``-bounded through :class:`rl.distributions.BoundedGaussianDistribution`
+(or its RPO subclass): rsl_rl's models have no output-activation option, but the distribution owns the map from
+head output to action distribution, including the exported deterministic head. Note on the recurrent actor:
+rsl_rl's ``RNNModel`` is ``normaliser -> LSTM -> MLP head -> Gaussian``; the SPEC's "MLP -> LSTM -> Gaussian"
+puts an MLP encoder before the LSTM. We use the stock ``RNNModel`` (the LSTM reads the 13-dim observation
+directly and the MLP head follows it) so that checkpoints, ``get_inference_policy`` and JIT/ONNX export work
+unchanged with plain rsl_rl.
+
+Usage::
+
+    from rl.configs import make_agent_cfg
+    cfg = make_agent_cfg("rpo_full", max_iterations=100, algorithm={"learning_rate": 5e-4})
+    runner = OnPolicyRunner(env, cfg, log_dir, device)
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+ALGOS = ("ppo", "rpo", "rpo_critic", "rpo_lstm", "rpo_full")
+"""Valid algorithm names, in ablation order; ``rpo_full`` is the reference method and the default."""
+
+DEFAULT_ALGO = "rpo_full"
+
+
+@dataclass
+class DistributionCfg:
+    """Actor output distribution: diagonal Gaussian, state-independent std, tanh-bounded mean."""
+
+    class_name: str = "rl.distributions:BoundedGaussianDistribution"
+    """``BoundedGaussianDistribution`` for PPO; RPO configs use ``rl.rpo:RPOGaussianDistribution``."""
+
+    init_std: float = 0.5
+    """Initial action std. Actions live in [-1, 1] (rotor thrust 0..T_max); hover is near a = -0.33 for a
+    thrust-to-weight of 3. A std of 0.5 (a quarter of the range) explores enough to find hover and descent
+    while leaving most early episodes airborne; rsl_rl's 1.0 saturates the action clip about a third of the
+    time. With ``entropy_coef = 0`` the std is then shaped by the policy gradient alone."""
+
+    std_type: str = "log"
+    """Learn log(std): a gradient step can never push the std through zero (the "scalar" form then relies on
+    clamping to 1e-6)."""
+
+    std_range: tuple[float, float] = (1e-3, 2.0)
+    """Clamp on the std, in action units: a floor keeps log-probabilities finite late in training; the
+    ceiling stops the std from growing past the whole action range."""
+
+    mean_activation: str | None = "tanh"
+    """``tanh`` bounds the mean to the action range (SPEC: "Gaussian mean (tanh-bounded)")."""
+
+
+@dataclass
+class ModelCfg:
+    """An rsl_rl ``MLPModel`` or ``RNNModel``."""
+
+    class_name: str = "MLPModel"
+    """``MLPModel`` or ``RNNModel`` (rsl_rl.models)."""
+
+    hidden_dims: tuple[int, ...] = (256, 128, 64)
+    """MLP hidden layers. Three layers tapering from 256 suit a 13/23-dim input and 4/1-dim output; small
+    enough that inference for 4096 envs is negligible next to the simulator."""
+
+    activation: str = "elu"
+    """ELU: smooth, non-saturating; rsl_rl's default for control policies."""
+
+    obs_normalization: bool = True
+    """Running mean/std normalisation of the model's input (saved in the state dict). The env already applies
+    fixed documented scales; normalisation additionally absorbs the unknown spread of privileged critic
+    extras (thrusts, contact flags, timers) and of the corrupted policy inputs."""
+
+    distribution_cfg: DistributionCfg | None = None
+    """Output distribution (actor only); ``None`` for a deterministic head (critic)."""
+
+    rnn_type: str = "lstm"
+    """(RNNModel only) LSTM, as in RPO-LSTM."""
+
+    rnn_hidden_dim: int = 128
+    """(RNNModel only) LSTM width. 128 units hold the few seconds of state a 13-dim flickering / noisy
+    observation stream needs (position, velocity and their recent history) at a fraction of the cost of
+    rsl_rl's default 256 (LSTM cost grows with width squared)."""
+
+    rnn_num_layers: int = 1
+    """(RNNModel only) One LSTM layer, as in the reference method."""
+
+    def to_dict(self) -> dict[str, Any]:
+        d: dict[str, Any] = {
+            "class_name": self.class_name,
+            "hidden_dims": list(self.hidden_dims),
+            "activation": self.activation,
+            "obs_normalization": self.obs_normalization,
+        }
+        if self.distribution_cfg is not None:
+            d["distribution_cfg"] = _as_dict(self.distribution_cfg)
+        if self.class_name == "RNNModel":
+            d.update(rnn_type=self.rnn_type, rnn_hidden_dim=self.rnn_hidden_dim, rnn_num_layers=self.rnn_num_layers)
+        return d
+
+
+def _recurrent_actor_cfg(distribution: str) -> ModelCfg:
+    return ModelCfg(
+        class_name="RNNModel",
+        hidden_dims=(128, 64),  # head after the LSTM: its 128-dim latent already summarises the history
+        distribution_cfg=DistributionCfg(class_name=distribution),
+    )
+
+
+@dataclass
+class AlgorithmCfg:
+    """PPO / RPO hyper-parameters (keyword arguments of ``rsl_rl.algorithms.PPO`` and :class:`rl.rpo.RPO`)."""
+
+    class_name: str = "rl.rpo:RPO"
+    """``PPO`` (rsl_rl) or ``rl.rpo:RPO``."""
+
+    rpo_alpha: float = 0.5
+    """(RPO only) Half-width of the uniform mean shift, in action units; the RPO paper's and the reference
+    method's value. Not emitted for PPO (PPO.__init__ takes no extra keys)."""
+
+    num_learning_epochs: int = 5
+    """Passes over each rollout. With 4096 envs x 16 steps = 65 536 samples per iteration, 5 epochs of 4
+    mini-batches (20 gradient steps) is rsl_rl's tested default for massively parallel on-policy training."""
+
+    num_mini_batches: int = 4
+    """Mini-batches per epoch (16 384 samples, or 1024 env trajectories of 16 steps for the LSTM)."""
+
+    clip_param: float = 0.2
+    """PPO ratio clip (and value clip); the standard value."""
+
+    gamma: float = 0.99
+    """Discount per 10 ms step: an effective horizon of ~1 s. The reward is dense (``r_dist`` grows every
+    step the UAV is closer to the deck), so a short horizon suffices to steer towards and onto the deck, and
+    it keeps value targets (~ reward / (1 - gamma)) well scaled."""
+
+    lam: float = 0.95
+    """GAE lambda; the standard bias/variance trade-off."""
+
+    value_loss_coef: float = 1.0
+    """Value loss weight. Actor and critic are separate networks whose gradients are clipped separately, so
+    this only scales the critic's step size relative to its learning rate."""
+
+    entropy_coef: float = 0.0
+    """No entropy bonus (reference recipe): in RPO the mean perturbation maintains exploration; for PPO it
+    keeps the baseline identical except for the perturbation."""
+
+    learning_rate: float = 1.0e-3
+    """Initial Adam learning rate; adapted by the KL schedule below."""
+
+    max_grad_norm: float = 1.0
+    """Gradient-norm clip (applied to actor and critic separately by rsl_rl)."""
+
+    schedule: str = "adaptive"
+    """Adjust the lr by 1.5x to keep the per-mini-batch KL(old || new) near ``desired_kl``. RPO computes this
+    KL from the unshifted Gaussian, so the perturbation does not collapse the lr (see :mod:`rl.rpo`)."""
+
+    desired_kl: float = 0.01
+    """Target KL for the adaptive schedule (rsl_rl default)."""
+
+    use_clipped_value_loss: bool = True
+    """PPO2-style value clipping: damps value-target jumps after resets."""
+
+    normalize_advantage_per_mini_batch: bool = False
+    """Normalise advantages once over the whole rollout (more stable with large batches)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        d = _as_dict(self)
+        if self.class_name == "PPO":
+            d.pop("rpo_alpha")
+        return d
+
+
+@dataclass
+class AgentCfg:
+    """A complete ``OnPolicyRunner`` config (rsl_rl 5.5 schema)."""
+
+    algo: str = DEFAULT_ALGO
+    """Name of this configuration (one of :data:`ALGOS`); informational, rsl_rl ignores it."""
+
+    num_steps_per_env: int = 16
+    """Rollout length per env per iteration (reference recipe: 16). Also the truncated-BPTT length of the
+    LSTM: rsl_rl trains recurrent actors on the padded 16-step trajectories of each rollout."""
+
+    max_iterations: int = 500
+    """Training iterations (reference recipe: 500, ~33 M env steps at 4096 envs)."""
+
+    save_interval: int = 50
+    """Write an rsl_rl checkpoint every this many iterations (and always at the end)."""
+
+    obs_groups: dict[str, list[str]] = field(default_factory=lambda: {"actor": ["policy"], "critic": ["policy"]})
+    """rsl_rl observation set -> env observation groups."""
+
+    actor: ModelCfg = field(default_factory=ModelCfg)
+    critic: ModelCfg = field(default_factory=ModelCfg)
+    algorithm: AlgorithmCfg = field(default_factory=AlgorithmCfg)
+
+    logger: Any = "tensorboard"
+    """``"tensorboard"`` or ``{"class_name": "WandbLogWriter", "project_name": ...}``."""
+
+    check_for_nan: bool = True
+    """Let the runner assert finite observations/rewards each step (one host sync per step: cheap next to the
+    information it gives when the simulator misbehaves)."""
+
+    seed: int = 0
+    """Recorded for reproducibility (``tools/train.py`` seeds torch and the env with it)."""
+
+    run_name: str = ""
+    """Shown in the console log."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "algo": self.algo,
+            "num_steps_per_env": self.num_steps_per_env,
+            "max_iterations": self.max_iterations,
+            "save_interval": self.save_interval,
+            "obs_groups": copy.deepcopy(self.obs_groups),
+            "actor": self.actor.to_dict(),
+            "critic": self.critic.to_dict(),
+            "algorithm": self.algorithm.to_dict(),
+            "logger": copy.deepcopy(self.logger),
+            "check_for_nan": self.check_for_nan,
+            "seed": self.seed,
+            "run_name": self.run_name,
+        }
+
+
+def _as_dict(obj) -> dict[str, Any]:
+    d = dataclasses.asdict(obj)
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
+
+
+RPO_DIST = "rl.rpo:RPOGaussianDistribution"
+PPO_DIST = "rl.distributions:BoundedGaussianDistribution"
+
+
+def agent_cfg(algo: str = DEFAULT_ALGO) -> AgentCfg:
+    """The :class:`AgentCfg` dataclass of ``algo`` (see the module table)."""
+    if algo not in ALGOS:
+        raise ValueError(f"unknown algo {algo!r}; valid algos: {', '.join(ALGOS)}")
+    mlp_actor = ModelCfg(distribution_cfg=DistributionCfg(class_name=RPO_DIST))
+    symmetric = {"actor": ["policy"], "critic": ["policy"]}
+    asymmetric = {"actor": ["policy"], "critic": ["critic"]}
+    if algo == "ppo":
+        return AgentCfg(
+            algo=algo,
+            obs_groups=symmetric,
+            actor=ModelCfg(distribution_cfg=DistributionCfg(class_name=PPO_DIST)),
+            algorithm=AlgorithmCfg(class_name="PPO"),
+        )
+    if algo == "rpo":
+        return AgentCfg(algo=algo, obs_groups=symmetric, actor=mlp_actor)
+    if algo == "rpo_critic":
+        return AgentCfg(algo=algo, obs_groups=asymmetric, actor=mlp_actor)
+    if algo == "rpo_lstm":
+        return AgentCfg(algo=algo, obs_groups=symmetric, actor=_recurrent_actor_cfg(RPO_DIST))
+    return AgentCfg(algo=algo, obs_groups=asymmetric, actor=_recurrent_actor_cfg(RPO_DIST))  # rpo_full
+
+
+def _deep_update(base: dict, update: dict, path: str) -> dict:
+    for key, value in update.items():
+        if isinstance(value, dict) and isinstance(base.get(key), dict) and key != "obs_groups":
+            _deep_update(base[key], value, f"{path}{key}.")
+        else:
+            base[key] = copy.deepcopy(value)
+    return base
+
+
+def make_agent_cfg(algo: str = DEFAULT_ALGO, **overrides: Any) -> dict[str, Any]:
+    """rsl_rl runner config dict for ``algo`` with optional overrides.
+
+    Overrides are top-level keys of the dict (``max_iterations=100``, ``num_steps_per_env=8``, ``seed=1``,
+    ``logger={...}``); dict-valued ones are merged recursively into the defaults, e.g.
+    ``algorithm={"rpo_alpha": 0.3}``, ``actor={"hidden_dims": [64, 64]}``,
+    ``actor={"distribution_cfg": {"init_std": 1.0}}``. ``obs_groups`` is replaced, not merged.
+    An unknown algo or top-level key raises ``ValueError`` naming the valid ones.
+    """
+    cfg = agent_cfg(algo).to_dict()
+    unknown = sorted(set(overrides) - set(cfg))
+    if unknown:
+        raise ValueError(f"unknown agent config keys {unknown}; valid keys: {', '.join(sorted(cfg))}")
+    return _deep_update(cfg, overrides, "")

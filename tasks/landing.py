@@ -1,0 +1,349 @@
+"""``LandingEnv``: a quadrotor lands on a moving Husky, as an rsl_rl ``VecEnv``.
+
+One control step (100 Hz by default) is a single device program — captured as a CUDA graph on CUDA
+devices — of: physics substeps (platform kinematics, rotor model, Newton collision + solver), event
+flags, reward and terminations, masked reset of the ended envs, fresh events, observations and sensor
+corruption. ``step()`` only copies the actions in, launches it and clones the outputs: no host syncs,
+no per-env Python.
+
+Observation groups (TensorDict):
+
+* ``policy`` (N, 13): the corrupted (scenario) 13-vector ``[d, v, omega, q]``: d = deck target minus UAV
+  position (world frame) * ``obs_scale_pos``; v = UAV COM velocity (world) * ``obs_scale_vel``;
+  omega = body angular velocity (body frame) * ``obs_scale_ang_vel``; q = attitude quaternion in
+  Newton's order (x, y, z, w), sign chosen so that w >= 0.
+* ``critic`` (N, 23): the clean 13-vector, deck velocity (vx, vy, yaw rate; scaled), rotor thrusts /
+  T_max (4), on-deck and ground-contact flags (2), time since the last valid policy observation [s].
+
+Actions (N, 4) in [-1, 1] (clipped): thrust command ``(a + 1) / 2 * T_max`` per rotor 1..4.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+import warp as wp
+from rsl_rl.env import VecEnv
+from tensordict import TensorDict
+
+from uav_warp.events import events_kernel, make_event_geometry
+from uav_warp.params import HuskyParams, QuadrotorParams, default_husky, default_quadrotor
+from uav_warp.sensors import OBS_DIM, SensorCfg, corrupt_kernel
+from uav_warp.trajectories import make_trajectory_set
+from uav_warp.world import SimCfg, World
+
+from . import landing_kernels as K
+
+CRITIC_DIM = 23
+YAW_TERMS = ("yaw_rate", "yaw_angle")
+TILT_TERMS = ("tilt", "pitch")
+
+
+@dataclass
+class LandingEnvCfg:
+    """Configuration of the landing task. Lengths in m, times in s, angles in rad."""
+
+    num_envs: int = 4096
+    seed: int = 0
+    scenario: str = "mdp"
+    """Named sensor scenario for the ``policy`` group (see ``tasks.scenarios``)."""
+    episode_length_s: float = 20.0
+    sim: SimCfg = field(default_factory=SimCfg)
+    quadrotor: QuadrotorParams = field(default_factory=default_quadrotor)
+    husky: HuskyParams = field(default_factory=default_husky)
+    sensors: SensorCfg = field(default_factory=SensorCfg)
+
+    trajectory_set: str = "train"
+    """``"train"``: the 30-trajectory library; ``"heldout"``: ``heldout_count`` evaluation trajectories
+    drawn from ``heldout_seed`` (never equal to a training one)."""
+    heldout_seed: int = 0
+    heldout_count: int = 256
+
+    spawn_radius: float = 5.0
+    """UAV start: uniform over a disc of this radius (horizontal) around the Husky [m]."""
+    spawn_height: tuple[float, float] = (1.0, 4.0)
+    """UAV start height range above the ground [m]."""
+    spawn_tilt: float = 0.2
+    """Initial roll and pitch uniform in [-spawn_tilt, spawn_tilt] [rad]; yaw uniform."""
+    spawn_lin_vel: float = 0.5
+    """Initial linear velocity, uniform per axis in [-v, v] [m/s]."""
+    spawn_ang_vel: float = 0.3
+    """Initial angular velocity, uniform per axis in [-w, w] [rad/s]."""
+
+    out_of_range: float = 8.0
+    """Terminate when |d| exceeds this distance [m]."""
+    landing_radius: float = 0.2
+    """Success: on the deck with |d| below this [m]."""
+    yaw_term: str = "yaw_rate"
+    """Reward yaw term: ``"yaw_rate"`` (default; body yaw rate — the deck is symmetric enough that any
+    heading lands, so only spinning is penalised) or ``"yaw_angle"`` (heading error to the Husky)."""
+    tilt_term: str = "tilt"
+    """Reward tilt term: ``"tilt"`` (default; 1 - up_z, penalises roll and pitch alike, as suits a
+    symmetric X airframe) or ``"pitch"`` (the pitch angle only, as in the reference's choice)."""
+
+    obs_scale_pos: float = 0.2
+    """Scale of d in the observation [1/m] (5 m -> 1)."""
+    obs_scale_vel: float = 0.5
+    """Scale of velocities [s/m] (2 m/s -> 1)."""
+    obs_scale_ang_vel: float = 1.0 / math.pi
+    """Scale of angular velocities [s/rad] (pi rad/s -> 1)."""
+    log_decay: float = 0.98
+    """Per-step decay of the moving averages of episode statistics in ``extras["log"]``."""
+
+    def validate(self) -> None:
+        if self.num_envs < 1:
+            raise ValueError(f"num_envs must be >= 1 (got {self.num_envs})")
+        if not (0.0 < self.episode_length_s <= 600.0):
+            raise ValueError(f"episode_length_s must be in (0, 600] s (got {self.episode_length_s})")
+        if self.yaw_term not in YAW_TERMS:
+            raise ValueError(f"yaw_term must be one of {YAW_TERMS} (got {self.yaw_term!r})")
+        if self.tilt_term not in TILT_TERMS:
+            raise ValueError(f"tilt_term must be one of {TILT_TERMS} (got {self.tilt_term!r})")
+        if self.trajectory_set not in ("train", "heldout"):
+            raise ValueError(f"trajectory_set must be 'train' or 'heldout' (got {self.trajectory_set!r})")
+        lo, hi = self.spawn_height
+        if not (self.husky.deck_height + self.quadrotor.gear_height < lo <= hi):
+            raise ValueError(f"spawn_height must satisfy deck_height + gear_height < min <= max (got {self.spawn_height})")
+        if not (0.0 <= self.spawn_radius < self.out_of_range):
+            raise ValueError(f"spawn_radius must be in [0, out_of_range) (got {self.spawn_radius})")
+        if not (0.0 <= self.spawn_tilt < 0.5 * math.pi):
+            raise ValueError(f"spawn_tilt must be in [0, pi/2) rad (got {self.spawn_tilt})")
+        if self.spawn_lin_vel < 0 or self.spawn_ang_vel < 0:
+            raise ValueError("spawn_lin_vel and spawn_ang_vel must be >= 0")
+        if not (0.0 < self.landing_radius < 1.0):
+            raise ValueError(f"landing_radius must be in (0, 1) m (got {self.landing_radius})")
+        if not (0.0 <= self.log_decay < 1.0):
+            raise ValueError(f"log_decay must be in [0, 1) (got {self.log_decay})")
+        self.sim.validate()
+        self.sensors.validate()
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+class LandingEnv(VecEnv):
+    """Vectorised landing task; see the module docstring for observations and actions."""
+
+    def __init__(self, cfg: LandingEnvCfg, device: str | torch.device = "cpu"):
+        cfg.validate()
+        self.cfg = cfg
+        self.num_envs = cfg.num_envs
+        self.num_actions = 4
+        self.device = torch.device(device)
+        self.max_episode_length = int(math.ceil(cfg.episode_length_s / cfg.sim.dt - 1e-9))
+        self.wp_device = wp.get_device(str(self.device) if self.device.type == "cuda" else "cpu")
+        if self.device.type == "cuda":
+            # One stream for Warp and torch: ordering without host syncs.
+            torch.cuda.set_stream(wp.stream_to_torch(self.wp_device.stream))
+
+        q, h = cfg.quadrotor, cfg.husky
+        self.trajectories = make_trajectory_set(cfg.trajectory_set, cfg.heldout_count, cfg.heldout_seed, h.max_speed)
+        self._traj = self.trajectories.to_device(self.wp_device)
+        self.world = World(cfg.num_envs, self.wp_device, self._traj, q, h, cfg.sim)
+        self._geo = make_event_geometry(q, h, landing_radius=cfg.landing_radius)
+        self._params = self._make_params()
+        self._alloc()
+        self._graph = None
+
+        self._reset_mask.fill_(True)
+        self._reset_and_observe()
+        use_graph = cfg.sim.use_cuda_graph
+        if use_graph is None:
+            use_graph = self.wp_device.is_cuda
+        if use_graph:
+            self._capture()
+
+    # -- setup --------------------------------------------------------------------------------------
+
+    def _make_params(self) -> K.TaskParams:
+        c, q = self.cfg, self.cfg.quadrotor
+        p = K.TaskParams()
+        p.dt = c.sim.dt
+        p.max_episode_length = self.max_episode_length
+        p.out_of_range = c.out_of_range
+        p.yaw_term = YAW_TERMS.index(c.yaw_term)
+        p.tilt_term = TILT_TERMS.index(c.tilt_term)
+        p.thrust_max = q.thrust_max
+        p.hover_thrust = q.hover_thrust
+        p.spawn_radius = c.spawn_radius
+        p.spawn_z_min, p.spawn_z_max = c.spawn_height
+        p.spawn_tilt = c.spawn_tilt
+        p.spawn_lin_vel = c.spawn_lin_vel
+        p.spawn_ang_vel = c.spawn_ang_vel
+        p.scale_pos = c.obs_scale_pos
+        p.scale_vel = c.obs_scale_vel
+        p.scale_ang_vel = c.obs_scale_ang_vel
+        p.num_traj = len(self.trajectories)
+        return p
+
+    def _alloc(self) -> None:
+        n, dev = self.num_envs, self.wp_device
+        z = lambda *shape, dtype=float: wp.zeros(shape, dtype=dtype, device=dev)  # noqa: E731
+        self._flags = z(n, dtype=wp.int32)
+        self._deck = z(n, 6)
+        self._ep_len = z(n, dtype=wp.int32)
+        self._latch = z(n, dtype=wp.int32)
+        self._latch_vals = z(n, 3)
+        self._reward = z(n)
+        self._terminated = z(n, dtype=wp.bool)
+        self._time_out = z(n, dtype=wp.bool)
+        self._done = z(n, dtype=wp.bool)
+        self._reset_mask = z(n, dtype=wp.bool)
+        self._record = wp.full((n, len(K.REC_COLUMNS)), wp.nan, dtype=float, device=dev)
+        self._log_step = z(K.LOG_SUMS)
+        self._log_ema = z(K.LOG_SUMS)
+        self._nonfinite_total = z(1)
+        self._log_out = z(len(K.LOG_KEYS))
+        self._clean = z(n, OBS_DIM)
+        self._policy = z(n, OBS_DIM)
+        self._critic = z(n, CRITIC_DIM)
+        self._time_since_valid = z(n)
+        seeds = np.arange(n, dtype=np.uint64)
+        # independent per-env streams for resets and for sensor corruption
+        self._rng_reset = wp.array(_hash_seeds(self.cfg.seed, 1, seeds), dtype=wp.uint32, device=dev)
+        self._rng_sensor = wp.array(_hash_seeds(self.cfg.seed, 2, seeds), dtype=wp.uint32, device=dev)
+
+        t = wp.to_torch
+        self._ep_len_t = t(self._ep_len)
+        self._reward_t = t(self._reward)
+        self._done_t = t(self._done)
+        self._time_out_t = t(self._time_out)
+        self._terminated_t = t(self._terminated)
+        self._policy_t = t(self._policy)
+        self._critic_t = t(self._critic)
+        self._log_out_t = t(self._log_out)
+        self._record_t = t(self._record)
+        self._actions_t = t(self.world.actions)
+
+    # -- device program -----------------------------------------------------------------------------
+
+    def _reset_and_observe(self) -> None:
+        w, tr = self.world, self._traj
+        s = w.state_0
+        wp.launch(K.reset_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
+            self._params, self._reset_mask, self._rng_reset, tr.drift, tr.amp, tr.omega, tr.phase,
+            w.drone_body, w.drone_q, w.drone_qd, w.husky_body, w.husky_q, w.husky_qd,
+            w.traj_id, w.t0, w.theta, w.env_time, w.thrust, self._ep_len, self._latch, self._time_since_valid,
+            s.body_q, s.body_qd, s.joint_q, s.joint_qd, w.world_mask])
+        w.reset_solver()
+        self._events()
+        sc = self.cfg.sensors
+        wp.launch(K.observe_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
+            self._params, self._geo, self._flags, self._deck, s.body_q, s.body_qd, w.drone_body, w.thrust,
+            self._time_since_valid, self._clean, self._critic])
+        wp.launch(corrupt_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
+            self._clean, sc.flicker_p, sc.noise_s, self.cfg.sim.dt, self._rng_sensor, self._policy,
+            self._time_since_valid])
+
+    def _events(self) -> None:
+        w, tr = self.world, self._traj
+        wp.launch(events_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
+            self._geo, tr.drift, tr.amp, tr.omega, tr.phase, w.traj_id, w.t0, w.theta, w.env_time,
+            w.state_0.body_q, w.state_0.body_qd, w.drone_body, self._flags, self._deck])
+
+    def _step_device(self) -> None:
+        w = self.world
+        w.simulate()
+        self._events()
+        self._log_step.zero_()
+        s = w.state_0
+        wp.launch(K.step_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
+            self._params, self._geo, self._flags, self._deck, w.env_time, s.body_q, s.body_qd, w.drone_body,
+            self._ep_len, self._latch, self._latch_vals, self._reward, self._terminated, self._time_out,
+            self._done, self._reset_mask, self._record, self._log_step])
+        wp.launch(K.log_kernel, dim=1, device=self.wp_device, inputs=[
+            self.cfg.log_decay, self._log_step, self._log_ema, self._nonfinite_total, self._log_out])
+        self._reset_and_observe()
+
+    def _capture(self) -> None:
+        # warm-up: load every module before capture; then start the episodes afresh
+        self._step_device()
+        self._reset_mask.fill_(True)
+        self._reset_and_observe()
+        with wp.ScopedCapture(device=self.wp_device) as cap:
+            self._step_device()
+        self._graph = cap.graph
+
+    # -- VecEnv API ---------------------------------------------------------------------------------
+
+    @property
+    def episode_length_buf(self) -> torch.Tensor:
+        """Steps since each env's last reset (int32, (N,)); assignment copies into the device buffer."""
+        return self._ep_len_t
+
+    @episode_length_buf.setter
+    def episode_length_buf(self, value: torch.Tensor) -> None:
+        self._ep_len_t.copy_(value)
+
+    def get_observations(self) -> TensorDict:
+        return TensorDict({"policy": self._policy_t.clone(), "critic": self._critic_t.clone()},
+                          batch_size=[self.num_envs], device=self.device)
+
+    def step(self, actions: torch.Tensor):
+        if actions.shape != (self.num_envs, self.num_actions):
+            raise ValueError(f"actions must have shape ({self.num_envs}, {self.num_actions}), got {tuple(actions.shape)}")
+        self._actions_t.copy_(actions)
+        if self._graph is not None:
+            wp.capture_launch(self._graph)
+        else:
+            self._step_device()
+        log = self._log_out_t.clone()
+        extras = {
+            "time_outs": self._time_out_t.clone(),
+            "log": {k: log[i] for i, k in enumerate(K.LOG_KEYS)},
+        }
+        return self.get_observations(), self._reward_t.clone(), self._done_t.clone(), extras
+
+    # -- episode records and state access (evaluation, tests) ---------------------------------------
+
+    @property
+    def last_episode(self) -> dict[str, torch.Tensor]:
+        """Outcome of each env's most recently ended episode, valid where ``["done"]`` (ended this step).
+
+        Float columns (NaN where undefined): landed, crashed, out_of_range, time_out, stayed_on_deck (0/1);
+        touchdown_speed [m/s] relative to the deck at first contact; touchdown_error [m] |d| at landing;
+        time_to_land [s]; final_distance [m]; nonfinite (0/1).
+        """
+        rec = {k: self._record_t[:, i] for i, k in enumerate(K.REC_COLUMNS)}
+        for k in ("landed", "crashed", "out_of_range", "time_out", "stayed_on_deck", "nonfinite"):
+            rec[k] = rec[k] > 0.5
+        rec["done"] = self._done_t
+        return rec
+
+    @property
+    def terminated(self) -> torch.Tensor:
+        return self._terminated_t
+
+    def drone_state(self) -> dict[str, torch.Tensor]:
+        """Current UAV state (views into Newton's state): ``pose`` (N, 7) position + quaternion xyzw,
+        ``twist`` (N, 6) COM linear + angular velocity, world frame."""
+        s = self.world.state_0
+        q = wp.to_torch(s.body_q).view(self.num_envs, 2, 7)
+        qd = wp.to_torch(s.body_qd).view(self.num_envs, 2, 6)
+        return {"pose": q[:, 0], "twist": qd[:, 0]}
+
+    def platform_state(self) -> torch.Tensor:
+        """(N, 6) platform state (x, y, vx, vy, heading, yaw_rate) at the current env time."""
+        return wp.to_torch(self._deck)
+
+    def reset(self) -> TensorDict:
+        """Reset every env (outside of training: rsl_rl resets envs inside ``step``)."""
+        self._reset_mask.fill_(True)
+        self._reset_and_observe()
+        return self.get_observations()
+
+
+def _hash_seeds(seed: int, stream: int, idx: np.ndarray) -> np.ndarray:
+    """Well-mixed 32-bit seeds for envs ``idx`` (uint64) of random stream ``stream`` (splitmix64 finaliser)."""
+    with np.errstate(over="ignore"):
+        x = idx * np.uint64(0x9E3779B97F4A7C15) + np.uint64((seed * 0x632BE59BD9B4E019 + stream) % 2**64)
+        x ^= x >> np.uint64(30)
+        x *= np.uint64(0xBF58476D1CE4E5B9)
+        x ^= x >> np.uint64(27)
+        x *= np.uint64(0x94D049BB133111EB)
+        x ^= x >> np.uint64(31)
+    return (x & np.uint64(0xFFFFFFFF)).astype(np.uint32)

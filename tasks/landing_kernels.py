@@ -1,0 +1,350 @@
+"""Warp kernels of the landing task: reward and terminations, masked resets, observations, log statistics.
+
+Frames and units: world frame Z-up, metres, seconds, radians. Quaternions are Newton's (x, y, z, w).
+"""
+
+from __future__ import annotations
+
+import math
+
+import warp as wp
+
+from uav_warp.events import EVENT_GROUND, EVENT_LANDED, EVENT_NONFINITE, EVENT_ON_DECK, EventGeometry, deck_point_velocity
+from uav_warp.trajectories import PHASE_WINDOW, platform_state
+from uav_warp.world import write_free_body
+
+# yaw / tilt term selectors (LandingEnvCfg.yaw_term / tilt_term)
+YAW_RATE = wp.constant(0)
+YAW_ANGLE = wp.constant(1)
+TILT_UP = wp.constant(0)
+TILT_PITCH = wp.constant(1)
+
+# bits of the per-episode latch
+LATCH_TOUCHED = wp.constant(1)
+LATCH_LANDED = wp.constant(2)
+
+# columns of the per-episode record written when an episode ends
+REC_LANDED = wp.constant(0)
+REC_CRASHED = wp.constant(1)
+REC_OUT_OF_RANGE = wp.constant(2)
+REC_TIME_OUT = wp.constant(3)
+REC_STAYED = wp.constant(4)
+REC_TOUCHDOWN_SPEED = wp.constant(5)
+REC_TOUCHDOWN_ERROR = wp.constant(6)
+REC_TIME_TO_LAND = wp.constant(7)
+REC_FINAL_DISTANCE = wp.constant(8)
+REC_NONFINITE = wp.constant(9)
+REC_COLUMNS = ("landed", "crashed", "out_of_range", "time_out", "stayed_on_deck", "touchdown_speed",
+               "touchdown_error", "time_to_land", "final_distance", "nonfinite")
+
+# per-step log sums (atomics) and their ratios
+LOG_DONE = wp.constant(0)
+LOG_SUCCESS = wp.constant(1)
+LOG_CRASH = wp.constant(2)
+LOG_OUT_OF_RANGE = wp.constant(3)
+LOG_TIME_OUT = wp.constant(4)
+LOG_TOUCHED = wp.constant(5)
+LOG_TOUCH_SPEED = wp.constant(6)
+LOG_FINAL_DIST = wp.constant(7)
+LOG_NONFINITE = wp.constant(8)
+LOG_STAYED = wp.constant(9)
+LOG_SUMS = wp.constant(10)
+LOG_KEYS = ("success_rate", "crash_rate", "out_of_range_rate", "time_out_rate", "stayed_on_deck_rate",
+            "touchdown_speed", "final_distance", "nonfinite_resets")
+
+
+@wp.struct
+class TaskParams:
+    """Device constants of the task (see ``LandingEnvCfg`` for meaning and units)."""
+
+    dt: float
+    max_episode_length: int
+    out_of_range: float
+    yaw_term: int
+    tilt_term: int
+    thrust_max: float
+    hover_thrust: float
+    spawn_radius: float
+    spawn_z_min: float
+    spawn_z_max: float
+    spawn_tilt: float
+    spawn_lin_vel: float
+    spawn_ang_vel: float
+    scale_pos: float
+    scale_vel: float
+    scale_ang_vel: float
+    num_traj: int
+
+
+@wp.func
+def wrap_angle(a: float) -> float:
+    return wp.atan2(wp.sin(a), wp.cos(a))
+
+
+@wp.func
+def yaw_of(q: wp.quat) -> float:
+    """ZYX yaw of a quaternion (x, y, z, w) [rad]."""
+    return wp.atan2(2.0 * (q[3] * q[2] + q[0] * q[1]), 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]))
+
+
+@wp.func
+def pitch_of(q: wp.quat) -> float:
+    """ZYX pitch of a quaternion (x, y, z, w) [rad]."""
+    return wp.asin(wp.clamp(2.0 * (q[3] * q[1] - q[2] * q[0]), -1.0, 1.0))
+
+
+@wp.func
+def landing_reward(d: wp.vec3, omega_b: wp.vec3, q: wp.quat, deck_heading: float, yaw_term: int, tilt_term: int) -> float:
+    """``R = r_dist + r_dist * (1 + r_yaw + r_tilt)`` with ``r_x = 1 / (1 + x^2)`` (SPEC section 2).
+
+    ``d``: deck target minus UAV position (world) [m]; ``omega_b``: body angular velocity [rad/s].
+    yaw term: body yaw rate (YAW_RATE) or heading error to the deck (YAW_ANGLE) [rad(/s)];
+    tilt term: 1 - z-component of the body up axis (TILT_UP) or the pitch angle (TILT_PITCH).
+    """
+    r_dist = 1.0 / (1.0 + wp.dot(d, d))
+    y = omega_b[2]
+    if yaw_term == YAW_ANGLE:
+        y = wrap_angle(yaw_of(q) - deck_heading)
+    up = wp.quat_rotate(q, wp.vec3(0.0, 0.0, 1.0))
+    tl = 1.0 - up[2]
+    if tilt_term == TILT_PITCH:
+        tl = pitch_of(q)
+    r_yaw = 1.0 / (1.0 + y * y)
+    r_tilt = 1.0 / (1.0 + tl * tl)
+    return r_dist + r_dist * (1.0 + r_yaw + r_tilt)
+
+
+@wp.kernel
+def step_kernel(
+    p: TaskParams,
+    geo: EventGeometry,
+    flags: wp.array[wp.int32],
+    deck: wp.array2d[float],
+    env_time: wp.array[float],
+    body_q: wp.array[wp.transform],
+    body_qd: wp.array[wp.spatial_vector],
+    drone_body: wp.array[wp.int32],
+    episode_length: wp.array[wp.int32],
+    latch: wp.array[wp.int32],
+    latch_vals: wp.array2d[float],
+    reward: wp.array[float],
+    terminated: wp.array[wp.bool],
+    time_out: wp.array[wp.bool],
+    done: wp.array[wp.bool],
+    reset_mask: wp.array[wp.bool],
+    record: wp.array2d[float],
+    log_step: wp.array[float],
+):
+    """After the physics: reward, terminations, episode latches, and the record of ended episodes."""
+    e = wp.tid()
+    f = flags[e]
+    ep = episode_length[e] + 1
+    episode_length[e] = ep
+    deck_pos = wp.vec3(deck[e, 0], deck[e, 1], 0.0)
+    target = deck_pos + wp.vec3(0.0, 0.0, geo.target_height)
+    b = drone_body[e]
+    x = body_q[b]
+    v = body_qd[b]
+
+    nonfinite = (f & EVENT_NONFINITE) != 0
+    dist = float(0.0)
+    rew = float(0.0)
+    if not nonfinite:
+        pos = wp.transform_get_translation(x)
+        q = wp.transform_get_rotation(x)
+        d = target - pos
+        dist = wp.length(d)
+        omega_b = wp.quat_rotate_inv(q, wp.spatial_bottom(v))
+        rew = landing_reward(d, omega_b, q, deck[e, 4], p.yaw_term, p.tilt_term)
+        lt = latch[e]
+        if (f & EVENT_ON_DECK) != 0 and (lt & LATCH_TOUCHED) == 0:
+            lt = lt | LATCH_TOUCHED
+            vd = deck_point_velocity(deck_pos, wp.vec3(deck[e, 2], deck[e, 3], 0.0), deck[e, 5], pos)
+            latch_vals[e, 0] = wp.length(wp.spatial_top(v) - vd)
+        if (f & EVENT_LANDED) != 0 and (lt & LATCH_LANDED) == 0:
+            lt = lt | LATCH_LANDED
+            latch_vals[e, 1] = env_time[e]
+            latch_vals[e, 2] = dist
+        latch[e] = lt
+    reward[e] = rew
+
+    crashed = (f & EVENT_GROUND) != 0
+    oor = dist > p.out_of_range
+    term = nonfinite or crashed or oor
+    trunc = (not term) and ep >= p.max_episode_length
+    terminated[e] = term
+    time_out[e] = trunc
+    dn = term or trunc
+    done[e] = dn
+    reset_mask[e] = dn
+
+    if dn:
+        lt = latch[e]
+        landed = (lt & LATCH_LANDED) != 0
+        touched = (lt & LATCH_TOUCHED) != 0
+        stayed = landed and trunc and (f & EVENT_ON_DECK) != 0
+        nan = wp.nan
+        record[e, REC_LANDED] = wp.where(landed, 1.0, 0.0)
+        record[e, REC_CRASHED] = wp.where(crashed and not nonfinite, 1.0, 0.0)
+        record[e, REC_OUT_OF_RANGE] = wp.where(oor, 1.0, 0.0)
+        record[e, REC_TIME_OUT] = wp.where(trunc, 1.0, 0.0)
+        record[e, REC_STAYED] = wp.where(stayed, 1.0, 0.0)
+        record[e, REC_TOUCHDOWN_SPEED] = wp.where(touched, latch_vals[e, 0], nan)
+        record[e, REC_TOUCHDOWN_ERROR] = wp.where(landed, latch_vals[e, 2], nan)
+        record[e, REC_TIME_TO_LAND] = wp.where(landed, latch_vals[e, 1], nan)
+        record[e, REC_FINAL_DISTANCE] = wp.where(nonfinite, nan, dist)
+        record[e, REC_NONFINITE] = wp.where(nonfinite, 1.0, 0.0)
+        wp.atomic_add(log_step, LOG_DONE, 1.0)
+        if landed:
+            wp.atomic_add(log_step, LOG_SUCCESS, 1.0)
+        if crashed and not nonfinite:
+            wp.atomic_add(log_step, LOG_CRASH, 1.0)
+        if oor:
+            wp.atomic_add(log_step, LOG_OUT_OF_RANGE, 1.0)
+        if trunc:
+            wp.atomic_add(log_step, LOG_TIME_OUT, 1.0)
+        if stayed:
+            wp.atomic_add(log_step, LOG_STAYED, 1.0)
+        if touched:
+            wp.atomic_add(log_step, LOG_TOUCHED, 1.0)
+            wp.atomic_add(log_step, LOG_TOUCH_SPEED, latch_vals[e, 0])
+        if nonfinite:
+            wp.atomic_add(log_step, LOG_NONFINITE, 1.0)
+        else:
+            wp.atomic_add(log_step, LOG_FINAL_DIST, dist)
+
+
+@wp.kernel
+def reset_kernel(
+    p: TaskParams,
+    reset_mask: wp.array[wp.bool],
+    rng: wp.array[wp.uint32],
+    drift: wp.array[wp.vec2],
+    amp: wp.array[wp.vec2],
+    omega: wp.array[float],
+    phase: wp.array[wp.vec2],
+    drone_body: wp.array[wp.int32],
+    drone_q: wp.array[wp.int32],
+    drone_qd: wp.array[wp.int32],
+    husky_body: wp.array[wp.int32],
+    husky_q: wp.array[wp.int32],
+    husky_qd: wp.array[wp.int32],
+    traj_id: wp.array[wp.int32],
+    t0: wp.array[float],
+    theta: wp.array[float],
+    env_time: wp.array[float],
+    thrust: wp.array2d[float],
+    episode_length: wp.array[wp.int32],
+    latch: wp.array[wp.int32],
+    time_since_valid: wp.array[float],
+    body_q: wp.array[wp.transform],
+    body_qd: wp.array[wp.spatial_vector],
+    joint_q: wp.array[float],
+    joint_qd: wp.array[float],
+    world_mask: wp.array[wp.bool],
+):
+    """Re-initialise the envs flagged in ``reset_mask`` (SPEC reset distribution, see LandingEnvCfg) and
+    flag their worlds in ``world_mask`` for ``solver.reset``."""
+    e = wp.tid()
+    world_mask[e] = reset_mask[e]
+    if not reset_mask[e]:
+        return
+    s = rng[e]
+    tid = wp.int32(wp.randi(s, 0, p.num_traj))
+    ph = wp.randf(s, 0.0, PHASE_WINDOW)
+    th = wp.randf(s, -math.pi, math.pi)
+    traj_id[e] = tid
+    t0[e] = ph
+    theta[e] = th
+    env_time[e] = 0.0
+    pos, vel, heading, yaw_rate = platform_state(drift, amp, omega, phase, tid, ph, th, 0.0)
+    write_free_body(body_q, body_qd, joint_q, joint_qd, husky_body[e], husky_q[e], husky_qd[e],
+                    wp.transform(wp.vec3(pos[0], pos[1], 0.0), wp.quat_from_axis_angle(wp.vec3(0.0, 0.0, 1.0), heading)),
+                    wp.vec3(vel[0], vel[1], 0.0), wp.vec3(0.0, 0.0, yaw_rate))
+
+    r = p.spawn_radius * wp.sqrt(wp.randf(s))
+    a = wp.randf(s, -math.pi, math.pi)
+    z = wp.randf(s, p.spawn_z_min, p.spawn_z_max)
+    roll = wp.randf(s, -p.spawn_tilt, p.spawn_tilt)
+    pitch = wp.randf(s, -p.spawn_tilt, p.spawn_tilt)
+    yaw = wp.randf(s, -math.pi, math.pi)
+    q = wp.quat_rpy(roll, pitch, yaw)
+    lv = wp.vec3(wp.randf(s, -1.0, 1.0), wp.randf(s, -1.0, 1.0), wp.randf(s, -1.0, 1.0)) * p.spawn_lin_vel
+    av = wp.vec3(wp.randf(s, -1.0, 1.0), wp.randf(s, -1.0, 1.0), wp.randf(s, -1.0, 1.0)) * p.spawn_ang_vel
+    write_free_body(body_q, body_qd, joint_q, joint_qd, drone_body[e], drone_q[e], drone_qd[e],
+                    wp.transform(wp.vec3(pos[0] + r * wp.cos(a), pos[1] + r * wp.sin(a), z), q), lv, av)
+    for i in range(4):
+        thrust[e, i] = p.hover_thrust
+    episode_length[e] = 0
+    latch[e] = 0
+    time_since_valid[e] = 0.0
+    rng[e] = s
+
+
+@wp.kernel
+def observe_kernel(
+    p: TaskParams,
+    geo: EventGeometry,
+    flags: wp.array[wp.int32],
+    deck: wp.array2d[float],
+    body_q: wp.array[wp.transform],
+    body_qd: wp.array[wp.spatial_vector],
+    drone_body: wp.array[wp.int32],
+    thrust: wp.array2d[float],
+    time_since_valid: wp.array[float],
+    clean: wp.array2d[float],
+    critic: wp.array2d[float],
+):
+    """Clean policy observation (13) and privileged critic observation (23), scaled.
+
+    clean = [d * scale_pos (3, world), v * scale_vel (3, world), omega_b * scale_ang_vel (3, body),
+    q (4, x y z w, sign chosen so that w >= 0)]; critic = [clean (13), deck velocity vx, vy * scale_vel
+    and yaw rate * scale_ang_vel (3), rotor thrusts / T_max (4), on-deck and ground flags (2),
+    time since the last valid policy observation [s] (1)].
+    """
+    e = wp.tid()
+    b = drone_body[e]
+    x = body_q[b]
+    v = body_qd[b]
+    pos = wp.transform_get_translation(x)
+    q = wp.transform_get_rotation(x)
+    if q[3] < 0.0:
+        q = wp.quat(-q[0], -q[1], -q[2], -q[3])
+    d = wp.vec3(deck[e, 0], deck[e, 1], geo.target_height) - pos
+    w_b = wp.quat_rotate_inv(q, wp.spatial_bottom(v))
+    lin = wp.spatial_top(v)
+    for i in range(3):
+        clean[e, i] = d[i] * p.scale_pos
+        clean[e, 3 + i] = lin[i] * p.scale_vel
+        clean[e, 6 + i] = w_b[i] * p.scale_ang_vel
+    for i in range(4):
+        clean[e, 9 + i] = q[i]
+    for i in range(13):
+        critic[e, i] = clean[e, i]
+    critic[e, 13] = deck[e, 2] * p.scale_vel
+    critic[e, 14] = deck[e, 3] * p.scale_vel
+    critic[e, 15] = deck[e, 5] * p.scale_ang_vel
+    for i in range(4):
+        critic[e, 16 + i] = thrust[e, i] / p.thrust_max
+    f = flags[e]
+    critic[e, 20] = wp.where((f & EVENT_ON_DECK) != 0, 1.0, 0.0)
+    critic[e, 21] = wp.where((f & EVENT_GROUND) != 0, 1.0, 0.0)
+    critic[e, 22] = time_since_valid[e]
+
+
+@wp.kernel
+def log_kernel(decay: float, log_step: wp.array[float], log_ema: wp.array[float], nonfinite_total: wp.array[float],
+               out: wp.array[float]):
+    """Exponential moving averages (factor ``decay`` per step) of the ended episodes' statistics."""
+    for i in range(LOG_SUMS):
+        log_ema[i] = decay * log_ema[i] + log_step[i]
+    n = wp.max(log_ema[LOG_DONE], 1.0e-6)
+    nonfinite_total[0] = nonfinite_total[0] + log_step[LOG_NONFINITE]
+    out[0] = log_ema[LOG_SUCCESS] / n
+    out[1] = log_ema[LOG_CRASH] / n
+    out[2] = log_ema[LOG_OUT_OF_RANGE] / n
+    out[3] = log_ema[LOG_TIME_OUT] / n
+    out[4] = log_ema[LOG_STAYED] / n
+    out[5] = log_ema[LOG_TOUCH_SPEED] / wp.max(log_ema[LOG_TOUCHED], 1.0e-6)
+    out[6] = log_ema[LOG_FINAL_DIST] / wp.max(log_ema[LOG_DONE] - log_ema[LOG_NONFINITE], 1.0e-6)
+    out[7] = nonfinite_total[0]

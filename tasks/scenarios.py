@@ -1,0 +1,71 @@
+"""Named partial-observability scenarios and ``make_env``.
+
+Scenario names: ``mdp`` (clean), ``flicker_<p>`` (p in [0, 1)), ``noise_<s>`` (s >= 0) and
+``flicker_<p>_noise_<s>``, e.g. ``flicker_0.3``, ``noise_0.25``, ``flicker_0.1_noise_0.2``.
+``SCENARIOS`` lists the ten rows of the reference results table.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+
+import torch
+
+from uav_warp.sensors import SensorCfg
+
+from .landing import LandingEnv, LandingEnvCfg
+
+SCENARIOS = (
+    "mdp",
+    "flicker_0.3",
+    "flicker_0.4",
+    "flicker_0.5",
+    "noise_0.15",
+    "noise_0.2",
+    "noise_0.25",
+    "flicker_0.1_noise_0.15",
+    "flicker_0.1_noise_0.2",
+    "flicker_0.1_noise_0.25",
+)
+_NUM = r"(\d+(?:\.\d*)?|\.\d+)"
+_PATTERN = re.compile(rf"^(?:flicker_{_NUM})?(?:_?noise_{_NUM})?$")
+_FORMS = "mdp, flicker_<p> (0 <= p < 1), noise_<s> (s >= 0), flicker_<p>_noise_<s>"
+
+
+def scenario_sensor_cfg(name: str) -> SensorCfg:
+    """The ``SensorCfg`` of a scenario name; raises ``ValueError`` listing the valid forms."""
+    if name == "mdp":
+        return SensorCfg()
+    m = _PATTERN.match(name)
+    if not name or m is None or (m.group(1) is None and m.group(2) is None) or name.startswith("_"):
+        raise ValueError(f"unknown scenario {name!r}; valid forms: {_FORMS}")
+    p = float(m.group(1)) if m.group(1) is not None else 0.0
+    s = float(m.group(2)) if m.group(2) is not None else 0.0
+    cfg = SensorCfg(flicker_p=p, noise_s=s)
+    try:
+        cfg.validate()
+    except ValueError as err:
+        raise ValueError(f"scenario {name!r}: {err}; valid forms: {_FORMS}") from None
+    return cfg
+
+
+def default_device() -> str:
+    return "cuda:0" if torch.cuda.is_available() else "cpu"
+
+
+def make_env(scenario: str = "mdp", num_envs: int = 4096, device: str | None = None, seed: int = 0,
+             **overrides) -> LandingEnv:
+    """Build a :class:`LandingEnv` for a named scenario.
+
+    ``overrides`` are :class:`LandingEnvCfg` field names (e.g. ``episode_length_s=10.0``,
+    ``trajectory_set="heldout"``, ``sim=SimCfg(solver="mujoco")``).
+    """
+    names = {f.name for f in dataclasses.fields(LandingEnvCfg)}
+    unknown = sorted(set(overrides) - names)
+    if unknown:
+        raise ValueError(f"unknown LandingEnvCfg option(s) {unknown}; valid: {sorted(names)}")
+    sensors = scenario_sensor_cfg(scenario)
+    overrides.setdefault("sensors", sensors)
+    cfg = LandingEnvCfg(num_envs=num_envs, seed=seed, scenario=scenario, **overrides)
+    return LandingEnv(cfg, device=device or default_device())

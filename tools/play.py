@@ -1,0 +1,303 @@
+#!/usr/bin/env python
+"""Headless evaluation: success table of a policy over held-out trajectories.
+
+Example (from the repository root)::
+
+    python tools/play.py --checkpoint logs/rpo_full/mdp/<run>/policy_small.pt \\
+        --scenarios mdp,flicker_0.3,noise_0.25 --trials 100 --seed 1 --out results/rpo_full
+
+For each scenario this builds ``make_env(scenario, num_envs=trials, trajectory_set="heldout",
+heldout_seed=seed, seed=seed)``, runs the deterministic policy (Gaussian mean; recurrent state reset at
+every episode boundary) and records exactly the first episode of each env: ``trials`` independent trials.
+A trial succeeds if the UAV lands on the deck before any crash or out-of-range (the env's ``landed`` flag).
+
+Outputs: a Markdown table on stdout and ``<out>/play.json`` (plus ``play.md``, ``play.csv``)::
+
+    {"scenarios": {"mdp": {"trials": 100, "successes": 99, "success_rate": 0.99,
+                           "success_ci95": [lo, hi],              # Wilson score interval
+                           "crash_rate": ..., "out_of_range_rate": ..., "time_out_rate": ...,
+                           "stayed_on_deck_rate": ...,            # among landed trials
+                           "touchdown_error_m": ..., "touchdown_speed_mps": ..., "time_to_land_s": ...,
+                                                                 # means over landed trials (null if none)
+                           "final_distance_m": ...}},             # mean over all trials
+     "checkpoint": ..., "controller": "policy", "seed": ..., "trials": ..., "device": ...}
+
+Extension points: :data:`CONTROLLERS` maps ``--controller`` names to factories ``(args, env) -> Controller``
+(an object with ``reset(dones=None)`` and ``__call__(obs) -> actions``); :func:`evaluate` is the importable API.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+if ROOT not in sys.path:
+    sys.path.insert(0, ROOT)
+
+import argparse  # noqa: E402
+import csv  # noqa: E402
+import json  # noqa: E402
+import math  # noqa: E402
+from collections.abc import Callable  # noqa: E402
+from typing import Any, Protocol  # noqa: E402
+
+import torch  # noqa: E402
+
+from rl.checkpoint import build_actor, load_checkpoint  # noqa: E402
+
+RECORD_KEYS = ("landed", "crashed", "out_of_range", "time_out", "stayed_on_deck",
+               "touchdown_speed", "touchdown_error", "time_to_land", "final_distance")
+"""Fields of ``env.last_episode`` recorded per trial."""
+
+
+class Controller(Protocol):
+    """What :func:`run_trials` drives: a batched, possibly stateful, deterministic controller."""
+
+    def reset(self, dones: torch.Tensor | None = None) -> None:
+        """Reset internal state of all envs (``None``) or of the envs where ``dones`` is True."""
+
+    def __call__(self, obs) -> torch.Tensor:
+        """Actions (num_envs, num_actions) for the observation TensorDict."""
+
+
+class PolicyController:
+    """A trained rsl_rl actor (deterministic mean action) loaded from a full or small checkpoint."""
+
+    def __init__(self, checkpoint: str | dict, env, device: str | torch.device) -> None:
+        ckpt = checkpoint if isinstance(checkpoint, dict) else load_checkpoint(checkpoint, map_location=device)
+        if ckpt["agent_cfg"] is None:
+            raise ValueError(f"{ckpt['path']}: full checkpoint without params/agent.json next to it; "
+                             "cannot rebuild the actor (use the run's policy_small.pt)")
+        self.checkpoint = ckpt
+        self.actor = build_actor(ckpt["agent_cfg"], env.get_observations().to(device), env.num_actions, device,
+                                 ckpt["actor_state_dict"])
+        self.device = device
+
+    def reset(self, dones: torch.Tensor | None = None) -> None:
+        self.actor.reset(dones)
+
+    def __call__(self, obs) -> torch.Tensor:
+        return self.actor(obs.to(self.device))
+
+
+CONTROLLERS: dict[str, Callable[[argparse.Namespace, Any], Controller]] = {
+    "policy": lambda args, env: PolicyController(args.checkpoint, env, args.device),
+}
+"""``--controller`` name -> factory ``(args, env) -> Controller``."""
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """Wilson score interval for a binomial proportion (95% for the default ``z``)."""
+    if n <= 0:
+        return (0.0, 1.0)
+    p = successes / n
+    denom = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+@torch.inference_mode()
+def run_trials(env, controller: Controller, max_steps: int | None = None) -> dict[str, torch.Tensor]:
+    """Run until every env has finished its first episode; return the per-env records of that episode.
+
+    Returns a dict of (num_envs,) float tensors (NaN where a quantity is undefined) for :data:`RECORD_KEYS`,
+    plus ``finished`` (1 where the first episode ended within ``max_steps``).
+    """
+    n = env.num_envs
+    device = env.device
+    max_steps = int(max_steps if max_steps is not None else int(env.max_episode_length) + 2)
+    out = {k: torch.full((n,), float("nan"), device=device) for k in RECORD_KEYS}
+    recorded = torch.zeros(n, dtype=torch.bool, device=device)
+    obs = env.get_observations()
+    controller.reset()
+    for _ in range(max_steps):
+        actions = controller(obs)
+        obs, _, dones, _ = env.step(actions.to(device))
+        controller.reset(dones)
+        ep = env.last_episode
+        new = ep["done"].bool() & ~recorded
+        if bool(new.any()):
+            for k in RECORD_KEYS:
+                if k in ep:
+                    out[k][new] = ep[k][new].float()
+            recorded |= new
+            if bool(recorded.all()):
+                break
+    out["finished"] = recorded.float()
+    return out
+
+
+def _mean(x: torch.Tensor) -> float | None:
+    x = x[torch.isfinite(x)]
+    return float(x.mean()) if x.numel() > 0 else None
+
+
+def trial_metrics(records: dict[str, torch.Tensor]) -> dict[str, Any]:
+    """Aggregate per-trial records into the per-scenario entry of ``play.json``."""
+    n = int(records["landed"].numel())
+    flag = {k: (records[k].nan_to_num(0.0) > 0.5) for k in ("landed", "crashed", "out_of_range", "time_out",
+                                                            "stayed_on_deck")}
+    landed = flag["landed"]
+    k = int(landed.sum())
+    lo, hi = wilson_interval(k, n)
+    unfinished = int(n - records["finished"].sum())
+    return {
+        "trials": n,
+        "successes": k,
+        "success_rate": k / n if n else None,
+        "success_ci95": [lo, hi],
+        "crash_rate": float(flag["crashed"].float().mean()) if n else None,
+        "out_of_range_rate": float(flag["out_of_range"].float().mean()) if n else None,
+        "time_out_rate": float(flag["time_out"].float().mean()) if n else None,
+        "stayed_on_deck_rate": float((flag["stayed_on_deck"] & landed).sum()) / k if k else None,
+        "touchdown_error_m": _mean(records["touchdown_error"][landed]),
+        "touchdown_speed_mps": _mean(records["touchdown_speed"][landed]),
+        "time_to_land_s": _mean(records["time_to_land"][landed]),
+        "final_distance_m": _mean(records["final_distance"]),
+        "unfinished": unfinished,
+    }
+
+
+def evaluate(
+    checkpoint: str | None,
+    scenarios: list[str],
+    trials: int = 100,
+    seed: int = 0,
+    device: str = "cpu",
+    controller: str = "policy",
+    env_overrides: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Evaluate ``controller`` (default: the policy in ``checkpoint``) on each scenario; returns play.json's dict."""
+    from tasks import make_env
+
+    if controller not in CONTROLLERS:
+        raise ValueError(f"unknown controller {controller!r}; valid: {', '.join(CONTROLLERS)}")
+    args = argparse.Namespace(checkpoint=checkpoint, device=device, seed=seed, controller=controller)
+    if controller == "policy":
+        if checkpoint is None:
+            raise ValueError("the policy controller needs a checkpoint")
+        args.checkpoint = load_checkpoint(checkpoint, map_location=device)  # load once for all scenarios
+    result: dict[str, Any] = {
+        "scenarios": {},
+        "checkpoint": checkpoint,
+        "controller": controller,
+        "seed": seed,
+        "trials": trials,
+        "device": str(device),
+        "trajectory_set": "heldout",
+    }
+    for scenario in scenarios:
+        torch.manual_seed(seed)
+        env = make_env(scenario=scenario, num_envs=trials, device=device, seed=seed, trajectory_set="heldout",
+                       heldout_seed=seed, **(env_overrides or {}))
+        ctrl = CONTROLLERS[controller](args, env)
+        result["scenarios"][scenario] = trial_metrics(run_trials(env, ctrl))
+        close = getattr(env, "close", None)
+        if callable(close):
+            close()
+    return result
+
+
+COLUMNS = (
+    ("scenario", None), ("trials", "trials"), ("success", "successes"), ("95% CI", "success_ci95"),
+    ("crash", "crash_rate"), ("out of range", "out_of_range_rate"), ("time out", "time_out_rate"),
+    ("td error [m]", "touchdown_error_m"), ("td speed [m/s]", "touchdown_speed_mps"),
+    ("time to land [s]", "time_to_land_s"),
+)
+
+
+def _fmt(key: str | None, value: Any) -> str:
+    if value is None:
+        return "-"
+    if key == "success_ci95":
+        return f"[{value[0]:.2f}, {value[1]:.2f}]"
+    if isinstance(value, float):
+        return f"{value:.2f}" if key.endswith("rate") else f"{value:.3f}"
+    return str(value)
+
+
+def markdown_table(result: dict[str, Any]) -> str:
+    """The success table (one row per scenario) in Markdown."""
+    lines = ["| " + " | ".join(c for c, _ in COLUMNS) + " |", "|" + "|".join("---" for _ in COLUMNS) + "|"]
+    for name, m in result["scenarios"].items():
+        cells = [name] + [_fmt(k, m.get(k)) for _, k in COLUMNS[1:]]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def write_outputs(result: dict[str, Any], out_dir: str) -> dict[str, str]:
+    """Write play.json, play.md and play.csv into ``out_dir``; returns their paths."""
+    os.makedirs(out_dir, exist_ok=True)
+    paths = {ext: os.path.join(out_dir, f"play.{ext}") for ext in ("json", "md", "csv")}
+    with open(paths["json"], "w", encoding="utf-8") as f:
+        json.dump(result, f, indent=2)
+        f.write("\n")
+    with open(paths["md"], "w", encoding="utf-8") as f:
+        f.write(markdown_table(result) + "\n")
+    keys = sorted({k for m in result["scenarios"].values() for k in m})
+    with open(paths["csv"], "w", encoding="utf-8", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["scenario", *keys])
+        for name, m in result["scenarios"].items():
+            w.writerow([name, *[json.dumps(m.get(k)) if isinstance(m.get(k), list) else m.get(k) for k in keys]])
+    return paths
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="play.py", description="Evaluate a landing controller on held-out trajectories.")
+    p.add_argument("--checkpoint", default=None, help="full (model_<it>.pt) or small (policy_small.pt) checkpoint")
+    p.add_argument("--controller", default="policy", help=f"one of {', '.join(CONTROLLERS)} (default policy)")
+    p.add_argument("--scenarios", default="mdp", help="comma-separated scenario names (default mdp)")
+    p.add_argument("--trials", type=int, default=100, help="trials (parallel envs) per scenario (default 100)")
+    p.add_argument("--seed", type=int, default=0, help="env seed and held-out trajectory seed (default 0)")
+    p.add_argument("--device", default="auto", help="torch device; auto = cuda:0 if available else cpu")
+    p.add_argument("--out", default=None, help="output dir (default <checkpoint dir>/play)")
+    p.add_argument("--episode_length_s", type=float, default=None, help="episode limit in s (env default)")
+    return p
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    from tools.train import resolve_device
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.controller not in CONTROLLERS:
+        parser.error(f"--controller {args.controller!r} is unknown; valid: {', '.join(CONTROLLERS)}")
+    if args.controller == "policy":
+        if not args.checkpoint:
+            parser.error("--checkpoint is required for --controller policy")
+        if not os.path.isfile(args.checkpoint):
+            parser.error(f"--checkpoint: file not found: {args.checkpoint}")
+    if args.trials < 1:
+        parser.error(f"--trials must be >= 1 (got {args.trials})")
+    args.scenarios = [s.strip() for s in args.scenarios.split(",") if s.strip()]
+    if not args.scenarios:
+        parser.error("--scenarios is empty")
+    if args.episode_length_s is not None and not args.episode_length_s > 0:
+        parser.error(f"--episode_length_s must be > 0 (got {args.episode_length_s})")
+    args.device = resolve_device(args.device, parser)
+    if args.out is None:
+        base = os.path.dirname(os.path.abspath(args.checkpoint)) if args.checkpoint else os.getcwd()
+        args.out = os.path.join(base, "play")
+    return args
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    """CLI entry point: evaluate, print the Markdown table, write the outputs; returns play.json's dict."""
+    args = parse_args(argv)
+    overrides = {} if args.episode_length_s is None else {"episode_length_s": args.episode_length_s}
+    try:
+        result = evaluate(args.checkpoint, args.scenarios, trials=args.trials, seed=args.seed, device=args.device,
+                          controller=args.controller, env_overrides=overrides)
+    except (ValueError, KeyError) as e:
+        build_parser().error(f"--scenarios {','.join(args.scenarios)}: {e}")
+    paths = write_outputs(result, args.out)
+    print(markdown_table(result))
+    print(f"\n[play] wrote {paths['json']}")
+    return result
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,115 @@
+"""Rotor model: action -> thrust command -> first-order motor lag -> body wrench in Newton's ``body_f``.
+
+Per rotor i (body FLU frame, see :class:`uav_warp.params.QuadrotorParams` for numbering and spin):
+
+* command: ``T_cmd = (clip(a, -1, 1) + 1) / 2 * T_max``  [N]
+* motor lag, exact zero-order-hold discretisation over a substep ``dt``:
+  ``T <- T_cmd + (T - T_cmd) * exp(-dt / tau)``, ``tau = tau_up`` if ``T_cmd > T`` else ``tau_down``;
+  the result stays in [0, T_max] because T_cmd does.
+* force ``T_i`` along body +z at the rotor hub ``r_i``; reaction torque ``-spin_i * (k_m/k_f) * T_i`` about
+  body +z.
+* linear drag ``F_b = -diag(c) v_b`` and angular drag ``tau_b = -c_w omega_b`` (body frame).
+
+The kernel writes one world-frame wrench per drone into ``state.body_f`` as Newton's
+``spatial_vector(force, torque)`` (linear first; torque about the COM, which is the body origin).
+"""
+
+from __future__ import annotations
+
+import math
+
+import warp as wp
+
+from .params import QuadrotorParams
+
+
+@wp.struct
+class RotorModel:
+    """Device-side constants of the rotor model (built by :func:`make_rotor_model`)."""
+
+    thrust_max: float  # [N]
+    lag_up: float  # 1 - exp(-dt/tau_up) for one substep
+    lag_down: float  # 1 - exp(-dt/tau_down) for one substep
+    moment_ratio: float  # k_m / k_f [m]
+    drag_linear: wp.vec3  # [N s/m], body axes
+    drag_angular: float  # [N m s/rad]
+    r1: wp.vec3  # rotor hub positions, body frame [m]
+    r2: wp.vec3
+    r3: wp.vec3
+    r4: wp.vec3
+    spin: wp.vec4  # +1 CCW seen from above, -1 CW
+
+
+def make_rotor_model(p: QuadrotorParams, substep_dt: float) -> RotorModel:
+    """Fill a :class:`RotorModel` for a physics substep of ``substep_dt`` seconds."""
+    if not substep_dt > 0:
+        raise ValueError(f"substep_dt must be > 0 s (got {substep_dt})")
+    m = RotorModel()
+    m.thrust_max = p.thrust_max
+    m.lag_up = 1.0 - math.exp(-substep_dt / p.tau_up)
+    m.lag_down = 1.0 - math.exp(-substep_dt / p.tau_down)
+    m.moment_ratio = p.moment_ratio
+    m.drag_linear = wp.vec3(*p.drag_linear)
+    m.drag_angular = p.drag_angular
+    r = p.rotor_positions()
+    m.r1, m.r2, m.r3, m.r4 = (wp.vec3(*ri) for ri in r)
+    m.spin = wp.vec4(*[float(s) for s in p.spin])
+    return m
+
+
+@wp.func
+def action_to_thrust(a: float, thrust_max: float) -> float:
+    """Linear map of an action in [-1, 1] (clipped) to a thrust command in [0, T_max] [N]."""
+    return (wp.clamp(a, -1.0, 1.0) + 1.0) * 0.5 * thrust_max
+
+
+@wp.func
+def motor_lag(thrust: float, cmd: float, lag_up: float, lag_down: float) -> float:
+    """One exact first-order step towards ``cmd`` with the rise or fall time constant."""
+    lag = lag_down
+    if cmd > thrust:
+        lag = lag_up
+    return thrust + (cmd - thrust) * lag
+
+
+@wp.func
+def rotor_wrench_body(m: RotorModel, t: wp.vec4):
+    """Total thrust force and torque of the four rotors in the body frame (force [N], torque [N m])."""
+    ez = wp.vec3(0.0, 0.0, 1.0)
+    force = ez * (t[0] + t[1] + t[2] + t[3])
+    torque = wp.cross(m.r1, ez * t[0]) + wp.cross(m.r2, ez * t[1]) + wp.cross(m.r3, ez * t[2])
+    torque = torque + wp.cross(m.r4, ez * t[3])
+    yaw = -m.moment_ratio * (m.spin[0] * t[0] + m.spin[1] * t[1] + m.spin[2] * t[2] + m.spin[3] * t[3])
+    return force, torque + ez * yaw
+
+
+@wp.kernel
+def rotor_kernel(
+    model: RotorModel,
+    actions: wp.array2d[float],
+    thrust: wp.array2d[float],
+    body_q: wp.array[wp.transform],
+    body_qd: wp.array[wp.spatial_vector],
+    drone_body: wp.array[wp.int32],
+    body_f: wp.array[wp.spatial_vector],
+):
+    """One substep of the rotor model for every env: update ``thrust`` (N, 4) [N] in place and write the
+    drone's world-frame wrench into ``body_f``."""
+    e = wp.tid()
+    b = drone_body[e]
+    t = wp.vec4()
+    for i in range(4):
+        cmd = action_to_thrust(actions[e, i], model.thrust_max)
+        ti = motor_lag(thrust[e, i], cmd, model.lag_up, model.lag_down)
+        thrust[e, i] = ti
+        t[i] = ti
+    f_b, tau_b = rotor_wrench_body(model, t)
+
+    q = wp.transform_get_rotation(body_q[b])
+    v_w = wp.spatial_top(body_qd[b])
+    w_w = wp.spatial_bottom(body_qd[b])
+    v_b = wp.quat_rotate_inv(q, v_w)
+    w_b = wp.quat_rotate_inv(q, w_w)
+    f_b = f_b - wp.cw_mul(model.drag_linear, v_b)
+    tau_b = tau_b - model.drag_angular * w_b
+    body_f[b] = wp.spatial_vector(wp.quat_rotate(q, f_b), wp.quat_rotate(q, tau_b))

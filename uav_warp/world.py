@@ -1,0 +1,282 @@
+"""The Newton world: N replicated environments, each one quadrotor (free rigid body) and one kinematic
+Husky, over a shared ground plane; the physics substep loop; masked resets.
+
+Layout per environment (Newton world e, all worlds co-located at the origin for precision): body
+``2e`` is the quadrotor, body ``2e + 1`` the Husky; each has a FREE joint with 7 coordinates
+(position, quaternion xyzw) and 6 velocities (COM linear, angular; world frame). The index arrays in
+:class:`World` are read from the finalized model, not assumed.
+
+One physics substep (``dt / substeps`` seconds) is: platform kinematics (pose and matching velocity
+from the scripted trajectory, into body and joint coordinates) -> rotor model (motor lag, wrench into
+``body_f``) -> collision detection -> solver step -> swap states. The number of substeps is even so that
+``state_0`` is the current state after every policy step, which keeps CUDA-graph replays valid.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import newton
+import numpy as np
+import warp as wp
+
+from .params import HuskyParams, QuadrotorParams
+from .rotors import make_rotor_model, rotor_kernel
+from .trajectories import TrajectoryArrays, platform_state
+
+SOLVERS = ("xpbd", "mujoco")
+
+
+@dataclass
+class SimCfg:
+    """Physics settings. Times in seconds."""
+
+    dt: float = 0.01
+    """Policy / control period [s] (100 Hz)."""
+    substeps: int = 2
+    """Physics substeps per control period; even, >= 2."""
+    solver: str = "xpbd"
+    """``"xpbd"`` (default: fastest, carries a resting drone on the moving deck) or ``"mujoco"``."""
+    xpbd_iterations: int = 4
+    """XPBD constraint iterations per substep."""
+    friction: float = 0.8
+    """Coulomb friction coefficient of the drone's and the deck's shapes (rubber skids on aluminium)."""
+    collide_every_substep: bool = True
+    """Run collision detection every substep (True) or once per control period (cheaper)."""
+    use_cuda_graph: bool | None = None
+    """Capture the step as a CUDA graph; None = on CUDA devices only."""
+
+    def validate(self) -> None:
+        if not (0 < self.dt <= 0.05):
+            raise ValueError(f"SimCfg.dt must be in (0, 0.05] s (got {self.dt})")
+        if self.substeps < 2 or self.substeps % 2:
+            raise ValueError(f"SimCfg.substeps must be an even integer >= 2 (got {self.substeps})")
+        if self.solver not in SOLVERS:
+            raise ValueError(f"SimCfg.solver must be one of {SOLVERS} (got {self.solver!r})")
+        if self.xpbd_iterations < 1:
+            raise ValueError(f"SimCfg.xpbd_iterations must be >= 1 (got {self.xpbd_iterations})")
+        if not (0.0 <= self.friction <= 2.0):
+            raise ValueError(f"SimCfg.friction must be in [0, 2] (got {self.friction})")
+
+    @property
+    def substep_dt(self) -> float:
+        return self.dt / self.substeps
+
+
+# ---------------------------------------------------------------------------------------------------
+# Kernels
+
+
+@wp.func
+def write_free_body(
+    body_q: wp.array[wp.transform],
+    body_qd: wp.array[wp.spatial_vector],
+    joint_q: wp.array[float],
+    joint_qd: wp.array[float],
+    b: int,
+    qs: int,
+    qds: int,
+    pose: wp.transform,
+    lin_vel: wp.vec3,
+    ang_vel: wp.vec3,
+):
+    """Write a free body's pose (origin = COM) and world-frame velocity into body and joint coordinates."""
+    body_q[b] = pose
+    body_qd[b] = wp.spatial_vector(lin_vel, ang_vel)
+    p = wp.transform_get_translation(pose)
+    r = wp.transform_get_rotation(pose)
+    for i in range(3):
+        joint_q[qs + i] = p[i]
+        joint_qd[qds + i] = lin_vel[i]
+        joint_qd[qds + 3 + i] = ang_vel[i]
+    for i in range(4):
+        joint_q[qs + 3 + i] = r[i]
+
+
+@wp.kernel
+def platform_kernel(
+    drift: wp.array[wp.vec2],
+    amp: wp.array[wp.vec2],
+    omega: wp.array[float],
+    phase: wp.array[wp.vec2],
+    traj_id: wp.array[wp.int32],
+    t0: wp.array[float],
+    theta: wp.array[float],
+    env_time: wp.array[float],
+    dt: float,
+    husky_body: wp.array[wp.int32],
+    husky_q: wp.array[wp.int32],
+    husky_qd: wp.array[wp.int32],
+    body_q: wp.array[wp.transform],
+    body_qd: wp.array[wp.spatial_vector],
+    joint_q: wp.array[float],
+    joint_qd: wp.array[float],
+):
+    """Write every Husky's pose and velocity at its env time, then advance the env time by ``dt``."""
+    e = wp.tid()
+    t = env_time[e]
+    pos, vel, heading, yaw_rate = platform_state(drift, amp, omega, phase, traj_id[e], t0[e], theta[e], t)
+    pose = wp.transform(wp.vec3(pos[0], pos[1], 0.0), wp.quat_from_axis_angle(wp.vec3(0.0, 0.0, 1.0), heading))
+    write_free_body(body_q, body_qd, joint_q, joint_qd, husky_body[e], husky_q[e], husky_qd[e], pose,
+                    wp.vec3(vel[0], vel[1], 0.0), wp.vec3(0.0, 0.0, yaw_rate))
+    env_time[e] = t + dt
+
+
+# ---------------------------------------------------------------------------------------------------
+
+
+class World:
+    """N landing environments in one Newton model, with all per-env state on ``device``.
+
+    Per-env arrays (device): ``actions`` (N, 4) rotor commands in [-1, 1]; ``thrust`` (N, 4) actual rotor
+    thrusts [N]; ``traj_id``, ``t0`` [s], ``theta`` [rad]: the platform's trajectory, start phase and
+    rotation; ``env_time`` (N,) time since the env's last reset [s].
+    """
+
+    def __init__(
+        self,
+        num_envs: int,
+        device,
+        trajectories: TrajectoryArrays,
+        quad: QuadrotorParams,
+        husky: HuskyParams,
+        cfg: SimCfg | None = None,
+    ):
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be >= 1 (got {num_envs})")
+        self.cfg = cfg or SimCfg()
+        self.cfg.validate()
+        self.num_envs = num_envs
+        self.device = wp.get_device(device)
+        self.quad = quad
+        self.husky = husky
+        self.traj = trajectories
+
+        self.model = self._build_model()
+        self._index_bodies()
+        if self.cfg.solver == "xpbd":
+            self.solver = newton.solvers.SolverXPBD(self.model, iterations=self.cfg.xpbd_iterations)
+        else:
+            self.solver = newton.solvers.SolverMuJoCo(self.model, use_mujoco_contacts=False)
+        self.state_0 = self.model.state()
+        self.state_1 = self.model.state()
+        self.control = self.model.control()
+        self.pipeline = newton.CollisionPipeline(self.model, include_static_kinematic_pairs=False)
+        self.contacts = self.pipeline.contacts()
+        self.rotor_model = make_rotor_model(quad, self.cfg.substep_dt)
+
+        n, dev = num_envs, self.device
+        self.actions = wp.zeros((n, 4), dtype=float, device=dev)
+        self.thrust = wp.full((n, 4), quad.hover_thrust, dtype=float, device=dev)
+        self.traj_id = wp.zeros(n, dtype=wp.int32, device=dev)
+        self.t0 = wp.zeros(n, dtype=float, device=dev)
+        self.theta = wp.zeros(n, dtype=float, device=dev)
+        self.env_time = wp.zeros(n, dtype=float, device=dev)
+        self.world_mask = wp.zeros(n + 1, dtype=wp.bool, device=dev)
+        """Worlds reset this step (length N + 1, last entry = global world), for ``solver.reset``."""
+        self.write_platform(advance=False)
+
+    # -- construction -------------------------------------------------------------------------------
+
+    def _build_model(self) -> newton.Model:
+        q, h = self.quad, self.husky
+        env = newton.ModelBuilder()
+        shape = newton.ModelBuilder.ShapeConfig(density=0.0, mu=self.cfg.friction)
+
+        drone = env.add_body(
+            xform=wp.transform(wp.vec3(0.0, 0.0, 2.0), wp.quat_identity()),
+            mass=q.mass,
+            inertia=wp.mat33(np.diag(q.inertia).astype(np.float32)),
+            lock_inertia=True,
+            label="uav",
+        )
+        env.add_shape_box(drone, hx=q.body_half_extents[0], hy=q.body_half_extents[1],
+                          hz=q.body_half_extents[2], cfg=shape, label="uav_frame")
+        along_x = wp.quat_from_axis_angle(wp.vec3(0.0, 1.0, 0.0), 0.5 * math.pi)
+        for side, y in (("left", q.skid_offset_y), ("right", -q.skid_offset_y)):
+            env.add_shape_capsule(
+                drone,
+                xform=wp.transform(wp.vec3(0.0, y, -q.gear_height + q.skid_radius), along_x),
+                radius=q.skid_radius,
+                half_height=q.skid_half_length,
+                cfg=shape,
+                label=f"uav_skid_{side}",
+            )
+
+        lx, ly, lz = h.base_size
+        box_inertia = h.mass / 12.0 * np.diag([ly * ly + lz * lz, lx * lx + lz * lz, lx * lx + ly * ly])
+        husky = env.add_body(
+            xform=wp.transform(wp.vec3(0.0, 0.0, 0.0), wp.quat_identity()),
+            mass=h.mass,
+            inertia=wp.mat33(box_inertia.astype(np.float32)),
+            lock_inertia=True,
+            is_kinematic=True,
+            label="husky",
+        )
+        env.add_shape_box(husky, xform=wp.transform(wp.vec3(0.0, 0.0, h.base_bottom + 0.5 * lz), wp.quat_identity()),
+                          hx=0.5 * lx, hy=0.5 * ly, hz=0.5 * lz, cfg=shape, label="husky_base")
+        t = h.deck_thickness
+        env.add_shape_box(husky, xform=wp.transform(wp.vec3(0.0, 0.0, h.deck_height - 0.5 * t), wp.quat_identity()),
+                          hx=0.5 * h.deck_size[0], hy=0.5 * h.deck_size[1], hz=0.5 * t, cfg=shape, label="husky_deck")
+
+        scene = newton.ModelBuilder()
+        scene.add_ground_plane(cfg=newton.ModelBuilder.ShapeConfig(mu=self.cfg.friction))
+        scene.replicate(env, self.num_envs)
+        return scene.finalize(device=self.device)
+
+    def _index_bodies(self) -> None:
+        n = self.num_envs
+        if self.model.body_count != 2 * n or self.model.joint_count != 2 * n:
+            raise RuntimeError(f"expected 2 bodies and 2 joints per env, model has {self.model.body_count} bodies")
+        q_start = self.model.joint_q_start.numpy()
+        qd_start = self.model.joint_qd_start.numpy()
+        child = self.model.joint_child.numpy()
+        body_of_joint = np.empty(2 * n, dtype=np.int64)
+        body_of_joint[child] = np.arange(2 * n)
+        drone = np.arange(n) * 2
+        husky = drone + 1
+
+        def arr(x):
+            return wp.array(np.asarray(x, dtype=np.int32), dtype=wp.int32, device=self.device)
+
+        self.drone_body, self.husky_body = arr(drone), arr(husky)
+        self.drone_q, self.drone_qd = arr(q_start[body_of_joint[drone]]), arr(qd_start[body_of_joint[drone]])
+        self.husky_q, self.husky_qd = arr(q_start[body_of_joint[husky]]), arr(qd_start[body_of_joint[husky]])
+
+    # -- stepping -----------------------------------------------------------------------------------
+
+    def write_platform(self, advance: bool = True, state: newton.State | None = None) -> None:
+        """Write the platform pose/velocity at ``env_time`` into ``state`` (default ``state_0``) and, if
+        ``advance``, move ``env_time`` forward by one substep."""
+        s = state or self.state_0
+        tr = self.traj
+        wp.launch(
+            platform_kernel,
+            dim=self.num_envs,
+            inputs=[tr.drift, tr.amp, tr.omega, tr.phase, self.traj_id, self.t0, self.theta, self.env_time,
+                    self.cfg.substep_dt if advance else 0.0, self.husky_body, self.husky_q, self.husky_qd],
+            outputs=[s.body_q, s.body_qd, s.joint_q, s.joint_qd],
+            device=self.device,
+        )
+
+    def simulate(self) -> None:
+        """Enqueue one control period of physics (``substeps`` substeps); capture-safe."""
+        for k in range(self.cfg.substeps):
+            self.write_platform(advance=True)
+            wp.launch(
+                rotor_kernel,
+                dim=self.num_envs,
+                inputs=[self.rotor_model, self.actions, self.thrust, self.state_0.body_q, self.state_0.body_qd,
+                        self.drone_body],
+                outputs=[self.state_0.body_f],
+                device=self.device,
+            )
+            if k == 0 or self.cfg.collide_every_substep:
+                self.pipeline.collide(self.state_0, self.contacts)
+            self.solver.step(self.state_0, self.state_1, self.control, self.contacts, self.cfg.substep_dt)
+            self.state_0, self.state_1 = self.state_1, self.state_0
+
+    def reset_solver(self) -> None:
+        """Let the solver re-read the states of the worlds flagged in ``world_mask`` (after a reset)."""
+        self.solver.reset(self.state_0, self.world_mask, flags=newton.StateFlags.NONE)
