@@ -123,6 +123,26 @@ def platform_kernel(
     env_time[e] = t + dt
 
 
+@wp.kernel
+def set_drone_kernel(
+    env_ids: wp.array[wp.int32],
+    pose: wp.array[wp.transform],
+    lin_vel: wp.array[wp.vec3],
+    ang_vel: wp.array[wp.vec3],
+    drone_body: wp.array[wp.int32],
+    drone_q: wp.array[wp.int32],
+    drone_qd: wp.array[wp.int32],
+    body_q: wp.array[wp.transform],
+    body_qd: wp.array[wp.spatial_vector],
+    joint_q: wp.array[float],
+    joint_qd: wp.array[float],
+):
+    i = wp.tid()
+    e = env_ids[i]
+    write_free_body(body_q, body_qd, joint_q, joint_qd, drone_body[e], drone_q[e], drone_qd[e], pose[i],
+                    lin_vel[i], ang_vel[i])
+
+
 # ---------------------------------------------------------------------------------------------------
 
 
@@ -276,6 +296,33 @@ class World:
                 self.pipeline.collide(self.state_0, self.contacts)
             self.solver.step(self.state_0, self.state_1, self.control, self.contacts, self.cfg.substep_dt)
             self.state_0, self.state_1 = self.state_1, self.state_0
+        self.write_platform(advance=False)  # platform pose at the same instant as the UAV state
+
+    def set_drone_state(self, env_ids, pos, quat_xyzw=None, lin_vel=None, ang_vel=None) -> None:
+        """Place the UAVs of ``env_ids`` (host-side helper for tests and tools, not for the step loop).
+
+        ``pos`` (K, 3) [m], ``quat_xyzw`` (K, 4), ``lin_vel``/``ang_vel`` (K, 3), all world frame.
+        """
+        ids = np.atleast_1d(np.asarray(env_ids, dtype=np.int32))
+        k = len(ids)
+        if ids.min() < 0 or ids.max() >= self.num_envs:
+            raise ValueError(f"env_ids must be in [0, {self.num_envs})")
+        pos = np.broadcast_to(np.asarray(pos, dtype=np.float32), (k, 3))
+        quat = np.broadcast_to(np.asarray((0, 0, 0, 1) if quat_xyzw is None else quat_xyzw, dtype=np.float32), (k, 4))
+        lin = np.broadcast_to(np.asarray((0, 0, 0) if lin_vel is None else lin_vel, dtype=np.float32), (k, 3))
+        ang = np.broadcast_to(np.asarray((0, 0, 0) if ang_vel is None else ang_vel, dtype=np.float32), (k, 3))
+        dev = self.device
+        s = self.state_0
+        wp.launch(set_drone_kernel, dim=k, device=dev, inputs=[
+            wp.array(ids, dtype=wp.int32, device=dev),
+            wp.array(np.concatenate([pos, quat], 1), dtype=wp.transform, device=dev),
+            wp.array(np.ascontiguousarray(lin), dtype=wp.vec3, device=dev),
+            wp.array(np.ascontiguousarray(ang), dtype=wp.vec3, device=dev),
+            self.drone_body, self.drone_q, self.drone_qd, s.body_q, s.body_qd, s.joint_q, s.joint_qd])
+        mask = np.zeros(self.num_envs + 1, dtype=bool)
+        mask[ids] = True
+        self.world_mask.assign(mask)
+        self.reset_solver()
 
     def reset_solver(self) -> None:
         """Let the solver re-read the states of the worlds flagged in ``world_mask`` (after a reset)."""

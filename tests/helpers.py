@@ -1,0 +1,52 @@
+"""Small builders shared by the tests (CPU, few envs)."""
+
+import numpy as np
+import warp as wp
+
+from uav_warp.params import default_husky, default_quadrotor
+from uav_warp.trajectories import training_library
+from uav_warp.world import SimCfg, World
+
+HOVER_ACTION = None
+
+
+def make_world(num_envs=2, quad=None, sim=None, traj_ids=None):
+    quad = quad or default_quadrotor()
+    w = World(num_envs, "cpu", training_library().to_device("cpu"), quad, default_husky(), sim or SimCfg())
+    if traj_ids is not None:
+        w.traj_id.assign(np.asarray(traj_ids, dtype=np.int32))
+        w.write_platform(advance=False)
+    return w
+
+
+def hover_action(quad) -> float:
+    return 2.0 * quad.hover_thrust / quad.thrust_max - 1.0
+
+
+def set_actions(world, value):
+    a = np.broadcast_to(np.asarray(value, dtype=np.float32), (world.num_envs, 4))
+    world.actions.assign(np.ascontiguousarray(a))
+
+
+def drone_pose(world):
+    q = world.state_0.body_q.numpy().reshape(world.num_envs, 2, 7)
+    return q[:, 0]
+
+
+def drone_twist(world):
+    qd = world.state_0.body_qd.numpy().reshape(world.num_envs, 2, 6)
+    return qd[:, 0]
+
+
+def husky_pose(world):
+    return world.state_0.body_q.numpy().reshape(world.num_envs, 2, 7)[:, 1]
+
+
+def husky_twist(world):
+    return world.state_0.body_qd.numpy().reshape(world.num_envs, 2, 6)[:, 1]
+
+
+def run(world, steps):
+    for _ in range(steps):
+        world.simulate()
+    wp.synchronize()

@@ -1,0 +1,208 @@
+"""The landing task: observation groups, reward formula, terminations, resets, NaN handling, records."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+import warp as wp
+
+from tasks import CRITIC_DIM, make_env
+from tasks.landing_kernels import TILT_PITCH, TILT_UP, YAW_ANGLE, YAW_RATE, landing_reward
+from uav_warp.sensors import OBS_DIM
+
+
+def hover(env):
+    q = env.cfg.quadrotor
+    return torch.full((env.num_envs, 4), 2 * q.hover_thrust / q.thrust_max - 1.0)
+
+
+def deck_target(env):
+    p = env.platform_state()
+    h = env.cfg.husky.deck_height + env.cfg.quadrotor.gear_height
+    return torch.stack([p[:, 0], p[:, 1], torch.full_like(p[:, 0], h)], 1)
+
+
+def quat_rotate_np(q, v):
+    x, y, z, w = q
+    u = np.array([x, y, z])
+    return v + 2 * np.cross(u, np.cross(u, v) + w * v)
+
+
+def reward_np(d, omega_b, q, deck_heading, yaw_term, tilt_term):
+    r_dist = 1 / (1 + d @ d)
+    x, y, z, w = q
+    if yaw_term == "yaw_rate":
+        yt = omega_b[2]
+    else:
+        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        yt = math.atan2(math.sin(yaw - deck_heading), math.cos(yaw - deck_heading))
+    if tilt_term == "tilt":
+        tt = 1 - quat_rotate_np(q, np.array([0.0, 0.0, 1.0]))[2]
+    else:
+        tt = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    return r_dist + r_dist * (1 + 1 / (1 + yt * yt) + 1 / (1 + tt * tt))
+
+
+@wp.kernel
+def _reward_probe(d: wp.array[wp.vec3], w: wp.array[wp.vec3], q: wp.array[wp.quat], hd: wp.array[float],
+                  yaw_term: int, tilt_term: int, out: wp.array[float]):
+    i = wp.tid()
+    out[i] = landing_reward(d[i], w[i], q[i], hd[i], yaw_term, tilt_term)
+
+
+@pytest.fixture(scope="module")
+def env():
+    return make_env("mdp", num_envs=8, device="cpu", seed=1)
+
+
+def test_observation_groups_and_shapes(env):
+    obs = env.get_observations()
+    assert set(obs.keys()) == {"policy", "critic"}
+    assert obs["policy"].shape == (8, OBS_DIM) == (8, 13)
+    assert obs["critic"].shape == (8, CRITIC_DIM)
+    obs, rew, done, extras = env.step(hover(env))
+    assert rew.shape == (8,) and done.shape == (8,) and done.dtype == torch.bool
+    assert extras["time_outs"].shape == (8,)
+    assert torch.equal(obs["critic"][:, :13], obs["policy"])  # mdp: policy is the clean state
+    q = obs["policy"][:, 9:13]
+    assert torch.allclose(q.norm(dim=1), torch.ones(8), atol=1e-5) and (q[:, 3] >= 0).all()
+    assert {"success_rate", "crash_rate", "out_of_range_rate", "touchdown_speed", "final_distance",
+            "nonfinite_resets"} <= set(extras["log"])
+    assert env.cfg.quadrotor.mass == pytest.approx(2.0) and env.cfg.quadrotor.thrust_max > 0
+    assert env.max_episode_length == 2000
+
+
+@pytest.mark.parametrize("yaw_term,tilt_term", [("yaw_rate", "tilt"), ("yaw_angle", "pitch"), ("yaw_rate", "pitch")])
+def test_reward_formula_at_hand_built_states(yaw_term, tilt_term):
+    rng = np.random.default_rng(0)
+    n = 64
+    d = rng.normal(0, 2, (n, 3)).astype(np.float32)
+    w = rng.normal(0, 1, (n, 3)).astype(np.float32)
+    q = rng.normal(0, 1, (n, 4)).astype(np.float32)
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    hd = rng.uniform(-3, 3, n).astype(np.float32)
+    d[0], w[0], q[0] = 0, 0, (0, 0, 0, 1)  # at the target, level, still: the maximum 4
+    out = wp.zeros(n, dtype=float)
+    wp.launch(_reward_probe, dim=n, inputs=[wp.array(d, dtype=wp.vec3), wp.array(w, dtype=wp.vec3),
+              wp.array(q, dtype=wp.quat), wp.array(hd), YAW_RATE if yaw_term == "yaw_rate" else YAW_ANGLE,
+              TILT_UP if tilt_term == "tilt" else TILT_PITCH, out])
+    got = out.numpy()
+    if yaw_term == "yaw_angle":
+        hd[0] = 0.0
+    expected = [reward_np(d[i], w[i], q[i], hd[i], yaw_term, tilt_term) for i in range(n)]
+    if yaw_term == "yaw_rate":
+        assert got[0] == pytest.approx(4.0)
+    np.testing.assert_allclose(got[1:], expected[1:], rtol=1e-4)
+
+
+def test_env_reward_is_the_formula_of_its_state(env):
+    env.reset()
+    _, rew, done, _ = env.step(hover(env))
+    st = env.drone_state()
+    d = (deck_target(env) - st["pose"][:, :3]).numpy()
+    deck = env.platform_state().numpy()
+    for i in np.flatnonzero(~done.numpy()):
+        q = st["pose"][i, 3:7].numpy()
+        x, y, z, w = q
+        omega_b = quat_rotate_np(np.array([-x, -y, -z, w]), st["twist"][i, 3:6].numpy())
+        assert rew[i].item() == pytest.approx(reward_np(d[i], omega_b, q, deck[i, 4], "yaw_rate", "tilt"), rel=1e-4)
+
+
+def test_terminations_fire():
+    env = make_env("mdp", num_envs=4, device="cpu", seed=2)
+    tgt = deck_target(env).numpy()
+    # env 0: out of range; env 1: on the ground far from the Husky (crash); env 2, 3: hovering high
+    env.world.set_drone_state([0, 1, 2, 3], [tgt[0] + (8.5, 0, 1), tgt[1] + (3, 3, -0.4), tgt[2] + (2, 0, 2),
+                                             tgt[3] + (-2, 0, 2)])
+    _, _, done, extras = env.step(hover(env))
+    rec = env.last_episode
+    assert done.tolist() == [True, True, False, False]
+    assert rec["out_of_range"][0] and not rec["crashed"][0]
+    assert rec["crashed"][1] and not rec["out_of_range"][1]
+    assert not extras["time_outs"][:2].any()
+    assert env.episode_length_buf[:2].tolist() == [0, 0]  # auto-reset inside step
+    # time-out: truncation, reported in time_outs and dones
+    env = make_env("mdp", num_envs=2, device="cpu", seed=2, episode_length_s=0.05)
+    tgt = deck_target(env).numpy()
+    env.world.set_drone_state([0, 1], tgt + (2, 0, 2))
+    for k in range(5):
+        _, _, done, extras = env.step(hover(env))
+    assert done.all() and extras["time_outs"].all() and not env.terminated.any()
+    assert env.last_episode["time_out"].all()
+
+
+def test_nan_in_one_env_resets_only_that_env_and_is_counted():
+    envs = [make_env("mdp", num_envs=3, device="cpu", seed=5) for _ in range(2)]
+    for e in envs:
+        e.step(hover(e))
+    bq = wp.to_torch(envs[1].world.state_0.body_q)
+    bq[2, 2] = float("nan")  # env 1's drone (body 2)
+    outs = [e.step(hover(e)) for e in envs]
+    done = outs[1][2]
+    assert done.tolist() == [False, True, False]
+    assert envs[1].last_episode["nonfinite"][1] and not envs[1].last_episode["crashed"][1]
+    assert outs[1][3]["log"]["nonfinite_resets"].item() == 1.0
+    assert outs[0][3]["log"]["nonfinite_resets"].item() == 0.0
+    assert torch.isfinite(envs[1].drone_state()["pose"]).all()
+    assert torch.isfinite(outs[1][0]["policy"]).all() and torch.isfinite(outs[1][1]).all()
+    # the other envs are untouched by the NaN
+    p0, p1 = envs[0].drone_state()["pose"], envs[1].drone_state()["pose"]
+    assert torch.equal(p0[[0, 2]], p1[[0, 2]])
+
+
+def test_reset_distribution():
+    env = make_env("mdp", num_envs=2000, device="cpu", seed=3)
+    st = env.drone_state()
+    pos, twist = st["pose"][:, :3], st["twist"]
+    deck = env.platform_state()
+    r = (pos[:, :2] - deck[:, :2]).norm(dim=1)
+    assert r.max() <= 5.0 + 1e-4 and r.mean().item() == pytest.approx(5.0 * 2 / 3, rel=0.05)
+    assert pos[:, 2].min() >= 1.0 and pos[:, 2].max() <= 4.0
+    assert pos[:, 2].mean().item() == pytest.approx(2.5, abs=0.1)
+    q = st["pose"][:, 3:7]
+    up_z = 1 - 2 * (q[:, 0] ** 2 + q[:, 1] ** 2)
+    assert up_z.min() >= math.cos(0.2 * math.sqrt(2)) - 1e-4  # tilt bounded by the roll/pitch range
+    assert twist[:, :3].abs().max() <= 0.5 + 1e-5 and twist[:, 3:].abs().max() <= 0.3 + 1e-5
+    ids = env.world.traj_id.numpy()
+    assert len(np.unique(ids)) == 30  # every training trajectory is used
+    assert np.abs(deck[:, :2].numpy()).max() < 1e-4  # the Husky starts at the env origin
+    env2 = make_env("mdp", num_envs=2000, device="cpu", seed=3)
+    assert torch.equal(env2.drone_state()["pose"], st["pose"])  # same seed, same starts
+
+
+def test_landing_on_the_deck_is_recorded():
+    env = make_env("mdp", num_envs=2, device="cpu", seed=4, episode_length_s=0.6)
+    husky = env.world.state_0.body_q.numpy().reshape(2, 2, 7)[:, 1]
+    hv = env.world.state_0.body_qd.numpy().reshape(2, 2, 6)[:, 1]
+    tgt = deck_target(env).numpy()
+    # env 0 rests on the deck centre, env 1 hovers 2 m above it
+    env.world.set_drone_state([0, 1], [tgt[0] + (0, 0, 0.002), tgt[1] + (0, 0, 2.0)], husky[:, 3:7], hv[:, :3])
+    env.world.thrust.zero_()
+    act = hover(env)
+    act[0] = -1.0
+    for _ in range(60):
+        _, rew, done, extras = env.step(act)
+    assert done.all()
+    rec = env.last_episode
+    assert rec["landed"].tolist() == [True, False]
+    assert rec["stayed_on_deck"].tolist() == [True, False]
+    assert rec["touchdown_speed"][0] < 0.1 and torch.isnan(rec["touchdown_speed"][1])
+    assert rec["touchdown_error"][0] < 0.05 and rec["time_to_land"][0] < 0.05
+    assert extras["log"]["success_rate"].item() == pytest.approx(0.5)
+
+
+def test_invalid_options_fail_with_clear_errors():
+    with pytest.raises(ValueError, match="scenario"):
+        make_env("flicker_huge", num_envs=2, device="cpu")
+    with pytest.raises(ValueError, match="flicker_p"):
+        make_env("flicker_1.5", num_envs=2, device="cpu")
+    with pytest.raises(ValueError, match="num_envs"):
+        make_env("mdp", num_envs=0, device="cpu")
+    with pytest.raises(ValueError, match="yaw_term"):
+        make_env("mdp", num_envs=2, device="cpu", yaw_term="roll")
+    with pytest.raises(ValueError, match="unknown LandingEnvCfg"):
+        make_env("mdp", num_envs=2, device="cpu", bogus=1)
+    env = make_env("mdp", num_envs=2, device="cpu")
+    with pytest.raises(ValueError, match="actions must have shape"):
+        env.step(torch.zeros(3, 4))
