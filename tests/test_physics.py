@@ -149,3 +149,27 @@ def test_drone_resting_on_moving_deck_is_carried(traj):
     v_deck = hv[:3] + np.cross(hv[3:], r)
     assert np.linalg.norm(drone_twist(w)[0, :2] - v_deck[:2]) < 0.05
     assert np.linalg.norm(drone_twist(w)[0, :2]) > 0.3  # it really moves with the platform
+
+
+def test_mujoco_solver_hovers_falls_and_carries():
+    """The selectable SolverMuJoCo backend: same rotor wrench, same kinematic platform coupling."""
+    q = default_quadrotor()
+    w = make_world(3, sim=SimCfg(solver="mujoco"), traj_ids=[0, 0, 3])
+    hp, hv = husky_pose(w)[2], husky_twist(w)[2]
+    target_z = w.husky.deck_height + q.gear_height
+    w.set_drone_state([0, 1, 2], [FAR, (20.0, -20.0, 10.0), (hp[0], hp[1], target_z + 0.002)],
+                      [(0, 0, 0, 1), (0, 0, 0, 1), hp[3:7]], [(0, 0, 0), (0, 0, 0), hv[:3]])
+    thr = w.thrust.numpy()
+    thr[1:] = 0.0
+    w.thrust.assign(thr)
+    set_actions(w, np.array([[hover_action(q)] * 4, [-1.0] * 4, [-1.0] * 4], np.float32))
+    run(w, 100)
+    pose, twist = drone_pose(w), drone_twist(w)
+    assert abs(pose[0, 2] - FAR[2]) < 0.01  # hover
+    k = q.drag_linear[2] / q.mass
+    expected = (GRAVITY / k) * (1.0 - (1.0 - math.exp(-k)) / k)
+    assert abs((10.0 - pose[1, 2]) - expected) / expected < 0.01  # free fall with drag
+    h = husky_pose(w)[2]
+    assert abs(pose[2, 2] - target_z) < 0.01  # resting on the deck ...
+    assert np.linalg.norm(pose[2, :2] - h[:2]) < 0.05  # ... and carried with it
+    assert np.linalg.norm(twist[2, :2] - husky_twist(w)[2, :2]) < 0.05
