@@ -1,0 +1,52 @@
+"""Airframe/platform parameter files and validation; the benchmark tool runs."""
+
+import json
+
+import pytest
+
+from uav_warp.params import ASSETS_DIR, HuskyParams, QuadrotorParams, default_husky, default_quadrotor
+
+
+def test_defaults_load_from_assets_and_match_the_dataclass():
+    q = default_quadrotor()
+    assert q == QuadrotorParams()  # the asset file and the documented defaults agree
+    assert default_husky() == HuskyParams()
+    assert 2.5 <= q.thrust_to_weight <= 3.5
+    assert q.hover_thrust == pytest.approx(q.mass * 9.81 / 4)
+    assert default_husky().deck_height == pytest.approx(0.377)
+
+
+def test_custom_airframe_file(tmp_path):
+    p = tmp_path / "heavy.toml"
+    p.write_text("[quadrotor]\nmass = 3.0\nthrust_max = 20.0\n")
+    q = QuadrotorParams.from_file(p)
+    assert q.mass == 3.0 and q.thrust_max == 20.0 and q.arm_length == QuadrotorParams().arm_length
+    p.write_text("[quadrotor]\nmas = 3.0\n")
+    with pytest.raises(ValueError, match="unknown QuadrotorParams keys"):
+        QuadrotorParams.from_file(p)
+
+
+@pytest.mark.parametrize("field,value,match", [
+    ("mass", 0.0, "mass"), ("inertia", (0.01, 0.01, 0.05), "triangle"), ("spin", (1, 1, 1, -1), "spin"),
+    ("thrust_max", -1.0, "thrust_max"), ("tau_up", 0.0, "tau_up"),
+])
+def test_invalid_quadrotor_params_name_the_field(field, value, match):
+    with pytest.raises(ValueError, match=match):
+        QuadrotorParams(**{field: value})
+
+
+def test_husky_needs_positive_mass():
+    with pytest.raises(ValueError, match="mass"):
+        HuskyParams(mass=0.0)
+    assert (ASSETS_DIR / "husky.toml").exists()
+
+
+def test_benchmark_tool_runs_on_cpu(tmp_path):
+    from tools.benchmark import main
+
+    out = tmp_path / "bench.json"
+    res = main(["--num_envs", "4", "--steps", "2", "--repeats", "1", "--warmup", "1", "--device", "cpu",
+                "--out", str(out)])
+    row = json.loads(out.read_text())["results"][0]
+    assert row["num_envs"] == 4 and row["env_steps_per_s"] > 0 and row["raw_kernel_ms"] > 0
+    assert res["results"][0]["env_vs_raw"] > 1
