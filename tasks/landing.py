@@ -32,7 +32,7 @@ from tensordict import TensorDict
 
 from uav_warp.events import events_kernel, make_event_geometry
 from uav_warp.params import HuskyParams, QuadrotorParams, default_husky, default_quadrotor
-from uav_warp.sensors import OBS_DIM, SensorCfg, corrupt_kernel
+from uav_warp.sensors import OBS_DIM, SensorCfg, corrupt_kernel, make_sensor_params, sensor_reset_kernel
 from uav_warp.trajectories import make_trajectory_set
 from uav_warp.world import SimCfg, World
 
@@ -119,7 +119,7 @@ class LandingEnvCfg:
         if not (0.0 <= self.log_decay < 1.0):
             raise ValueError(f"log_decay must be in [0, 1) (got {self.log_decay})")
         self.sim.validate()
-        self.sensors.validate()
+        self.sensors.validate(1.0 / self.sim.dt)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -146,6 +146,7 @@ class LandingEnv(VecEnv):
         self.world = World(cfg.num_envs, self.wp_device, self._traj, q, h, cfg.sim)
         self._geo = make_event_geometry(q, h, landing_radius=cfg.landing_radius)
         self._params = self._make_params()
+        self._sensor_params = make_sensor_params(cfg.sensors, cfg.sim.dt, cfg.seed)
         self._alloc()
         self._graph = None
 
@@ -202,6 +203,10 @@ class LandingEnv(VecEnv):
         self._policy = z(n, OBS_DIM)
         self._critic = z(n, CRITIC_DIM)
         self._time_since_valid = z(n)
+        self._sensor_rate = z(n, 4)
+        self._sensor_phase = z(n, 4)
+        self._sensor_held = z(n, OBS_DIM)
+        self._step_count = z(1, dtype=wp.int64)
         seeds = np.arange(n, dtype=np.uint64)
         # independent per-env streams for resets and for sensor corruption
         self._rng_reset = wp.array(_hash_seeds(self.cfg.seed, 1, seeds), dtype=wp.uint32, device=dev)
@@ -227,17 +232,20 @@ class LandingEnv(VecEnv):
         wp.launch(K.reset_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
             self._params, self._reset_mask, self._rng_reset, tr.drift, tr.amp, tr.omega, tr.phase,
             w.drone_body, w.drone_q, w.drone_qd, w.husky_body, w.husky_q, w.husky_qd,
-            w.traj_id, w.t0, w.theta, w.env_time, w.thrust, self._ep_len, self._latch, self._time_since_valid,
+            w.traj_id, w.t0, w.theta, w.env_time, w.thrust, self._ep_len, self._latch,
             s.body_q, s.body_qd, s.joint_q, s.joint_qd, w.world_mask])
+        wp.launch(sensor_reset_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
+            self._sensor_params, self._reset_mask, self._rng_sensor, self._sensor_rate, self._sensor_phase,
+            self._time_since_valid])
         w.reset_solver()
         self._events()
-        sc = self.cfg.sensors
-        wp.launch(K.observe_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
-            self._params, self._geo, self._flags, self._deck, s.body_q, s.body_qd, w.drone_body, w.thrust,
-            self._time_since_valid, self._clean, self._critic])
+        wp.launch(K.clean_obs_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
+            self._params, self._geo, self._deck, s.body_q, s.body_qd, w.drone_body, self._clean])
         wp.launch(corrupt_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
-            self._clean, sc.flicker_p, sc.noise_s, self.cfg.sim.dt, self._rng_sensor, self._policy,
-            self._time_since_valid])
+            self._sensor_params, self._clean, self._step_count, self._rng_sensor, self._sensor_rate,
+            self._sensor_phase, self._sensor_held, self._policy, self._time_since_valid])
+        wp.launch(K.critic_obs_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
+            self._params, self._clean, self._flags, self._deck, w.thrust, self._time_since_valid, self._critic])
 
     def _events(self) -> None:
         w, tr = self.world, self._traj
@@ -256,7 +264,8 @@ class LandingEnv(VecEnv):
             self._ep_len, self._latch, self._latch_vals, self._reward, self._terminated, self._time_out,
             self._done, self._reset_mask, self._record, self._log_step])
         wp.launch(K.log_kernel, dim=1, device=self.wp_device, inputs=[
-            self.cfg.log_decay, self._log_step, self._log_ema, self._nonfinite_total, self._log_out])
+            self.cfg.log_decay, self._log_step, self._log_ema, self._nonfinite_total, self._step_count,
+            self._log_out])
         self._reset_and_observe()
 
     def _capture(self) -> None:

@@ -236,7 +236,6 @@ def reset_kernel(
     thrust: wp.array2d[float],
     episode_length: wp.array[wp.int32],
     latch: wp.array[wp.int32],
-    time_since_valid: wp.array[float],
     body_q: wp.array[wp.transform],
     body_qd: wp.array[wp.spatial_vector],
     joint_q: wp.array[float],
@@ -277,31 +276,21 @@ def reset_kernel(
         thrust[e, i] = p.hover_thrust
     episode_length[e] = 0
     latch[e] = 0
-    time_since_valid[e] = 0.0
     rng[e] = s
 
 
 @wp.kernel
-def observe_kernel(
+def clean_obs_kernel(
     p: TaskParams,
     geo: EventGeometry,
-    flags: wp.array[wp.int32],
     deck: wp.array2d[float],
     body_q: wp.array[wp.transform],
     body_qd: wp.array[wp.spatial_vector],
     drone_body: wp.array[wp.int32],
-    thrust: wp.array2d[float],
-    time_since_valid: wp.array[float],
     clean: wp.array2d[float],
-    critic: wp.array2d[float],
 ):
-    """Clean policy observation (13) and privileged critic observation (23), scaled.
-
-    clean = [d * scale_pos (3, world), v * scale_vel (3, world), omega_b * scale_ang_vel (3, body),
-    q (4, x y z w, sign chosen so that w >= 0)]; critic = [clean (13), deck velocity vx, vy * scale_vel
-    and yaw rate * scale_ang_vel (3), rotor thrusts / T_max (4), on-deck and ground flags (2),
-    time since the last valid policy observation [s] (1)].
-    """
+    """The clean, scaled 13-vector: [d * scale_pos (3, world), v * scale_vel (3, world),
+    omega_b * scale_ang_vel (3, body), q (4, x y z w, sign chosen so that w >= 0)]."""
     e = wp.tid()
     b = drone_body[e]
     x = body_q[b]
@@ -319,6 +308,22 @@ def observe_kernel(
         clean[e, 6 + i] = w_b[i] * p.scale_ang_vel
     for i in range(4):
         clean[e, 9 + i] = q[i]
+
+
+@wp.kernel
+def critic_obs_kernel(
+    p: TaskParams,
+    clean: wp.array2d[float],
+    flags: wp.array[wp.int32],
+    deck: wp.array2d[float],
+    thrust: wp.array2d[float],
+    time_since_valid: wp.array[float],
+    critic: wp.array2d[float],
+):
+    """Privileged critic observation (23): [clean (13), deck velocity vx, vy * scale_vel and yaw rate *
+    scale_ang_vel (3), rotor thrusts / T_max (4), on-deck and ground flags (2), time since the last valid
+    policy observation [s] (1)]."""
+    e = wp.tid()
     for i in range(13):
         critic[e, i] = clean[e, i]
     critic[e, 13] = deck[e, 2] * p.scale_vel
@@ -334,8 +339,10 @@ def observe_kernel(
 
 @wp.kernel
 def log_kernel(decay: float, log_step: wp.array[float], log_ema: wp.array[float], nonfinite_total: wp.array[float],
-               out: wp.array[float]):
-    """Exponential moving averages (factor ``decay`` per step) of the ended episodes' statistics."""
+               step_count: wp.array[wp.int64], out: wp.array[float]):
+    """Exponential moving averages (factor ``decay`` per step) of the ended episodes' statistics; counts
+    the control steps taken (``step_count``)."""
+    step_count[0] = step_count[0] + wp.int64(1)
     for i in range(LOG_SUMS):
         log_ema[i] = decay * log_ema[i] + log_step[i]
     n = wp.max(log_ema[LOG_DONE], 1.0e-6)
