@@ -95,3 +95,11 @@ def test_platform_kinematic_body_follows_trajectory_with_matching_velocity():
     jq = w.state_0.joint_q.numpy()[7:14]
     assert np.allclose(jq, husky_pose(w)[0], atol=1e-6)
     assert abs(husky_pose(w)[0, 2]) < 1e-6  # stays on the ground
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_heldout_sets_build_for_any_seed(seed):
+    # aperiodic curves must respect the speed bound after time scaling (regression: seeds 0 and 2 failed)
+    lib = heldout_library(128, seed=seed)
+    vmin, vmax = lib.speed_range()
+    assert vmax.max() <= 0.98 and vmin.min() >= MIN_SPEED

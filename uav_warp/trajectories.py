@@ -33,7 +33,9 @@ PHASE_WINDOW = 300.0
 CHECK_HORIZON = 420.0
 """Speed bounds are checked on [0, CHECK_HORIZON] s (phase window plus the longest episode)."""
 _GRID_DT = 0.05
-_SPEED_MARGIN = 0.995
+_SPEED_MARGIN = 1.0e-3
+"""Relative headroom for curves of varying speed: a grid of 0.05 s under-reads the true maximum speed by
+at most ~(w dt)^2 / 8 < 2e-4 for the frequencies used (w <= 0.7 rad/s)."""
 
 FAMILIES = ("line", "circle", "arc", "figure_eight", "rounded_square", "lane_change", "spline")
 
@@ -132,11 +134,20 @@ class _Builder:
             omega[k] = w
             phase[k] = (px, py)
         drift = np.asarray(drift, dtype=np.float64)
-        # time scaling p(t) -> p(s t) multiplies every velocity by s: measure, then rescale.
-        vmin, vmax = _speed_range(drift[None], amp[None], omega[None], phase[None])
-        s = speed / float(vmax[0])
+        # Time scaling p(t) -> p(s t) multiplies every velocity by s; it also changes which stretch of an
+        # aperiodic curve the check horizon covers, so rescale until the bound holds on the horizon.
+        s = 1.0
+        for _ in range(20):
+            vmin, vmax = _speed_range(drift[None] * s, amp[None], omega[None] * s, phase[None])
+            if vmax[0] - vmin[0] > 1e-6 * vmax[0]:  # varying speed: headroom for the grid's under-read
+                vmax = vmax * (1.0 + _SPEED_MARGIN)
+            if abs(vmax[0] - speed) <= 1e-9 * speed or (s != 1.0 and vmax[0] <= speed):
+                break
+            s *= speed / float(vmax[0])
+        else:
+            raise RuntimeError(f"could not time-scale a {family} trajectory to {speed} m/s")
         self.rows.append((family, drift * s, amp, omega * s, phase))
-        self.min_speeds.append(float(vmin[0]) * s)
+        self.min_speeds.append(float(vmin[0]))
 
     def pop(self) -> None:
         self.rows.pop()
