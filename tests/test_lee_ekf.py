@@ -1,0 +1,325 @@
+"""The Lee-EKF baseline: allocation, geometric control in the simulator, the deck filter, and landings."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+import warp as wp
+
+from helpers import drone_pose, drone_twist, make_world
+from tasks import LandingEnvCfg, make_env, scenario_sensor_cfg
+from uav_warp.control import EkfParams, LeeController, LeeEkfController, LeeGains, RelativeDeckEkf, allocation_matrix
+from uav_warp.control.lee import quat_to_rotmat
+from uav_warp.control.planner import APPROACH, DESCEND, LANDED, WAIT, LandingPlanner, quintic
+from uav_warp.params import default_quadrotor
+
+torch.set_num_threads(1)
+
+
+# ---------------------------------------------------------------------------------------------------
+# allocation
+
+
+def test_allocation_round_trip_and_signs():
+    q = default_quadrotor()
+    A = allocation_matrix(q, dtype=torch.float64)
+    T = torch.rand(256, 4, dtype=torch.float64) * q.thrust_max
+    w = T @ A.T
+    assert torch.allclose(w @ torch.linalg.inv(A).T, T, atol=1e-9)
+    assert torch.allclose(w[:, 0], T.sum(1))
+    a = q.arm_length / math.sqrt(2)
+    # the simulator's conventions (tests/test_physics.py): left rotors (2, 3) up -> +Mx; front (1, 2) up ->
+    # -My; CCW rotors (1, 3) up -> -Mz
+    dT = 1.0
+    assert torch.allclose(A @ torch.tensor([0, dT, dT, 0], dtype=torch.float64),
+                          torch.tensor([2 * dT, 2 * a * dT, 0, 0], dtype=torch.float64), atol=1e-12)
+    assert torch.allclose(A @ torch.tensor([dT, dT, 0, 0], dtype=torch.float64),
+                          torch.tensor([2 * dT, 0, -2 * a * dT, 0], dtype=torch.float64), atol=1e-12)
+    assert float((A @ torch.tensor([dT, 0, dT, 0], dtype=torch.float64))[3]) == pytest.approx(-2 * q.moment_ratio)
+
+
+def test_allocate_is_exact_when_feasible_and_bounded_otherwise():
+    q = default_quadrotor()
+    lee = LeeController(q)
+    T = q.hover_thrust + (torch.rand(64, 4) - 0.5) * 4.0  # well inside [0, T_max]
+    w = lee.wrench(T)
+    assert torch.allclose(lee.allocate(w[:, 0], w[:, 1:]), T, atol=1e-4)
+    # an infeasible roll moment: thrust stays in range, collective kept, moment direction kept
+    f = torch.full((2,), 2 * q.weight)
+    M = torch.tensor([[50.0, 0.0, 0.0], [10.0, -10.0, 5.0]])
+    T = lee.allocate(f, M)
+    assert (T >= 0).all() and (T <= q.thrust_max + 1e-5).all()
+    w = lee.wrench(T)
+    assert torch.allclose(w[:, 0], f, rtol=1e-4)
+    assert w[0, 1] > 0 and abs(float(w[0, 2])) < 1e-4
+    assert torch.nn.functional.cosine_similarity(w[1:, 1:3], M[1:, 0:2]).item() > 0.999
+    a = lee.thrust_to_action(torch.tensor([[0.0, q.thrust_max, q.hover_thrust, 2 * q.thrust_max]]))
+    assert torch.allclose(a, torch.tensor([[-1.0, 1.0, 2 * q.hover_thrust / q.thrust_max - 1.0, 1.0]]))
+
+
+def test_gains_follow_the_airframe():
+    q = default_quadrotor()
+    g = LeeGains.from_params(q, wn_pos=(2.0, 2.0, 2.0), zeta_pos=1.0, wn_att=(10.0, 10.0, 4.0), zeta_att=1.0)
+    assert g.kx[0] == pytest.approx(q.mass * 4.0) and g.kv[0] == pytest.approx(2 * q.mass * 2.0)
+    assert g.kR[0] == pytest.approx(q.inertia[0] * 100.0) and g.kR[2] == pytest.approx(q.inertia[2] * 16.0)
+    heavy = LeeGains.from_params(q.replace(mass=4.0))
+    assert heavy.kx[0] == pytest.approx(2 * LeeGains.from_params(q).kx[0])
+
+
+# ---------------------------------------------------------------------------------------------------
+# Lee controller in the simulator (no task terminations)
+
+
+def _lee_run(world, lee, targets, steps):
+    """Fly ``world`` with ``lee`` to fixed world setpoints ``targets`` (N, 3); positions (steps, N, 3)."""
+    n = world.num_envs
+    tgt = torch.as_tensor(targets, dtype=torch.float32)
+    zeros = torch.zeros(n, 3)
+    traj = []
+    for _ in range(steps):
+        pose = torch.from_numpy(drone_pose(world).copy())
+        twist = torch.from_numpy(drone_twist(world).copy())
+        R = quat_to_rotmat(pose[:, 3:7])
+        omega_b = torch.einsum("nji,nj->ni", R, twist[:, 3:6])
+        yaw = torch.zeros(n)
+        T = lee(pose[:, :3], twist[:, :3], R, omega_b, tgt, zeros, zeros, yaw)
+        world.actions.assign(lee.thrust_to_action(T).numpy())
+        world.simulate()
+        traj.append(pose[:, :3])
+    wp.synchronize()
+    return torch.stack(traj)
+
+
+def test_lee_hovers_and_recovers_from_a_disturbed_start():
+    q = default_quadrotor()
+    w = make_world(2)
+    start = np.array([[20.0, 20.0, 3.0], [-20.0, 20.0, 3.0]], np.float32)
+    tilt = [math.sin(0.1), 0.0, 0.0, math.cos(0.1)]  # 0.2 rad roll
+    w.set_drone_state([0, 1], start, [(0, 0, 0, 1), tilt], [(0, 0, 0), (0.5, -0.5, 0.3)], [(0, 0, 0), (0.3, -0.3, 0.3)])
+    traj = _lee_run(w, LeeController(q), start, 300)
+    err = (traj - torch.from_numpy(start)).norm(dim=2)
+    assert err[:, 0].max() < 0.01, err[:, 0].max()  # exact start: holds the hover
+    assert err[:100, 1].max() < 0.5 and err[-50:, 1].max() < 0.03, (err[:100, 1].max(), err[-50:, 1].max())
+
+
+def test_lee_tracks_a_one_metre_step_with_bounded_overshoot():
+    q = default_quadrotor()
+    w = make_world(3)
+    start = np.array([[20.0, 20.0, 3.0], [-20.0, 20.0, 3.0], [20.0, -20.0, 3.0]], np.float32)
+    w.set_drone_state([0, 1, 2], start)
+    steps = np.eye(3, dtype=np.float32)  # +1 m in x, y and z
+    traj = _lee_run(w, LeeController(q), start + steps, 400)
+    rel = traj - torch.from_numpy(start)
+    for i in range(3):
+        along = rel[:, i, i]
+        off = torch.cat([rel[:, i, :i], rel[:, i, i + 1:]], 1).abs().max()
+        overshoot = float(along.max()) - 1.0
+        assert overshoot < 0.15, (i, overshoot)  # the bound; the linear design (zeta = 0.9) predicts 0.2 %
+        assert float(along[200]) > 0.9, (i, float(along[200]))  # 90 % within 2 s (wn = 2 rad/s, zeta = 0.9)
+        assert abs(float(along[-1]) - 1.0) < 0.02, (i, float(along[-1]))
+        assert off < 0.1, (i, off)
+
+
+# ---------------------------------------------------------------------------------------------------
+# deck filter on synthetic data
+
+
+def _synthetic(n, steps, dt, seed=0, noise=0.2):
+    """A platform at constant velocity and a UAV weaving around it: true r, v_u, a_u and noisy d, v."""
+    g = torch.Generator().manual_seed(seed)
+    t = torch.arange(1, steps + 1, dtype=torch.float64) * dt
+    vp = torch.tensor([0.8, -0.5, 0.0], dtype=torch.float64)
+    target = torch.tensor([0.0, 0.0, 0.5], dtype=torch.float64) + t[:, None] * vp
+    w1, w2 = 0.7, 1.3
+    uav = torch.stack([-2.0 + 2.0 * torch.sin(w1 * t), 1.5 * torch.cos(w1 * t), 2.0 + 0.3 * torch.sin(w2 * t)], 1)
+    v_u = torch.stack([2.0 * w1 * torch.cos(w1 * t), -1.5 * w1 * torch.sin(w1 * t), 0.3 * w2 * torch.cos(w2 * t)], 1)
+    tm = t - 0.5 * dt  # mean acceleration over the step ending at t
+    a_u = torch.stack([-2.0 * w1 ** 2 * torch.sin(w1 * tm), -1.5 * w1 ** 2 * torch.cos(w1 * tm),
+                       -0.3 * w2 ** 2 * torch.sin(w2 * tm)], 1)
+    r = target - uav
+    shape = (steps, n, 3)
+    d = r[:, None] + noise * r[:, None].abs() * torch.randn(shape, generator=g, dtype=torch.float64)
+    v = v_u[:, None] + noise * v_u[:, None].abs() * torch.randn(shape, generator=g, dtype=torch.float64)
+    f = lambda x: x.float()  # noqa: E731
+    return f(r), f(vp), f(v_u), f(a_u), f(d), f(v)
+
+
+def _run_filter(ekf, d, v, a_u, empty):
+    est = []
+    for k in range(d.shape[0]):
+        ekf.step(d[k], v[k], empty[k], a_u[k].expand_as(d[k]))
+        est.append(ekf.x.clone())
+    return torch.stack(est)
+
+
+@pytest.mark.parametrize("mode", ["naive", "gated"])
+def test_ekf_converges_on_a_constant_velocity_target(mode):
+    n, steps, dt = 64, 400, 0.01
+    r, vp, _, a_u, d, v = _synthetic(n, steps, dt)
+    ekf = RelativeDeckEkf(n, dt, EkfParams(noise_ratio=0.2), mode=mode)
+    est = _run_filter(ekf, d, v, a_u, torch.zeros(steps, n, dtype=torch.bool))
+    late = slice(300, 400)
+    err_r = (est[late, :, 0:3] - r[late, None]).norm(dim=2)
+    err_raw = (d[late] - r[late, None]).norm(dim=2)
+    err_vp = (est[-1, :, 3:6] - vp).norm(dim=1)
+    assert err_r.pow(2).mean().sqrt() < 0.35 * err_raw.pow(2).mean().sqrt(), (err_r.mean(), err_raw.mean())
+    assert err_vp.mean() < 0.1, err_vp.mean()
+    assert (ekf.P.diagonal(dim1=1, dim2=2) > 0).all()
+    if mode == "gated":  # noise-only frames pass the gate (a few per mille rejected at most)
+        assert ekf.accepted.float().mean() > 0.95
+
+
+def test_ekf_dropped_frames_gated_predicts_naive_is_pulled_to_zero():
+    n, steps, dt = 16, 400, 0.01
+    r, _, _, a_u, d, v = _synthetic(n, steps, dt, seed=1, noise=0.1)
+    empty = torch.zeros(steps, n, dtype=torch.bool)
+    drop = slice(300, 360)  # 0.6 s of flicker: the whole observation is zero
+    empty[drop] = True
+    d, v = d.clone(), v.clone()
+    d[drop] = 0.0
+    v[drop] = 0.0
+    out = {}
+    for mode in ("naive", "gated"):
+        ekf = RelativeDeckEkf(n, dt, EkfParams(noise_ratio=0.1), mode=mode)
+        out[mode] = _run_filter(ekf, d, v, a_u, empty)
+    err = {m: (e[:, :, 0:3] - r[:, None]).norm(dim=2) for m, e in out.items()}
+    k0, k1 = drop.start - 1, drop.stop - 1
+    # gated: dead-reckons through 0.6 s (|r| ~ 4 m) and is still locked on afterwards
+    assert err["gated"][k1].max() < 0.15 and (err["gated"][k1] - err["gated"][k0]).max() < 0.1, err["gated"][k1]
+    assert err["gated"][k1 + 20].max() < 0.15
+    # naive: takes the zeros as measurements and believes d = 0
+    assert (out["naive"][k1, :, 0:3].norm(dim=1) < 0.1 * r[k1].norm()).all()
+    assert err["naive"][k1].min() > 3.0
+
+
+def test_ekf_gate_rejects_an_outlier():
+    n, steps, dt = 8, 200, 0.01
+    r, _, _, a_u, d, v = _synthetic(n, steps, dt, seed=2, noise=0.0)  # clean data, as in mdp
+    d = d.clone()
+    d[150] += torch.tensor([2.0, -2.0, 1.0])
+    res = {}
+    for mode in ("naive", "gated"):
+        ekf = RelativeDeckEkf(n, dt, EkfParams(noise_ratio=0.0), mode=mode)
+        res[mode] = _run_filter(ekf, d, v, a_u, torch.zeros(steps, n, dtype=torch.bool))
+    jump = {m: (e[150, :, 0:3] - r[150]).norm(dim=1) for m, e in res.items()}
+    assert jump["gated"].max() < 0.01 and jump["naive"].min() > 0.1, jump
+
+
+# ---------------------------------------------------------------------------------------------------
+# planner on hand-made estimates
+
+
+def test_quintic_profile_is_smooth():
+    s = torch.linspace(0, 1, 101)
+    y, dy, ddy = quintic(s)
+    assert float(y[0]) == 0.0 and float(y[-1]) == pytest.approx(1.0)
+    assert float(dy[0]) == 0.0 and float(dy[-1]) == pytest.approx(0.0, abs=1e-6)
+    assert float(ddy[0]) == 0.0 and float(ddy[-1]) == pytest.approx(0.0, abs=1e-5)
+    assert (y[1:] >= y[:-1]).all()
+
+
+def test_planner_phases_hold_abort_and_touchdown():
+    dt = 0.01
+    pl = LandingPlanner(4, dt)
+    p = pl.p
+    vp = torch.tensor([[0.5, -0.3, 0.0]]).repeat(4, 1)
+    valid = torch.tensor([True, True, True, False])
+    r = torch.tensor([[0.0, 0.0, -p.hover_height]]).repeat(4, 1)  # UAV exactly at the hover point
+    p_d, v_d, _ = pl.plan(r, vp, vp, valid)
+    assert pl.phase.tolist() == [APPROACH] * 3 + [WAIT]
+    assert torch.allclose(v_d[:3], vp[:3]) and torch.allclose(p_d[0], torch.tensor([0, 0, p.hover_height]))
+    for _ in range(int(p.settle_time / dt) + 2):
+        pl.plan(r, vp, vp, valid)
+    assert pl.phase.tolist() == [DESCEND] * 3 + [WAIT]
+    # env 0 centred (clock runs), env 1 off by 0.25 m (clock pauses), env 2 off by 0.5 m (abort)
+    r_off = r.clone()
+    r_off[1, 0] = 0.25
+    r_off[2, 0] = 0.5
+    tau0 = pl.tau.clone()
+    for _ in range(100):
+        p_d, v_d, a_d = pl.plan(r_off, vp, vp, valid)
+    assert pl.phase.tolist() == [DESCEND, DESCEND, APPROACH, WAIT]
+    assert float(pl.tau[0] - tau0[0]) == pytest.approx(1.0, abs=1e-3) and float(pl.tau[1]) == float(tau0[1])
+    assert p_d[0, 2] < p.hover_height and v_d[0, 2] < vp[0, 2] and int(pl.aborts[2]) == 1
+    # env 0 reaches the end of the profile sitting on the deck: touchdown -> LANDED
+    for _ in range(int(p.descent_time / dt)):
+        pl.plan(torch.zeros(4, 3), vp, vp, valid)
+    assert int(pl.phase[0]) == LANDED
+    pl.reset(torch.tensor([True, False, False, False]))
+    assert pl.phase.tolist()[0] == WAIT and float(pl.tau[0]) == 0.0
+
+
+# ---------------------------------------------------------------------------------------------------
+# the whole controller
+
+
+def test_controller_interface_and_dropped_frames():
+    env_cfg = LandingEnvCfg(num_envs=4, scenario="flicker_0.3", sensors=scenario_sensor_cfg("flicker_0.3"))
+    for mode in ("naive", "gated"):
+        c = LeeEkfController(env_cfg, 4, "cpu", mode=mode)
+        q = env_cfg.quadrotor
+        zero = torch.zeros(4, 13)
+        a = c.act(zero)  # a dropped first frame: no estimate yet
+        assert a.shape == (4, 4) and torch.isfinite(a).all() and (a.abs() <= 1).all()
+        if mode == "gated":  # waits level at hover thrust; naive believes it sits on the target
+            hover = 2 * q.hover_thrust / q.thrust_max - 1
+            assert torch.allclose(a, torch.full_like(a, hover), atol=0.05), a
+            assert bool(c.waiting.all())
+        obs = torch.zeros(4, 13)
+        obs[:, 0:3] = torch.tensor([1.0, -2.0, -1.5]) * env_cfg.obs_scale_pos
+        obs[:, 12] = 1.0
+        for _ in range(5):
+            a = c(obs)
+        assert torch.isfinite(a).all() and bool(c.ekf.initialized.all())
+        c.reset(torch.tensor([True, False, False, True]))
+        assert c.ekf.initialized.tolist() == [False, True, True, False]
+    with pytest.raises(ValueError):
+        LeeEkfController(env_cfg, 4, "cpu", mode="bogus")
+    with pytest.raises(ValueError):
+        LeeEkfController(env_cfg, 4, "cpu", dt=0.02)
+
+
+def _fly(scenario, mode, n=8, seed=0, max_s=15.0, settle_steps=100):
+    """Run the Lee-EKF in ``scenario`` until each env has landed or ended its first episode; then keep
+    going ``settle_steps`` to see that the landed UAVs stay. Returns (landed, failed, crashed_after)."""
+    env = make_env(scenario, num_envs=n, device="cpu", seed=seed, episode_length_s=max_s)
+    ctrl = LeeEkfController(env.cfg, n, env.device, mode=mode)
+    radius = env.cfg.landing_radius
+    obs = env.get_observations()
+    ctrl.reset()
+    landed = torch.zeros(n, dtype=torch.bool)
+    failed = torch.zeros(n, dtype=torch.bool)
+    crashed_after = torch.zeros(n, dtype=torch.bool)
+    ended_after = torch.zeros(n, dtype=torch.bool)
+    extra = 0
+    for _ in range(env.max_episode_length + settle_steps):
+        obs, _, dones, _ = env.step(ctrl(obs))
+        ctrl.reset(dones)
+        ep = env.last_episode
+        crashed_after |= ep["done"] & ep["crashed"] & landed
+        ended_after |= ep["done"] & landed
+        landed |= ep["done"] & ep["landed"] & ~failed
+        failed |= ep["done"] & ~landed
+        crit = obs["critic"]
+        on_deck_now = (crit[:, 20] > 0.5) & ((crit[:, 0:3] / env.cfg.obs_scale_pos).norm(dim=1) < radius)
+        landed |= on_deck_now & ~dones & ~failed  # the env's own landing event: on deck and |d| < radius
+        if bool((landed | failed).all()):
+            extra += 1
+            if extra > settle_steps:
+                break
+    assert (ctrl.phase[landed & ~ended_after] == LANDED).all()
+    return landed, failed, crashed_after
+
+
+@pytest.mark.parametrize("mode", ["naive", "gated"])
+def test_lee_ekf_lands_on_the_moving_deck_mdp(mode):
+    landed, failed, crashed_after = _fly("mdp", mode)
+    assert int(landed.sum()) >= 7, (landed, failed)
+    assert not crashed_after.any()
+
+
+def test_lee_ekf_gated_lands_under_flicker():
+    landed, failed, crashed_after = _fly("flicker_0.3", "gated", seed=3)
+    assert int(landed.sum()) >= 6, (landed, failed)
+    assert not crashed_after.any()

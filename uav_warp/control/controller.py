@@ -1,0 +1,201 @@
+"""``LeeEkfController``: the classical landing baseline on the corrupted ``policy`` observation.
+
+Per control step, batched over envs on the env's device (no Python loop over envs, no host sync):
+
+1. unscale the 13-vector ``[d, v, omega, q]``; an all-zero vector is a dropped (flickered) frame;
+2. own attitude and rates: the measured ones (``q`` normalised); in ``gated`` mode a dropped frame is
+   bridged by integrating the rigid-body equations with the moment the rotors were commanded to give
+   (``naive`` mode takes the zeros at face value: identity attitude, zero rates);
+3. the deck filter (:mod:`.ekf`): predict with the acceleration the rotors were commanded to give,
+   update with ``d`` and ``v`` (``naive``: every frame; ``gated``: non-empty frames inside the gate);
+4. the planner (:mod:`.planner`): approach -> hover above the deck -> descend -> motors off;
+5. the Lee controller (:mod:`.lee`): thrust and moments -> X allocation -> rotor thrusts -> actions.
+
+The controller keeps an internal copy of the first-order motor model (the same time constants as
+the simulator's rotors) so that its predictions use the thrust the rotors really produce.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import torch
+
+from uav_warp.params import GRAVITY, QuadrotorParams
+
+from .ekf import MODES, EkfParams, RelativeDeckEkf
+from .lee import LeeController, LeeGains, quat_mul, quat_normalize, quat_to_rotmat, yaw_of_rotmat
+from .planner import LANDED, WAIT, LandingPlanner, PlannerParams
+
+_DEFAULT_SCALES = (0.2, 0.5, 1.0 / math.pi)
+
+
+def _unpack(cfg_or_params):
+    """(quad, (scale_pos, scale_vel, scale_ang_vel), noise_s or None, sim dt or None) of a
+    ``LandingEnvCfg``, a ``LandingEnv`` or a bare ``QuadrotorParams``."""
+    if isinstance(cfg_or_params, QuadrotorParams):
+        return cfg_or_params, _DEFAULT_SCALES, None, None
+    cfg = getattr(cfg_or_params, "cfg", cfg_or_params)  # a LandingEnv carries its cfg
+    if not hasattr(cfg, "quadrotor"):
+        raise TypeError(f"expected a LandingEnvCfg, LandingEnv or QuadrotorParams (got {type(cfg_or_params).__name__})")
+    scales = (cfg.obs_scale_pos, cfg.obs_scale_vel, cfg.obs_scale_ang_vel)
+    sensors = getattr(cfg, "sensors", None)
+    sim = getattr(cfg, "sim", None)
+    return cfg.quadrotor, scales, getattr(sensors, "noise_s", None), getattr(sim, "dt", None)
+
+
+class LeeEkfController:
+    """Batched Lee-EKF landing controller.
+
+    Args:
+        env_cfg_or_params: a ``LandingEnvCfg`` (or ``LandingEnv``) — airframe, observation scales and
+            the sensor noise ratio are read from it — or a ``QuadrotorParams`` (default scales, no noise).
+        num_envs: batch size N.
+        device: torch device of the observations and actions.
+        mode: ``"naive"`` (every frame is a measurement) or ``"gated"`` (empty frames and gate
+            failures are skipped).
+        dt: control period [s]; must match the env's.
+        noise_ratio: proportional noise ratio assumed by the filter; None: the cfg's ``noise_s``.
+        gains, ekf_params, planner_params: override the defaults of the three parts.
+    """
+
+    def __init__(self, env_cfg_or_params, num_envs: int, device: str | torch.device = "cpu", mode: str = "naive",
+                 dt: float = 0.01, noise_ratio: float | None = None, gains: LeeGains | None = None,
+                 ekf_params: EkfParams | None = None, planner_params: PlannerParams | None = None):
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES} (got {mode!r})")
+        quad, scales, noise_s, cfg_dt = _unpack(env_cfg_or_params)
+        if cfg_dt is not None and abs(cfg_dt - dt) > 1e-9:
+            raise ValueError(f"dt={dt} does not match the env's control period {cfg_dt}")
+        self.quad = quad
+        self.num_envs = num_envs
+        self.device = torch.device(device)
+        self.mode = mode
+        self.dt = float(dt)
+        self.scale_pos, self.scale_vel, self.scale_ang_vel = scales
+        ekf_params = ekf_params or EkfParams()
+        if noise_ratio is None:
+            noise_ratio = noise_s if noise_s is not None else ekf_params.noise_ratio
+        ekf_params = replace(ekf_params, noise_ratio=float(noise_ratio))
+
+        self.lee = LeeController(quad, gains, self.device)
+        self.ekf = RelativeDeckEkf(num_envs, dt, ekf_params, mode, self.device)
+        self.planner = LandingPlanner(num_envs, dt, planner_params, self.device)
+
+        dev, f32 = self.device, torch.float32
+        self.J = torch.tensor(quad.inertia, dtype=f32, device=dev)
+        self.drag = torch.tensor(quad.drag_linear, dtype=f32, device=dev)
+        self.e3 = torch.tensor([0.0, 0.0, 1.0], dtype=f32, device=dev)
+        self.lag_up = 1.0 - math.exp(-dt / quad.tau_up)
+        self.lag_down = 1.0 - math.exp(-dt / quad.tau_down)
+        n = num_envs
+        self.q = torch.zeros(n, 4, dtype=f32, device=dev)
+        self.omega = torch.zeros(n, 3, dtype=f32, device=dev)
+        self.motor = torch.zeros(n, 4, dtype=f32, device=dev)
+        """Estimated actual rotor thrusts at the start of the coming step [N]."""
+        self.wrench_applied = torch.zeros(n, 4, dtype=f32, device=dev)
+        """Mean wrench [f, M] the rotors gave over the last step (the model's input)."""
+        self._q_identity = torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=f32, device=dev)
+        self._hover_wrench = torch.tensor([4.0 * quad.hover_thrust, 0.0, 0.0, 0.0], dtype=f32, device=dev)
+        self.reset()
+
+    # -- interface ------------------------------------------------------------------------------------
+
+    def reset(self, dones: torch.Tensor | None = None) -> None:
+        """Re-initialise filter, planner and internal models of the envs where ``dones`` is True (all if None)."""
+        if dones is None:
+            mask = torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
+        else:
+            mask = dones.to(self.device).bool().reshape(self.num_envs)
+        self.ekf.reset(mask)
+        self.planner.reset(mask)
+        m = mask[:, None]
+        hover = self.quad.hover_thrust
+        self.q = torch.where(m, self._q_identity, self.q)
+        self.omega = torch.where(m, torch.zeros_like(self.omega), self.omega)
+        self.motor = torch.where(m, torch.full_like(self.motor, hover), self.motor)  # the env resets to hover
+        self.wrench_applied = torch.where(m, self._hover_wrench, self.wrench_applied)
+
+    def __call__(self, obs) -> torch.Tensor:
+        """``act`` on a TensorDict with a ``policy`` group (as ``tools/play.py`` passes) or on the tensor."""
+        if not isinstance(obs, torch.Tensor):
+            obs = obs["policy"]
+        return self.act(obs)
+
+    @torch.no_grad()
+    def act(self, policy_obs: torch.Tensor) -> torch.Tensor:
+        """Actions (N, 4) in [-1, 1] for the policy observation (N, 13) of this step."""
+        o = policy_obs.to(self.device, torch.float32)
+        d = o[:, 0:3] / self.scale_pos
+        v = o[:, 3:6] / self.scale_vel
+        w = o[:, 6:9] / self.scale_ang_vel
+        q = quat_normalize(o[:, 9:13])
+        empty = (o == 0).all(1)
+
+        # own attitude: measurement, or (gated, dropped frame) the rigid body driven by the applied moment
+        R_prev = quat_to_rotmat(self.q)
+        q_pred, w_pred = self._predict_attitude()
+        use = torch.ones_like(empty) if self.mode == "naive" else ~empty
+        self.q = torch.where(use[:, None], q, q_pred)
+        self.omega = torch.where(use[:, None], w, w_pred)
+        R = quat_to_rotmat(self.q)
+
+        # deck filter
+        self.ekf.step(d, v, empty, self._applied_accel(R_prev))
+        valid = self.ekf.initialized
+        r, vp, vu = self.ekf.r, self.ekf.v_platform, self.ekf.v_uav
+
+        # plan and control (relative coordinates: the UAV sits at -r from the target)
+        p_d, v_d, a_d = self.planner.plan(r, vp, vu, valid)
+        pos = torch.where(valid[:, None], -r, p_d)
+        vel = torch.where(valid[:, None], vu, v_d)
+        T = self.lee(pos, vel, R, self.omega, p_d, v_d, a_d, yaw_of_rotmat(R))
+        T = torch.where((self.planner.phase == LANDED)[:, None], torch.zeros_like(T), T)
+
+        self._advance_motors(T)
+        return self.lee.thrust_to_action(T)
+
+    # -- internal models ------------------------------------------------------------------------------
+
+    def _predict_attitude(self):
+        """One Euler step of ``J w' = M - w x J w - c w`` and ``q' = q (1, w dt / 2)``."""
+        w = self.omega
+        M = self.wrench_applied[:, 1:]
+        Jw = self.J * w
+        w_dot = (M - torch.cross(w, Jw, dim=1) - self.quad.drag_angular * w) / self.J
+        w_new = w + self.dt * w_dot
+        w_mid = 0.5 * (w + w_new)
+        dq = torch.cat([0.5 * self.dt * w_mid, torch.ones_like(w[:, :1])], 1)
+        return quat_normalize(quat_mul(self.q, dq)), w_new
+
+    def _applied_accel(self, R: torch.Tensor) -> torch.Tensor:
+        """World acceleration [m/s^2] the applied thrust gave over the last step (attitude ``R``,
+        velocity estimate with the airframe's linear drag)."""
+        f = self.wrench_applied[:, 0:1]
+        v = self.ekf.v_uav
+        v_b = torch.einsum("nji,nj->ni", R, v)
+        drag = torch.einsum("nij,nj->ni", R, self.drag * v_b)
+        a = (R[:, :, 2] * f - drag) / self.quad.mass - GRAVITY * self.e3
+        return torch.where(self.ekf.initialized[:, None], a, torch.zeros_like(a))
+
+    def _advance_motors(self, T_cmd: torch.Tensor) -> None:
+        """Step the internal motor model towards the command; keep the mean wrench of the step."""
+        lag = torch.where(T_cmd > self.motor, self.lag_up, self.lag_down)
+        new = self.motor + (T_cmd - self.motor) * lag
+        self.wrench_applied = self.lee.wrench(0.5 * (self.motor + new))
+        self.motor = new
+
+    # -- introspection (tests, tools) -------------------------------------------------------------------
+
+    @property
+    def phase(self) -> torch.Tensor:
+        """(N,) planner phase (see :data:`uav_warp.control.planner.PHASES`)."""
+        return self.planner.phase
+
+    @property
+    def waiting(self) -> torch.Tensor:
+        return self.planner.phase == WAIT
+
+
+__all__ = ["LeeEkfController"]
