@@ -2,15 +2,15 @@
 
 Five algorithms (SPEC section 4), differing only in what the ablation is about:
 
-============  ==========  =====================  ===============================  ==================
-name          algorithm   actor                  critic                           role
-============  ==========  =====================  ===============================  ==================
-``ppo``       PPO         MLP on ``policy``      MLP on ``policy`` (symmetric)    baseline
-``rpo``       RPO         MLP on ``policy``      MLP on ``policy`` (symmetric)    + mean perturbation
-``rpo_critic`` RPO        MLP on ``policy``      MLP on ``critic`` (asymmetric)   + privileged critic
-``rpo_lstm``  RPO         LSTM on ``policy``     MLP on ``policy`` (symmetric)    + memory
-``rpo_full``  RPO         LSTM on ``policy``     MLP on ``critic`` (asymmetric)   RPO-LSTM (default)
-============  ==========  =====================  ===============================  ==================
+==============  =========  ==================  ================================  ====================
+name            algorithm  actor               critic                            role
+==============  =========  ==================  ================================  ====================
+``ppo``         PPO        MLP on ``policy``   MLP on ``policy`` (symmetric)     baseline
+``rpo``         RPO        MLP on ``policy``   MLP on ``policy`` (symmetric)     + mean perturbation
+``rpo_critic``  RPO        MLP on ``policy``   MLP on ``critic`` (asymmetric)    + privileged critic
+``rpo_lstm``    RPO        LSTM on ``policy``  MLP on ``policy`` (symmetric)     + memory
+``rpo_full``    RPO        LSTM on ``policy``  MLP on ``critic`` (asymmetric)    RPO-LSTM (default)
+==============  =========  ==================  ================================  ====================
 
 Everything else (rollout length, PPO hyper-parameters, network sizes, std initialisation, the tanh-bounded
 mean) is shared, so a difference in results is attributable to the ablated component.
@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import inspect
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -70,6 +71,18 @@ class DistributionCfg:
 
     mean_activation: str | None = "tanh"
     """``tanh`` bounds the mean to the action range (SPEC: "Gaussian mean (tanh-bounded)")."""
+
+    init_output_gain: float | None = 0.01
+    """Orthogonal gain of the actor head's last layer (Andrychowicz et al. 2021, "What matters in on-policy RL":
+    scale the last policy layer down 100x). The initial mean is then ~``init_mean`` on every rotor for every
+    observation: equal thrusts, no initial torque imbalance. With PyTorch's default init a random head gives
+    each rotor a different command and the airframe flips within ~1 s."""
+
+    init_mean: float = 0.0
+    """Initial mean action of every rotor (the head's bias is ``atanh(init_mean)``). 0 = half thrust, 1.5x
+    the weight of the default X500 (thrust-to-weight 3). ``tools/train.py`` replaces it with the env's hover
+    action ``2 m g / (4 T_max) - 1`` (about -1/3 for the X500) unless ``--agent`` sets it: the first policy
+    then hovers instead of climbing away at 0.5 g, and exploration starts around a flyable command."""
 
 
 @dataclass
@@ -217,9 +230,9 @@ class AgentCfg:
     logger: Any = "tensorboard"
     """``"tensorboard"`` or ``{"class_name": "WandbLogWriter", "project_name": ...}``."""
 
-    check_for_nan: bool = True
-    """Let the runner assert finite observations/rewards each step (one host sync per step: cheap next to the
-    information it gives when the simulator misbehaves)."""
+    check_for_nan: bool = False
+    """Let the runner assert finite observations/rewards each step. Off: it costs one host sync per step, and
+    the env itself detects a non-finite state, resets only that env and counts it (``nonfinite_resets``)."""
 
     seed: int = 0
     """Recorded for reproducibility (``tools/train.py`` seeds torch and the env with it)."""
@@ -298,4 +311,38 @@ def make_agent_cfg(algo: str = DEFAULT_ALGO, **overrides: Any) -> dict[str, Any]
     unknown = sorted(set(overrides) - set(cfg))
     if unknown:
         raise ValueError(f"unknown agent config keys {unknown}; valid keys: {', '.join(sorted(cfg))}")
-    return _deep_update(cfg, overrides, "")
+    cfg = _deep_update(cfg, overrides, "")
+    check_class_kwargs(cfg)
+    return cfg
+
+
+_RESERVED = {"algorithm": {"actor", "critic", "storage", "device", "multi_gpu_cfg"},
+             "model": {"obs", "obs_groups", "obs_set", "output_dim"}, "distribution": {"output_dim"}}
+
+
+def _check_kwargs(section: str, class_cfg: dict[str, Any], reserved: set[str], extra: set[str] = frozenset()) -> None:
+    from rsl_rl.utils import resolve_callable
+
+    cls = resolve_callable(class_cfg["class_name"])
+    params = inspect.signature(cls.__init__).parameters
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()) and cls.__init__ is not object.__init__:
+        # Subclasses forwarding **kwargs (RPO, RPOGaussianDistribution): also accept the parent's arguments.
+        names = set()
+        for base in cls.__mro__:
+            if "__init__" in vars(base):
+                names |= set(inspect.signature(base.__init__).parameters)
+    else:
+        names = set(params)
+    valid = names - reserved - {"self", "args", "kwargs"}
+    unknown = sorted(set(class_cfg) - {"class_name"} - valid - set(extra))
+    if unknown:
+        raise ValueError(f"unknown {section} keys {unknown} for {class_cfg['class_name']}; valid: {sorted(valid)}")
+
+
+def check_class_kwargs(cfg: dict[str, Any]) -> None:
+    """Reject keys that the algorithm / model / distribution constructors do not take (typos fail early)."""
+    _check_kwargs("algorithm", cfg["algorithm"], _RESERVED["algorithm"], {"share_cnn_encoders"})
+    for name in ("actor", "critic"):
+        _check_kwargs(name, cfg[name], _RESERVED["model"])
+        if cfg[name].get("distribution_cfg"):
+            _check_kwargs(f"{name}.distribution_cfg", cfg[name]["distribution_cfg"], _RESERVED["distribution"])

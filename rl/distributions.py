@@ -22,6 +22,8 @@ the same actions.
 
 from __future__ import annotations
 
+import math
+
 import torch
 import torch.nn as nn
 from torch.distributions import Normal
@@ -43,6 +45,11 @@ class BoundedGaussianDistribution(GaussianDistribution):
         learn_std: Whether the std is learnable.
         mean_activation: ``"tanh"`` (default) bounds the mean to (-1, 1), the action range of the landing task;
             ``None`` gives rsl_rl's plain ``GaussianDistribution`` behaviour.
+        init_mean: Initial mean action (all dims): the head's last-layer bias is set to ``atanh(init_mean)``
+            (``init_mean`` itself without tanh). 0 keeps the bias at zero.
+        init_output_gain: Orthogonal-init gain of the head's last layer. A small gain (0.01, as recommended by
+            Andrychowicz et al. 2021, "What matters in on-policy RL") makes the initial mean nearly independent
+            of the observation and equal across action dims; ``None`` keeps PyTorch's default init.
     """
 
     def __init__(
@@ -53,11 +60,26 @@ class BoundedGaussianDistribution(GaussianDistribution):
         std_type: str = "scalar",
         learn_std: bool = True,
         mean_activation: str | None = "tanh",
+        init_mean: float = 0.0,
+        init_output_gain: float | None = None,
     ) -> None:
         super().__init__(output_dim, init_std=init_std, std_range=std_range, std_type=std_type, learn_std=learn_std)
         if mean_activation not in MEAN_ACTIVATIONS:
             raise ValueError(f"mean_activation must be one of {MEAN_ACTIVATIONS}, got {mean_activation!r}")
+        if mean_activation == "tanh" and not -1.0 < init_mean < 1.0:
+            raise ValueError(f"init_mean must be in (-1, 1) with a tanh mean, got {init_mean!r}")
         self.mean_activation = mean_activation
+        self.init_mean = float(init_mean)
+        self.init_output_gain = init_output_gain
+
+    def init_mlp_weights(self, mlp: nn.Module) -> None:
+        """Initialise the head's last linear layer (called by rsl_rl's ``MLPModel`` after building the MLP)."""
+        last = [m for m in mlp.modules() if isinstance(m, nn.Linear)][-1]
+        with torch.no_grad():
+            if self.init_output_gain is not None:
+                nn.init.orthogonal_(last.weight, gain=self.init_output_gain)
+            bias = math.atanh(self.init_mean) if self.mean_activation == "tanh" else self.init_mean
+            last.bias.fill_(bias)
 
     def _mean_from_output(self, mlp_output: torch.Tensor) -> torch.Tensor:
         return torch.tanh(mlp_output) if self.mean_activation == "tanh" else mlp_output

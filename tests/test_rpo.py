@@ -21,6 +21,15 @@ from rl.distributions import BoundedGaussianDistribution  # noqa: E402
 from rl.rpo import RPO, RPOGaussianDistribution  # noqa: E402
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _single_torch_thread():
+    """Small nets on a shared 2-core box: one intra-op thread is ~10x faster than two under CPU contention."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
 class FakeLandingEnv(VecEnv):
     """13-dim "policy" / 23-dim "critic" observations; reward for matching a target action; fixed-length episodes."""
 
@@ -226,3 +235,13 @@ def test_runner_learns_on_fake_env():
     runner.learn(40)
     after = sum(mean_reward() for _ in range(20)) / 20
     assert after > before + 0.3, (before, after)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "rpo_full"])
+def test_initial_mean_is_uniform_across_rotors(algo):
+    torch.manual_seed(0)
+    cfg = make_agent_cfg(algo, actor={"distribution_cfg": {"init_mean": -1 / 3}})
+    runner = OnPolicyRunner(FakeLandingEnv(64), cfg, log_dir=None, device="cpu")
+    with torch.no_grad():
+        out = runner.alg.actor(runner.env.get_observations())
+    assert (out + 1 / 3).abs().max() < 0.05  # small last-layer gain: ~init_mean for every env and rotor

@@ -95,7 +95,9 @@ def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float,
     denom = 1.0 + z * z / n
     centre = (p + z * z / (2 * n)) / denom
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    lo = 0.0 if successes == 0 else max(0.0, centre - half)  # exact bounds at the ends (no rounding)
+    hi = 1.0 if successes == n else min(1.0, centre + half)
+    return (lo, hi)
 
 
 @torch.inference_mode()
@@ -148,10 +150,10 @@ def trial_metrics(records: dict[str, torch.Tensor]) -> dict[str, Any]:
         "successes": k,
         "success_rate": k / n if n else None,
         "success_ci95": [lo, hi],
-        "crash_rate": float(flag["crashed"].float().mean()) if n else None,
-        "out_of_range_rate": float(flag["out_of_range"].float().mean()) if n else None,
-        "time_out_rate": float(flag["time_out"].float().mean()) if n else None,
-        "stayed_on_deck_rate": float((flag["stayed_on_deck"] & landed).sum()) / k if k else None,
+        "crash_rate": int(flag["crashed"].sum()) / n if n else None,
+        "out_of_range_rate": int(flag["out_of_range"].sum()) / n if n else None,
+        "time_out_rate": int(flag["time_out"].sum()) / n if n else None,
+        "stayed_on_deck_rate": int((flag["stayed_on_deck"] & landed).sum()) / k if k else None,
         "touchdown_error_m": _mean(records["touchdown_error"][landed]),
         "touchdown_speed_mps": _mean(records["touchdown_speed"][landed]),
         "time_to_land_s": _mean(records["time_to_land"][landed]),
@@ -259,7 +261,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    from tools.train import resolve_device
+    from tools.train import check_scenario, resolve_device
 
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -275,6 +277,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     args.scenarios = [s.strip() for s in args.scenarios.split(",") if s.strip()]
     if not args.scenarios:
         parser.error("--scenarios is empty")
+    for name in args.scenarios:
+        check_scenario(name, parser, "--scenarios")
     if args.episode_length_s is not None and not args.episode_length_s > 0:
         parser.error(f"--episode_length_s must be > 0 (got {args.episode_length_s})")
     args.device = resolve_device(args.device, parser)
@@ -288,11 +292,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     """CLI entry point: evaluate, print the Markdown table, write the outputs; returns play.json's dict."""
     args = parse_args(argv)
     overrides = {} if args.episode_length_s is None else {"episode_length_s": args.episode_length_s}
-    try:
-        result = evaluate(args.checkpoint, args.scenarios, trials=args.trials, seed=args.seed, device=args.device,
-                          controller=args.controller, env_overrides=overrides)
-    except (ValueError, KeyError) as e:
-        build_parser().error(f"--scenarios {','.join(args.scenarios)}: {e}")
+    result = evaluate(args.checkpoint, args.scenarios, trials=args.trials, seed=args.seed, device=args.device,
+                      controller=args.controller, env_overrides=overrides)
     paths = write_outputs(result, args.out)
     print(markdown_table(result))
     print(f"\n[play] wrote {paths['json']}")

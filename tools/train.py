@@ -7,6 +7,7 @@ Examples (from the repository root)::
     python tools/train.py --algo ppo --num_envs 1024 --max_iterations 200 --run_name baseline
     python tools/train.py --scenario flicker_0.3 --init_from logs/rpo_full/mdp/<run>/policy_small.pt
     python tools/train.py --resume logs/rpo_full/mdp/<run>/model_250.pt
+    python tools/train.py --algo rpo --env spawn_radius=2.0 --agent algorithm.rpo_alpha=0.3 save_interval=25
 
 Outputs in ``--log_dir`` (default ``logs/<algo>/<scenario>/<timestamp>[_<run_name>]``):
 
@@ -31,6 +32,7 @@ if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
 import argparse  # noqa: E402
+import ast  # noqa: E402
 import dataclasses  # noqa: E402
 import datetime  # noqa: E402
 import importlib.util  # noqa: E402
@@ -68,7 +70,47 @@ def build_parser() -> argparse.ArgumentParser:
                    help="resume an rsl_rl checkpoint (weights, optimizer, iteration)")
     p.add_argument("--logger", default="tensorboard", help="tensorboard or wandb")
     p.add_argument("--episode_length_s", type=float, default=None, help="episode limit in s (env default 20)")
+    p.add_argument("--env", nargs="+", default=[], metavar="KEY=VALUE",
+                   help="LandingEnvCfg overrides, e.g. --env spawn_radius=2.0 yaw_term=yaw_angle "
+                        "(values parsed as JSON / Python literals, else strings)")
+    p.add_argument("--agent", nargs="+", default=[], metavar="KEY=VALUE",
+                   help="agent config overrides with dotted keys, e.g. --agent algorithm.learning_rate=3e-4 "
+                        "actor.distribution_cfg.init_std=0.3 num_steps_per_env=24")
     return p
+
+
+def parse_value(text: str) -> Any:
+    """``KEY=VALUE`` value: JSON, else a Python literal, else the string itself; lists become tuples."""
+    for parse in (json.loads, ast.literal_eval):
+        try:
+            value = parse(text)
+            break
+        except (ValueError, SyntaxError):
+            continue
+    else:
+        value = text
+    return tuple(value) if isinstance(value, list) else value
+
+
+def parse_overrides(items: list[str], option: str, parser: argparse.ArgumentParser,
+                    nested: bool = False) -> dict[str, Any]:
+    """``["a.b=1", "c=x"]`` -> ``{"a": {"b": 1}, "c": "x"}`` (dotted keys only if ``nested``)."""
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            parser.error(f"{option}: expected KEY=VALUE, got {item!r}")
+        value = parse_value(text)
+        parts = key.split(".") if nested else [key]
+        node = out
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                parser.error(f"{option}: {key!r} conflicts with another override")
+        if nested and isinstance(value, tuple):
+            value = list(value)  # agent configs are JSON-like
+        node[parts[-1]] = value
+    return out
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -93,8 +135,27 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         path = getattr(args, opt)
         if path and not os.path.isfile(path):
             parser.error(f"--{opt}: checkpoint not found: {path}")
+    check_scenario(args.scenario, parser)
+    args.env_overrides = parse_overrides(args.env, "--env", parser)
+    if args.episode_length_s is not None:
+        args.env_overrides["episode_length_s"] = args.episode_length_s
+    args.agent_overrides = parse_overrides(args.agent, "--agent", parser, nested=True)
+    try:
+        make_agent_cfg(args.algo, **args.agent_overrides)
+    except ValueError as e:
+        parser.error(f"--agent: {e}")
     args.device = resolve_device(args.device, parser)
     return args
+
+
+def check_scenario(name: str, parser: argparse.ArgumentParser, option: str = "--scenario") -> None:
+    """Fail fast on a malformed scenario name (before building any env)."""
+    from tasks.scenarios import scenario_sensor_cfg
+
+    try:
+        scenario_sensor_cfg(name)
+    except ValueError as e:
+        parser.error(f"{option}: {e}")
 
 
 def resolve_device(device: str, parser: argparse.ArgumentParser | None = None) -> str:
@@ -151,15 +212,13 @@ def make_training_env(args: argparse.Namespace):
     """Build the env from the CLI options; env-side option errors exit naming the option."""
     from tasks import make_env
 
-    overrides = {}
-    if args.episode_length_s is not None:
-        overrides["episode_length_s"] = args.episode_length_s
+    overrides = dict(getattr(args, "env_overrides", {}))
     try:
         return make_env(scenario=args.scenario, num_envs=args.num_envs, device=args.device, seed=args.seed,
                         **overrides)
-    except (ValueError, KeyError) as e:
-        opts = "--scenario" + (" / --episode_length_s" if overrides else "")
-        build_parser().error(f"{opts}: invalid env option for scenario {args.scenario!r}: {e}")
+    except (ValueError, TypeError) as e:
+        opts = "--scenario" + (" / --env / --episode_length_s" if overrides else "")
+        build_parser().error(f"{opts}: invalid env option: {e}")
 
 
 def _init_from(runner, path: str) -> None:
@@ -176,7 +235,7 @@ def _init_from(runner, path: str) -> None:
         runner.alg._raw_critic.load_state_dict(critic_sd, strict=True)
         print(f"[train] --init_from: loaded actor and critic from {path} ({ckpt['kind']} checkpoint)")
     except RuntimeError as e:
-        print(f"[train] --init_from: loaded actor from {path}; critic left fresh ({str(e).splitlines()[0]})")
+        print(f"[train] --init_from: loaded actor from {path}; critic left fresh ({' '.join(str(e).split())[:200]})")
 
 
 def train(args: argparse.Namespace):
@@ -188,10 +247,14 @@ def train(args: argparse.Namespace):
     logger_cfg: Any = "tensorboard"
     if args.logger == "wandb":
         logger_cfg = {"class_name": "WandbLogWriter", "project_name": WANDB_PROJECT}
-    agent_cfg = make_agent_cfg(args.algo, max_iterations=args.max_iterations, seed=args.seed,
-                               run_name=args.run_name, logger=logger_cfg)
+    agent_cfg = make_agent_cfg(args.algo, **getattr(args, "agent_overrides", {}))
+    agent_cfg.update(max_iterations=args.max_iterations, seed=args.seed, run_name=args.run_name, logger=logger_cfg)
 
     env = make_training_env(args)
+    dist_over = getattr(args, "agent_overrides", {}).get("actor", {}).get("distribution_cfg", {})
+    if "init_mean" not in dist_over and "init_mean" in agent_cfg["actor"].get("distribution_cfg", {}):
+        q = env.cfg.quadrotor
+        agent_cfg["actor"]["distribution_cfg"]["init_mean"] = 2.0 * q.hover_thrust / q.thrust_max - 1.0
     stats_env = LandingStatsEnv(env, agent_cfg["num_steps_per_env"])
     runner = OnPolicyRunner(stats_env, agent_cfg, log_dir=log_dir, device=args.device)
     runner.add_git_repo_to_log(ROOT)

@@ -1,0 +1,291 @@
+"""tools/train.py and tools/play.py end to end (CPU, in-process).
+
+- The CLI rejects bad options naming them.
+- The whole train.py pipeline (config -> runner -> RPO -> stats wrapper -> summary) learns a tiny fake task.
+- A short CPU training on the real landing env writes every artefact (rsl_rl checkpoints, params, TensorBoard
+  scalars incl. landing success rate, policy_small.pt, summary.json), checkpoints reload to identical actions,
+  --init_from / Ctrl-C behave, and play.py evaluates a checkpoint into a valid play.json.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+from dataclasses import asdict, dataclass
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
+
+from rsl_rl.env import VecEnv  # noqa: E402
+
+import tasks  # noqa: E402
+from rl.checkpoint import SMALL_FORMAT, build_actor, load_checkpoint  # noqa: E402
+from rl.episode_stats import LandingStatsEnv  # noqa: E402
+from tools import play, train  # noqa: E402
+
+EPISODE_S = "2.0"
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _single_torch_thread():
+    """Small nets on a shared 2-core box: one intra-op thread is ~10x faster than two under CPU contention."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+# --------------------------------------------------------------------------------------------- CLI validation
+@pytest.mark.parametrize(
+    "argv, option",
+    [
+        (["--num_envs", "0"], "--num_envs"),
+        (["--algo", "sac"], "--algo"),
+        (["--scenario", "flicker_1.5"], "--scenario"),
+        (["--scenario", "fog"], "--scenario"),
+        (["--logger", "mlflow"], "--logger"),
+        (["--episode_length_s", "-1"], "--episode_length_s"),
+        (["--agent", "algorithm.gama=0.9"], "--agent"),
+        (["--resume", "/nonexistent/model_1.pt"], "--resume"),
+    ],
+)
+def test_train_rejects_invalid_options(capsys, argv, option):
+    with pytest.raises(SystemExit) as exc:
+        train.parse_args(argv)
+    assert exc.value.code == 2
+    assert option in capsys.readouterr().err
+
+
+def test_train_rejects_unknown_env_option(tmp_path, capsys):
+    args = train.parse_args(["--num_envs", "2", "--env", "spawn_radiuss=1", "--log_dir", str(tmp_path), "--device",
+                             "cpu", "--max_iterations", "0"])
+    with pytest.raises(SystemExit):
+        train.train(args)
+    assert "--env" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, option", [(["--trials", "0"], "--trials"), (["--scenarios", "rain"], "--scenarios"),
+                                          ([], "--checkpoint")])
+def test_play_rejects_invalid_options(capsys, tmp_path, argv, option):
+    ckpt = tmp_path / "x.pt"
+    ckpt.write_bytes(b"")
+    base = [] if option == "--checkpoint" else ["--checkpoint", str(ckpt)]
+    with pytest.raises(SystemExit):
+        play.parse_args(base + argv)
+    assert option in capsys.readouterr().err
+
+
+def test_override_parsing():
+    parser = train.build_parser()
+    out = train.parse_overrides(["algorithm.learning_rate=3e-4", "actor.hidden_dims=[64,64]", "run_name=x"],
+                                "--agent", parser, nested=True)
+    assert out == {"algorithm": {"learning_rate": 3e-4}, "actor": {"hidden_dims": [64, 64]}, "run_name": "x"}
+    assert train.parse_overrides(["spawn_height=[1.0,2.0]", "yaw_term=yaw_angle"], "--env", parser) == {
+        "spawn_height": (1.0, 2.0), "yaw_term": "yaw_angle"}
+
+
+def test_wilson_interval():
+    lo, hi = play.wilson_interval(99, 100)
+    assert lo == pytest.approx(0.9455, abs=1e-3) and hi == pytest.approx(0.9982, abs=1e-3)
+    assert play.wilson_interval(0, 10)[0] == 0.0 and play.wilson_interval(10, 10)[1] == 1.0
+
+
+# ------------------------------------------------------------------------------- learning, on a fake landing task
+@dataclass
+class _FakeCfg:
+    num_envs: int
+    scenario: str
+    episode_length_s: float = 0.2
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+class _FakeTask(VecEnv):
+    """Reward for matching tanh(obs[:4]); fixed 20-step episodes; ``landed`` = good action at episode end."""
+
+    def __init__(self, num_envs: int, scenario: str = "mdp", seed: int = 0, **_) -> None:
+        self.num_envs, self.num_actions, self.max_episode_length, self.device = num_envs, 4, 20, "cpu"
+        self.cfg = _FakeCfg(num_envs, scenario)
+        self._gen = torch.Generator().manual_seed(seed)
+        self.episode_length_buf = torch.zeros(num_envs, dtype=torch.int32)
+        self.state = torch.randn(num_envs, 23, generator=self._gen)
+        self.last_episode: dict[str, torch.Tensor] = {}
+
+    def get_observations(self) -> TensorDict:
+        return TensorDict({"policy": self.state[:, :13].clone(), "critic": self.state.clone()}, [self.num_envs])
+
+    def step(self, actions):
+        err = ((actions.clamp(-1, 1) - torch.tanh(self.state[:, :4])) ** 2).sum(-1)
+        self.episode_length_buf += 1
+        dones = self.episode_length_buf >= self.max_episode_length
+        landed = dones & (err < 0.5)
+        nan = torch.full((self.num_envs,), float("nan"))
+        self.last_episode = {"done": dones, "landed": landed, "crashed": dones & ~landed,
+                             "out_of_range": torch.zeros_like(dones), "time_out": torch.zeros_like(dones),
+                             "stayed_on_deck": landed, "touchdown_speed": nan, "touchdown_error": nan,
+                             "time_to_land": nan, "final_distance": err}
+        self.state = 0.8 * self.state + 0.6 * torch.randn(self.num_envs, 23, generator=self._gen)
+        self.episode_length_buf[dones] = 0
+        return self.get_observations(), -err, dones, {"time_outs": torch.zeros_like(dones), "log": {}}
+
+
+def test_train_pipeline_learns_fake_task(tmp_path, monkeypatch):
+    monkeypatch.setattr(tasks, "make_env", lambda **kw: _FakeTask(**kw))
+    summary = train.main(["--num_envs", "64", "--algo", "rpo", "--max_iterations", "40", "--seed", "1",
+                          "--device", "cpu", "--log_dir", str(tmp_path / "fake"),
+                          "--agent", "actor.hidden_dims=[64,64]", "critic.hidden_dims=[64,64]"])
+    assert summary["iterations"] == 40 and summary["env_steps"] == 64 * 16 * 40
+    first, last = summary["mean_step_reward_first"], summary["mean_step_reward_last"]
+    assert last > first + 0.5, (first, last)
+    assert summary["success_rate"] > summary["whole_run"]["success_rate"]  # later episodes land more often
+
+
+# ---------------------------------------------------------------------------------------- the real landing env
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """rpo, 256 envs, 2 s episodes, 12 iterations on the CPU (save_interval lowered so several ckpts exist)."""
+    log_dir = tmp_path_factory.mktemp("train") / "rpo"
+    args = train.parse_args(["--num_envs", "256", "--algo", "rpo", "--max_iterations", "12", "--seed", "0",
+                             "--device", "cpu", "--episode_length_s", EPISODE_S, "--log_dir", str(log_dir),
+                             "--run_name", "smoke", "--agent", "save_interval=5"])
+    summary, runner = train.train(args)
+    return summary, runner, str(log_dir)
+
+
+def test_training_artefacts(trained):
+    summary, runner, log_dir = trained
+    files = set(os.listdir(log_dir))
+    assert {"model_0.pt", "model_5.pt", "model_10.pt", "model_11.pt", "policy_small.pt", "summary.json"} <= files
+    env_cfg = json.load(open(os.path.join(log_dir, "params", "env.json")))
+    agent_cfg = json.load(open(os.path.join(log_dir, "params", "agent.json")))
+    assert env_cfg["episode_length_s"] == float(EPISODE_S) and env_cfg["num_envs"] == 256
+    assert agent_cfg["algorithm"]["class_name"] == "rl.rpo:RPO" and agent_cfg["max_iterations"] == 12
+    on_disk = json.load(open(os.path.join(log_dir, "summary.json")))
+    assert on_disk == json.loads(json.dumps(summary))
+    assert summary["iterations"] == 12 and summary["env_steps"] == 256 * 16 * 12 and not summary["interrupted"]
+    assert summary["steps_per_s"] > 0 and summary["final_window"]["episodes"] > 0
+    for key in ("success_rate", "crash_rate", "out_of_range_rate", "time_out_rate"):
+        assert 0.0 <= summary[key] <= 1.0
+    assert math.isfinite(summary["mean_episode_reward"])
+    assert os.path.getsize(os.path.join(log_dir, "policy_small.pt")) < 2 * 1024 * 1024
+
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    events = EventAccumulator(log_dir)
+    events.Reload()
+    tags = set(events.Tags()["scalars"])
+    assert {"Landing/success_rate", "Landing/crash_rate", "Episode/success_rate", "Train/mean_reward",
+            "Loss/value", "Loss/surrogate"} <= tags
+    assert len(events.Scalars("Landing/success_rate")) >= 10
+    assert all(math.isfinite(e.value) for e in events.Scalars("Loss/value"))
+
+
+def _rollout_actions(actor, steps: int = 30, seed: int = 3) -> torch.Tensor:
+    env = tasks.make_env(num_envs=16, device="cpu", seed=seed, episode_length_s=0.2)  # resets inside the window
+    obs = env.get_observations()
+    actor.reset()
+    out = []
+    with torch.inference_mode():
+        for _ in range(steps):
+            a = actor(obs)
+            out.append(a.clone())
+            obs, _, dones, _ = env.step(a)
+            actor.reset(dones)
+    return torch.stack(out)
+
+
+def test_checkpoints_reload_to_identical_actions(trained):
+    summary, runner, log_dir = trained
+    reference = _rollout_actions(runner.get_inference_policy(device="cpu"))
+    env = tasks.make_env(num_envs=16, device="cpu", seed=3, episode_length_s=0.2)
+    for path in (summary["small_checkpoint"], summary["checkpoint"]):
+        ckpt = load_checkpoint(path)
+        assert ckpt["kind"] == ("small" if path.endswith("policy_small.pt") else "full")
+        actor = build_actor(ckpt["agent_cfg"], env.get_observations(), env.num_actions, "cpu",
+                            ckpt["actor_state_dict"])
+        torch.testing.assert_close(_rollout_actions(actor), reference, rtol=0, atol=0)
+    small = torch.load(summary["small_checkpoint"], weights_only=False)
+    assert small["format"] == SMALL_FORMAT and "optimizer_state_dict" not in small
+    assert small["env_cfg"]["episode_length_s"] == float(EPISODE_S)
+
+
+def test_recurrent_checkpoint_roundtrip(tmp_path):
+    summary, runner = train.train(train.parse_args([
+        "--num_envs", "16", "--algo", "rpo_full", "--max_iterations", "2", "--device", "cpu",
+        "--episode_length_s", "0.5", "--log_dir", str(tmp_path / "lstm")]))
+    reference = _rollout_actions(runner.get_inference_policy(device="cpu"))
+    env = tasks.make_env(num_envs=16, device="cpu", seed=3, episode_length_s=0.2)
+    for path in (summary["small_checkpoint"], summary["checkpoint"]):
+        ckpt = load_checkpoint(path)
+        actor = build_actor(ckpt["agent_cfg"], env.get_observations(), 4, "cpu", ckpt["actor_state_dict"])
+        assert actor.is_recurrent
+        torch.testing.assert_close(_rollout_actions(actor), reference, rtol=0, atol=0)
+
+
+def test_init_from_small_and_full_checkpoints(trained, tmp_path):
+    summary, runner, log_dir = trained
+    source = runner.alg.actor.state_dict()
+    for name, ckpt in (("small", summary["small_checkpoint"]), ("full", summary["checkpoint"])):
+        out, r2 = train.train(train.parse_args([
+            "--num_envs", "8", "--algo", "rpo", "--max_iterations", "0", "--device", "cpu", "--scenario",
+            "flicker_0.3", "--init_from", ckpt, "--log_dir", str(tmp_path / name)]))
+        loaded = r2.alg.actor.state_dict()
+        assert all(torch.equal(source[k], loaded[k]) for k in source)
+        assert r2.current_learning_iteration == 0  # fine-tuning restarts the iteration counter
+
+
+def test_ctrl_c_saves_checkpoint(tmp_path, monkeypatch):
+    original = LandingStatsEnv.step
+    calls = {"n": 0}
+
+    def interrupting_step(self, actions):
+        calls["n"] += 1
+        if calls["n"] == 40:  # during the third rollout
+            raise KeyboardInterrupt
+        return original(self, actions)
+
+    monkeypatch.setattr(LandingStatsEnv, "step", interrupting_step)
+    log_dir = tmp_path / "interrupted"
+    summary = train.main(["--num_envs", "8", "--algo", "rpo", "--max_iterations", "10", "--device", "cpu",
+                          "--episode_length_s", EPISODE_S, "--log_dir", str(log_dir)])
+    assert summary["interrupted"] and summary["iterations"] == 2
+    assert os.path.isfile(summary["checkpoint"]) and summary["checkpoint"].endswith("_interrupted.pt")
+    assert os.path.isfile(log_dir / "policy_small.pt") and os.path.isfile(log_dir / "summary.json")
+    # The interrupted checkpoint resumes.
+    monkeypatch.setattr(LandingStatsEnv, "step", original)
+    resumed = train.main(["--num_envs", "8", "--algo", "rpo", "--max_iterations", "1", "--device", "cpu",
+                          "--episode_length_s", EPISODE_S, "--log_dir", str(tmp_path / "resumed"),
+                          "--resume", summary["checkpoint"]])
+    assert resumed["last_iteration"] >= 1 and not resumed["interrupted"]
+
+
+def test_play_writes_valid_json(trained, tmp_path, capsys):
+    summary, runner, log_dir = trained
+    out = tmp_path / "play"
+    result = play.main(["--checkpoint", summary["small_checkpoint"], "--scenarios", "mdp,flicker_0.3",
+                        "--trials", "16", "--seed", "1", "--device", "cpu", "--out", str(out),
+                        "--episode_length_s", EPISODE_S])
+    printed = capsys.readouterr().out
+    assert "| scenario |" in printed and "| flicker_0.3 |" in printed
+    on_disk = json.load(open(out / "play.json"))
+    assert on_disk == result and on_disk["seed"] == 1 and on_disk["checkpoint"] == summary["small_checkpoint"]
+    assert set(on_disk["scenarios"]) == {"mdp", "flicker_0.3"}
+    for m in on_disk["scenarios"].values():
+        assert m["trials"] == 16 and m["unfinished"] == 0
+        lo, hi = m["success_ci95"]
+        assert 0.0 <= lo <= m["success_rate"] <= hi <= 1.0
+        assert m["success_rate"] == m["successes"] / 16
+        if m["successes"] == 0:
+            assert m["touchdown_error_m"] is None
+    assert os.path.isfile(out / "play.md") and os.path.isfile(out / "play.csv")
+    # A full rsl_rl checkpoint evaluates to the same numbers (same policy, same seed).
+    full = play.evaluate(summary["checkpoint"], ["mdp"], trials=16, seed=1, device="cpu",
+                         env_overrides={"episode_length_s": float(EPISODE_S)})
+    assert full["scenarios"]["mdp"] == result["scenarios"]["mdp"]
