@@ -65,3 +65,49 @@ def test_scene_references_both_assets(exported):
     assert uav.HasAPI(UsdPhysics.RigidBodyAPI) and husky.HasAPI(UsdPhysics.RigidBodyAPI)  # composed
     assert stage.GetPrimAtPath("/World/ground").HasAPI(UsdPhysics.CollisionAPI)
     assert stage.GetPrimAtPath("/World/physicsScene").IsA(UsdPhysics.Scene)
+
+
+def test_recorded_rollout_matches_the_simulator(tmp_path):
+    """play's USD observer: one time sample per control step, prims per env, final pose = simulator state."""
+    import torch
+    from pxr import Gf
+
+    from tasks import make_env
+    from tools.play import CONTROLLERS, PlotObserver, UsdObserver, run_trials
+
+    env = make_env("mdp", num_envs=3, device="cpu", seed=1, episode_length_s=0.3)
+    ctrl = CONTROLLERS["lee_ekf:gated"](None, env)
+    path = tmp_path / "roll.usda"
+    poses = []
+
+    class Probe:
+        def start(self, env, obs):
+            poses.append(env.drone_state()["pose"].clone())
+
+        def step(self, env, obs, alive):
+            poses.append(torch.where(alive[:, None], env.drone_state()["pose"], poses[-1]))
+
+        def finish(self, records):
+            pass
+
+    plot = tmp_path / "paths.png"
+    records = run_trials(env, ctrl, observers=(UsdObserver(str(path), 2), PlotObserver(str(plot), 2, "t"), Probe()))
+    assert records["time_out"].sum() == 3
+    stage = Usd.Stage.Open(str(path))
+    assert stage.GetTimeCodesPerSecond() == 100.0
+    n_frames = len(poses)
+    assert stage.GetEndTimeCode() == n_frames - 1
+    for k in range(2):
+        uav = stage.GetPrimAtPath(f"/World/env_{k}/UAV")
+        assert uav.IsValid() and stage.GetPrimAtPath(f"/World/env_{k}/Husky").IsValid()
+        assert stage.GetPrimAtPath(f"/World/env_{k}/path").IsA(UsdGeom.BasisCurves)
+        op = uav.GetAttribute("xformOp:translate:pose")
+        assert len(op.GetTimeSamples()) == n_frames
+        final = op.Get(n_frames - 1)
+        assert tuple(final) == pytest.approx(tuple(poses[-1][k, :3].tolist()), abs=1e-6)
+        frame = UsdGeom.Cube(stage.GetPrimAtPath(f"/World/env_{k}/UAV/frame"))
+        assert frame.GetPrim().GetAttribute("uavwarp:outcome").Get() == "none"  # time-out, no landing
+        spin = stage.GetPrimAtPath(f"/World/env_{k}/UAV/rotor1").GetAttribute("xformOp:rotateZ:spin")
+        assert len(spin.GetTimeSamples()) == n_frames
+    assert not stage.GetPrimAtPath("/World/env_2").IsValid()
+    assert plot.stat().st_size > 10_000

@@ -42,6 +42,7 @@ import math  # noqa: E402
 from collections.abc import Callable  # noqa: E402
 from typing import Any, Protocol  # noqa: E402
 
+import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from rl.checkpoint import build_actor, load_checkpoint  # noqa: E402
@@ -81,8 +82,20 @@ class PolicyController:
         return self.actor(obs.to(self.device))
 
 
+def _lee_ekf(mode: str) -> Callable[[argparse.Namespace, Any], Controller]:
+    def make(args: argparse.Namespace, env) -> Controller:
+        from uav_warp.control import LeeEkfController
+
+        return LeeEkfController(env.cfg, env.num_envs, env.device, mode=mode, dt=env.cfg.sim.dt)
+
+    return make
+
+
 CONTROLLERS: dict[str, Callable[[argparse.Namespace, Any], Controller]] = {
     "policy": lambda args, env: PolicyController(args.checkpoint, env, args.device),
+    "lee_ekf": _lee_ekf("naive"),
+    "lee_ekf:naive": _lee_ekf("naive"),
+    "lee_ekf:gated": _lee_ekf("gated"),
 }
 """``--controller`` name -> factory ``(args, env) -> Controller``."""
 
@@ -100,8 +113,93 @@ def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float,
     return (lo, hi)
 
 
+class TrialObserver(Protocol):
+    """Watches the first K trials of :func:`run_trials` (USD recording, plots)."""
+
+    def start(self, env, obs) -> None:
+        """Called once with the initial observation."""
+
+    def step(self, env, obs, alive: torch.Tensor) -> None:
+        """After every step; ``alive`` (num_envs,) marks envs still in their first episode."""
+
+    def finish(self, records: dict[str, torch.Tensor]) -> None:
+        """Once all trials ended, with :func:`run_trials`' records."""
+
+
+def _outcome(records: dict[str, torch.Tensor], k: int) -> str:
+    for key, name in (("landed", "landed"), ("crashed", "crashed"), ("out_of_range", "out_of_range")):
+        if float(records[key][k].nan_to_num(0.0)) > 0.5:
+            return name
+    return "none"
+
+
+class _FirstTrials:
+    """Host copies of the first K trials' UAV pose, platform pose, thrust and deck contact per step."""
+
+    def __init__(self, k: int):
+        self.k = k
+        self.uav, self.husky, self.thrust, self.on_deck, self.alive = [], [], [], [], []
+
+    def capture(self, env, obs, alive) -> None:
+        k = min(self.k, env.num_envs)
+        bq = env.world.state_0.body_q.numpy().reshape(env.num_envs, 2, 7)[:k]
+        self.uav.append(bq[:, 0].copy())
+        self.husky.append(bq[:, 1].copy())
+        self.thrust.append(env.world.thrust.numpy()[:k].copy())
+        self.on_deck.append(obs["critic"][:k, 20].cpu().numpy() > 0.5)
+        self.alive.append(alive[:k].cpu().numpy().copy())
+
+    start = lambda self, env, obs: self.capture(env, obs, torch.ones(env.num_envs, dtype=torch.bool))  # noqa: E731
+    step = capture
+
+
+class UsdObserver(_FirstTrials):
+    """``--usd``: the first K trials as an animated USD stage (poses held after a trial ends)."""
+
+    def __init__(self, path: str, k: int):
+        super().__init__(k)
+        self.path = path
+
+    def finish(self, records) -> None:
+        from uav_warp.usd.recorder import RolloutRecorder
+
+        k = self.uav[0].shape[0]
+        rec = RolloutRecorder(self.path, self.quad, self.husky_params, k, fps=self.fps)
+        uav, husky = self.uav[0].copy(), self.husky[0].copy()
+        for t in range(len(self.uav)):
+            live = self.alive[t]
+            uav[live], husky[live] = self.uav[t][live], self.husky[t][live]
+            thrust = np.where(live[:, None], self.thrust[t], 0.0)
+            rec.record(uav, husky, thrust, self.on_deck[t] & live)
+        rec.close([_outcome(records, i) for i in range(k)])
+
+    def start(self, env, obs) -> None:
+        self.quad, self.husky_params, self.fps = env.cfg.quadrotor, env.cfg.husky, 1.0 / env.cfg.sim.dt
+        super().start(env, obs)
+
+
+class PlotObserver(_FirstTrials):
+    """``--plot``: 3D and top-down paths of the first K trials with their touchdown points."""
+
+    def __init__(self, path: str, k: int, title: str):
+        super().__init__(k)
+        self.path, self.title = path, title
+
+    def finish(self, records) -> None:
+        from tools.plots import plot_landing_paths
+
+        alive = np.stack(self.alive)
+        uav = np.stack(self.uav)[..., :3]
+        deck = np.stack(self.husky)[..., :2]
+        on = np.stack(self.on_deck) & alive
+        touch = [tuple(uav[np.argmax(on[:, i]), i]) if on[:, i].any() else None for i in range(uav.shape[1])]
+        plot_landing_paths(self.path, uav, deck, alive, touch, [_outcome(records, i) for i in range(uav.shape[1])],
+                           self.title)
+
+
 @torch.inference_mode()
-def run_trials(env, controller: Controller, max_steps: int | None = None) -> dict[str, torch.Tensor]:
+def run_trials(env, controller: Controller, max_steps: int | None = None,
+               observers: tuple[TrialObserver, ...] = ()) -> dict[str, torch.Tensor]:
     """Run until every env has finished its first episode; return the per-env records of that episode.
 
     Returns a dict of (num_envs,) float tensors (NaN where a quantity is undefined) for :data:`RECORD_KEYS`,
@@ -114,12 +212,16 @@ def run_trials(env, controller: Controller, max_steps: int | None = None) -> dic
     recorded = torch.zeros(n, dtype=torch.bool, device=device)
     obs = env.get_observations()
     controller.reset()
+    for o in observers:
+        o.start(env, obs)
     for _ in range(max_steps):
         actions = controller(obs)
         obs, _, dones, _ = env.step(actions.to(device))
         controller.reset(dones)
         ep = env.last_episode
         new = ep["done"].bool() & ~recorded
+        for o in observers:
+            o.step(env, obs, ~(recorded | new))
         if bool(new.any()):
             for k in RECORD_KEYS:
                 if k in ep:
@@ -128,6 +230,8 @@ def run_trials(env, controller: Controller, max_steps: int | None = None) -> dic
             if bool(recorded.all()):
                 break
     out["finished"] = recorded.float()
+    for o in observers:
+        o.finish(out)
     return out
 
 
@@ -170,8 +274,16 @@ def evaluate(
     device: str = "cpu",
     controller: str = "policy",
     env_overrides: dict[str, Any] | None = None,
+    usd: str | None = None,
+    usd_envs: int = 16,
+    plot_dir: str | None = None,
 ) -> dict[str, Any]:
-    """Evaluate ``controller`` (default: the policy in ``checkpoint``) on each scenario; returns play.json's dict."""
+    """Evaluate ``controller`` (default: the policy in ``checkpoint``) on each scenario; returns play.json's dict.
+
+    ``usd``: record the first ``usd_envs`` trials of each scenario to this stage (``<stem>_<scenario><ext>``
+    when several scenarios run); ``plot_dir``: write ``<scenario>_paths.png`` per scenario and, for several
+    scenarios, ``success_rates.png``.
+    """
     from tasks import make_env
 
     if controller not in CONTROLLERS:
@@ -190,15 +302,32 @@ def evaluate(
         "device": str(device),
         "trajectory_set": "heldout",
     }
+    if usd and os.path.splitext(usd)[1] not in (".usdc", ".usda", ".usd"):
+        raise ValueError(f"--usd must end in .usdc, .usda or .usd (got {usd!r})")
+    if usd_envs < 1:
+        raise ValueError(f"--usd_envs must be >= 1 (got {usd_envs})")
     for scenario in scenarios:
         torch.manual_seed(seed)
         env = make_env(scenario=scenario, num_envs=trials, device=device, seed=seed, trajectory_set="heldout",
                        heldout_seed=seed, **(env_overrides or {}))
         ctrl = CONTROLLERS[controller](args, env)
-        result["scenarios"][scenario] = trial_metrics(run_trials(env, ctrl))
+        observers: list[TrialObserver] = []
+        if usd:
+            stem, ext = os.path.splitext(usd)
+            observers.append(UsdObserver(usd if len(scenarios) == 1 else f"{stem}_{scenario}{ext}", usd_envs))
+        if plot_dir:
+            observers.append(PlotObserver(os.path.join(plot_dir, f"{scenario}_paths.png"), 6,
+                                          f"{controller} on {scenario} (held-out seed {seed})"))
+        result["scenarios"][scenario] = trial_metrics(run_trials(env, ctrl, observers=tuple(observers)))
         close = getattr(env, "close", None)
         if callable(close):
             close()
+    if plot_dir and len(scenarios) > 1:
+        from tools.plots import plot_success_bars
+
+        m = result["scenarios"]
+        plot_success_bars(os.path.join(plot_dir, "success_rates.png"), list(m), [m[s]["success_rate"] for s in m],
+                          [m[s]["success_ci95"] for s in m], f"{controller}: successful landings ({trials} trials)")
     return result
 
 
@@ -251,13 +380,34 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="play.py", description="Evaluate a landing controller on held-out trajectories.")
     p.add_argument("--checkpoint", default=None, help="full (model_<it>.pt) or small (policy_small.pt) checkpoint")
     p.add_argument("--controller", default="policy", help=f"one of {', '.join(CONTROLLERS)} (default policy)")
-    p.add_argument("--scenarios", default="mdp", help="comma-separated scenario names (default mdp)")
+    p.add_argument("--scenarios", default="mdp",
+                   help="comma-separated scenario names, or table2 / ablation (default mdp)")
     p.add_argument("--trials", type=int, default=100, help="trials (parallel envs) per scenario (default 100)")
     p.add_argument("--seed", type=int, default=0, help="env seed and held-out trajectory seed (default 0)")
     p.add_argument("--device", default="auto", help="torch device; auto = cuda:0 if available else cpu")
     p.add_argument("--out", default=None, help="output dir (default <checkpoint dir>/play)")
     p.add_argument("--episode_length_s", type=float, default=None, help="episode limit in s (env default)")
+    p.add_argument("--usd", default=None, help="record the first trials to this USD stage (.usdc, or .usda)")
+    p.add_argument("--usd_envs", type=int, default=16, help="trials recorded with --usd (default 16)")
+    p.add_argument("--plot", default=None, metavar="DIR", help="write landing-path and success-rate PNGs here")
     return p
+
+
+SCENARIO_GROUPS = {"table2": "the ten rows of the reference table (tasks.SCENARIOS)",
+                   "ablation": "flicker_0.3, noise_0.25, flicker_0.1_noise_0.25"}
+
+
+def expand_scenarios(text: str) -> list[str]:
+    """Comma-separated scenario names; ``table2`` and ``ablation`` expand to their rows."""
+    from tasks import SCENARIOS
+
+    groups = {"table2": list(SCENARIOS), "ablation": ["flicker_0.3", "noise_0.25", "flicker_0.1_noise_0.25"]}
+    out: list[str] = []
+    for name in (s.strip() for s in text.split(",")):
+        for n in groups.get(name, [name] if name else []):
+            if n not in out:
+                out.append(n)
+    return out
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -274,13 +424,17 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
             parser.error(f"--checkpoint: file not found: {args.checkpoint}")
     if args.trials < 1:
         parser.error(f"--trials must be >= 1 (got {args.trials})")
-    args.scenarios = [s.strip() for s in args.scenarios.split(",") if s.strip()]
+    args.scenarios = expand_scenarios(args.scenarios)
     if not args.scenarios:
         parser.error("--scenarios is empty")
     for name in args.scenarios:
         check_scenario(name, parser, "--scenarios")
     if args.episode_length_s is not None and not args.episode_length_s > 0:
         parser.error(f"--episode_length_s must be > 0 (got {args.episode_length_s})")
+    if args.usd and os.path.splitext(args.usd)[1] not in (".usdc", ".usda", ".usd"):
+        parser.error(f"--usd must end in .usdc, .usda or .usd (got {args.usd!r})")
+    if args.usd_envs < 1:
+        parser.error(f"--usd_envs must be >= 1 (got {args.usd_envs})")
     args.device = resolve_device(args.device, parser)
     if args.out is None:
         base = os.path.dirname(os.path.abspath(args.checkpoint)) if args.checkpoint else os.getcwd()
@@ -293,7 +447,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = parse_args(argv)
     overrides = {} if args.episode_length_s is None else {"episode_length_s": args.episode_length_s}
     result = evaluate(args.checkpoint, args.scenarios, trials=args.trials, seed=args.seed, device=args.device,
-                      controller=args.controller, env_overrides=overrides)
+                      controller=args.controller, env_overrides=overrides, usd=args.usd, usd_envs=args.usd_envs,
+                      plot_dir=args.plot)
     paths = write_outputs(result, args.out)
     print(markdown_table(result))
     print(f"\n[play] wrote {paths['json']}")
