@@ -1,0 +1,155 @@
+#!/usr/bin/env python
+"""Assemble the results tables (Table-2 and ablation layouts) from play.json files, next to the
+reference numbers, and draw training-reward curves from TensorBoard event files.
+
+    python tools/tables.py --ppo results/ppo/play.json --rpo_full results/rpo_full/play.json \\
+        --lee_ekf results/lee_ekf_naive/play.json --out docs/tables
+    python tools/tables.py --curves docs/runs/rpo_full_mdp.tfevents docs/runs/ppo_mdp.tfevents --out docs/tables
+
+Each ``--<column>`` takes one or more play.json files (their scenarios are merged; a later file wins).
+Outputs in ``--out``: ``table2.md``/``.csv``, ``ablation.md``/``.csv``, ``tables.json``, ``training_curves.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+TABLE2_ROWS = ("mdp", "flicker_0.3", "flicker_0.4", "flicker_0.5", "noise_0.15", "noise_0.2", "noise_0.25",
+               "flicker_0.1_noise_0.15", "flicker_0.1_noise_0.2", "flicker_0.1_noise_0.25")
+ABLATION_ROWS = ("flicker_0.3", "noise_0.25", "flicker_0.1_noise_0.25")
+TABLE2_COLUMNS = ("ppo", "rpo_full", "lee_ekf", "lee_ekf_gated")
+ABLATION_COLUMNS = ("ppo", "rpo", "rpo_critic", "rpo_lstm", "rpo_full")
+
+REFERENCE_TABLE2 = {  # successful landings out of 100 (SPEC section 5): PPO, RPO-LSTM, Lee-EKF
+    "mdp": (100, 100, 100), "flicker_0.3": (82, 100, 37), "flicker_0.4": (41, 100, 18),
+    "flicker_0.5": (19, 92, 15), "noise_0.15": (96, 99, 97), "noise_0.2": (96, 97, 98),
+    "noise_0.25": (87, 98, 98), "flicker_0.1_noise_0.15": (99, 99, 54), "flicker_0.1_noise_0.2": (88, 100, 66),
+    "flicker_0.1_noise_0.25": (79, 98, 59),
+}
+REFERENCE_ABLATION = {  # PPO, RPO, RPO+Critic, RPO+LSTM, Full
+    "flicker_0.3": (82, 81, 80, 92, 100), "noise_0.25": (87, 92, 87, 94, 98),
+    "flicker_0.1_noise_0.25": (79, 92, 96, 83, 98),
+}
+
+
+def load_results(paths: list[str]) -> dict[str, dict]:
+    """Merge the ``scenarios`` of several play.json files."""
+    merged: dict[str, dict] = {}
+    for p in paths:
+        with open(p, encoding="utf-8") as f:
+            data = json.load(f)
+        if "scenarios" not in data:
+            raise ValueError(f"{p}: not a play.json (no 'scenarios')")
+        merged.update(data["scenarios"])
+    return merged
+
+
+def _cell(entry: dict | None) -> str:
+    if entry is None:
+        return "-"
+    return f"{entry['successes']}/{entry['trials']}"
+
+
+def build_table(rows, columns, results: dict[str, dict[str, dict]], reference: dict, ref_names) -> dict:
+    """``{"columns": [...], "rows": [{"scenario", <col>: cell, "ref <name>": n}]}``."""
+    out = []
+    for r in rows:
+        row = {"scenario": r}
+        for c in columns:
+            row[c] = _cell(results.get(c, {}).get(r))
+        for name, v in zip(ref_names, reference.get(r, ())):
+            row[f"ref {name}"] = v
+        out.append(row)
+    return {"columns": ["scenario", *columns, *[f"ref {n}" for n in ref_names]], "rows": out}
+
+
+def to_markdown(table: dict) -> str:
+    cols = table["columns"]
+    lines = ["| " + " | ".join(cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]
+    for row in table["rows"]:
+        lines.append("| " + " | ".join(str(row.get(c, "-")) for c in cols) + " |")
+    return "\n".join(lines)
+
+
+def write_table(table: dict, stem: str) -> None:
+    with open(stem + ".md", "w", encoding="utf-8") as f:
+        f.write(to_markdown(table) + "\n")
+    with open(stem + ".csv", "w", encoding="utf-8", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=table["columns"])
+        w.writeheader()
+        w.writerows(table["rows"])
+
+
+def read_scalar(event_file: str, tag: str) -> tuple[list[int], list[float]]:
+    """(steps, values) of one scalar tag from a TensorBoard event file."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(event_file, size_guidance={"scalars": 0})
+    acc.Reload()
+    if tag not in acc.Tags().get("scalars", []):
+        raise ValueError(f"{event_file}: no scalar {tag!r}; has {sorted(acc.Tags().get('scalars', []))[:20]}")
+    ev = acc.Scalars(tag)
+    return [e.step for e in ev], [e.value for e in ev]
+
+
+def plot_curves(event_files: list[str], path: str, tags=("Train/mean_reward", "Landing/success_rate")) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(tags), figsize=(6 * len(tags), 4))
+    for ax, tag in zip(axes, tags):
+        for ev in event_files:
+            steps, vals = read_scalar(ev, tag)
+            ax.plot(steps, vals, label=os.path.basename(ev).split(".")[0])
+        ax.set_xlabel("iteration")
+        ax.set_title(tag)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    for c in sorted(set(TABLE2_COLUMNS) | set(ABLATION_COLUMNS)):
+        ap.add_argument(f"--{c}", nargs="+", default=[], metavar="PLAY_JSON", help=f"play.json file(s) of {c}")
+    ap.add_argument("--curves", nargs="+", default=[], metavar="TFEVENTS", help="TensorBoard event files to plot")
+    ap.add_argument("--out", required=True, help="output directory")
+    args = ap.parse_args(argv)
+    for c in set(TABLE2_COLUMNS) | set(ABLATION_COLUMNS):
+        for p in getattr(args, c):
+            if not os.path.isfile(p):
+                ap.error(f"--{c}: no such file {p!r}")
+    for p in args.curves:
+        if not os.path.isfile(p):
+            ap.error(f"--curves: no such file {p!r}")
+    os.makedirs(args.out, exist_ok=True)
+    results = {c: load_results(getattr(args, c)) for c in set(TABLE2_COLUMNS) | set(ABLATION_COLUMNS)}
+    t2 = build_table(TABLE2_ROWS, TABLE2_COLUMNS, results, REFERENCE_TABLE2, ("PPO", "RPO-LSTM", "Lee-EKF"))
+    ab = build_table(ABLATION_ROWS, ABLATION_COLUMNS, results, REFERENCE_ABLATION,
+                     ("PPO", "RPO", "RPO+Critic", "RPO+LSTM", "Full"))
+    write_table(t2, os.path.join(args.out, "table2"))
+    write_table(ab, os.path.join(args.out, "ablation"))
+    out = {"table2": t2, "ablation": ab}
+    if args.curves:
+        out["curves"] = plot_curves(args.curves, os.path.join(args.out, "training_curves.png"))
+    with open(os.path.join(args.out, "tables.json"), "w", encoding="utf-8") as f:
+        json.dump(out, f, indent=2)
+    print(to_markdown(t2))
+    print()
+    print(to_markdown(ab))
+    return out
+
+
+if __name__ == "__main__":
+    main()
