@@ -70,6 +70,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="resume an rsl_rl checkpoint (weights, optimizer, iteration)")
     p.add_argument("--logger", default="tensorboard", help="tensorboard or wandb")
     p.add_argument("--episode_length_s", type=float, default=None, help="episode limit in s (env default 20)")
+    p.add_argument("--distributed", action="store_true",
+                   help="multi-GPU via torchrun: one process and one env batch per GPU, rsl_rl averages gradients")
     p.add_argument("--env", nargs="+", default=[], metavar="KEY=VALUE",
                    help="LandingEnvCfg overrides, e.g. --env spawn_radius=2.0 yaw_term=yaw_angle "
                         "(values parsed as JSON / Python literals, else strings)")
@@ -144,8 +146,43 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         make_agent_cfg(args.algo, **args.agent_overrides)
     except ValueError as e:
         parser.error(f"--agent: {e}")
+    args.dist = distributed_setup(args, parser)
     args.device = resolve_device(args.device, parser)
     return args
+
+
+def distributed_setup(args: argparse.Namespace, parser: argparse.ArgumentParser | None = None,
+                      environ=None) -> dict[str, int | bool]:
+    """Per-rank settings for ``torchrun --nproc_per_node=K tools/train.py --distributed``.
+
+    Reads torchrun's ``WORLD_SIZE``, ``RANK`` and ``LOCAL_RANK``; sets ``args.device`` to ``cuda:<LOCAL_RANK>``
+    (rsl_rl's multi-GPU mode requires it and uses NCCL, so there is no CPU variant) and
+    ``args.seed`` to ``seed + RANK`` (each rank simulates different episodes). Only rank 0 logs and writes
+    files (``is_main``). Without ``--distributed`` a ``WORLD_SIZE`` > 1 is an error, since rsl_rl would
+    silently switch to distributed mode.
+    """
+    env = os.environ if environ is None else environ
+
+    def fail(msg: str):
+        if parser is None:
+            raise ValueError(msg)
+        parser.error(msg)
+
+    world = int(env.get("WORLD_SIZE", "1"))
+    if not args.distributed:
+        if world > 1:
+            fail(f"WORLD_SIZE={world} is set (torchrun?) but --distributed is not given")
+        return {"rank": 0, "local_rank": 0, "world_size": 1, "is_main": True}
+    if "RANK" not in env or "LOCAL_RANK" not in env or "WORLD_SIZE" not in env:
+        fail("--distributed must run under torchrun (WORLD_SIZE, RANK and LOCAL_RANK are not set)")
+    rank, local = int(env["RANK"]), int(env["LOCAL_RANK"])
+    if not (0 <= rank < world and 0 <= local < world):
+        fail(f"--distributed: RANK={rank} / LOCAL_RANK={local} must be in [0, WORLD_SIZE={world})")
+    if args.device not in ("auto", f"cuda:{local}"):
+        fail(f"--device {args.device!r} conflicts with --distributed (rank {rank} uses cuda:{local})")
+    args.device = f"cuda:{local}"
+    args.seed = args.seed + rank
+    return {"rank": rank, "local_rank": local, "world_size": world, "is_main": rank == 0}
 
 
 def check_scenario(name: str, parser: argparse.ArgumentParser, option: str = "--scenario") -> None:
@@ -269,9 +306,11 @@ def train(args: argparse.Namespace):
     elif args.init_from:
         _init_from(runner, args.init_from)
 
+    dist = getattr(args, "dist", {"is_main": True, "world_size": 1})
     env_cfg = env_cfg_dict(env)
-    write_json(os.path.join(log_dir, "params", "env.json"), env_cfg)
-    write_json(os.path.join(log_dir, "params", "agent.json"), runner.cfg)
+    if dist["is_main"]:
+        write_json(os.path.join(log_dir, "params", "env.json"), env_cfg)
+        write_json(os.path.join(log_dir, "params", "agent.json"), runner.cfg)
 
     # Count completed policy updates (exact even when interrupted mid-iteration).
     updates = {"n": 0}
@@ -293,7 +332,8 @@ def train(args: argparse.Namespace):
     except KeyboardInterrupt:
         interrupted = True
         checkpoint = os.path.join(log_dir, f"model_{runner.current_learning_iteration}_interrupted.pt")
-        runner.save(checkpoint)
+        if getattr(args, "dist", {"is_main": True})["is_main"]:
+            runner.save(checkpoint)
         print(f"\n[train] interrupted: saved {checkpoint}")
     wall = time.time() - t0
     writer = runner.logger.writer
@@ -303,19 +343,22 @@ def train(args: argparse.Namespace):
         if hasattr(writer, "close"):
             writer.close()  # flush TensorBoard events now
 
+    if not dist["is_main"]:
+        return None, runner  # rank 0 writes the checkpoint and the summary
     small = save_small_checkpoint(
         os.path.join(log_dir, "policy_small.pt"), runner.alg._raw_actor, runner.alg._raw_critic, runner.cfg,
         env_cfg, runner.current_learning_iteration,
         infos={"algo": args.algo, "scenario": args.scenario, "seed": args.seed},
     )
 
-    env_steps = stats_env._steps * env.num_envs
+    env_steps = stats_env._steps * env.num_envs * dist["world_size"]
     stats = stats_env.summary(last=10)
     final = stats["final"]
     summary = {
         "algo": args.algo,
         "scenario": args.scenario,
         "num_envs": env.num_envs,
+        "world_size": dist["world_size"],
         "device": args.device,
         "seed": args.seed,
         "iterations": updates["n"],
@@ -353,4 +396,4 @@ def main(argv: list[str] | None = None) -> dict:
 
 if __name__ == "__main__":
     result = main()
-    sys.exit(130 if result.get("interrupted") else 0)
+    sys.exit(130 if result and result.get("interrupted") else 0)
