@@ -150,13 +150,13 @@ class LandingEnv(VecEnv):
         self._alloc()
         self._graph = None
 
-        self._reset_mask.fill_(True)
-        self._reset_and_observe()
         use_graph = cfg.sim.use_cuda_graph
         if use_graph is None:
             use_graph = self.wp_device.is_cuda
         if use_graph:
             self._capture()
+        self._reset_mask.fill_(True)
+        self._reset_and_observe()
 
     # -- setup --------------------------------------------------------------------------------------
 
@@ -269,13 +269,20 @@ class LandingEnv(VecEnv):
         self._reset_and_observe()
 
     def _capture(self) -> None:
-        # warm-up: load every module before capture; then start the episodes afresh
-        self._step_device()
+        """Capture one control step as a graph. A warm-up step first loads every module; it consumes
+        random numbers and advances counters, which are then restored, so that the captured env starts
+        from exactly the state an eager env with the same seed starts from."""
+        saved = [(a, wp.clone(a)) for a in (self._rng_reset, self._rng_sensor, self._step_count)]
         self._reset_mask.fill_(True)
         self._reset_and_observe()
+        self._step_device()
         with wp.ScopedCapture(device=self.wp_device) as cap:
             self._step_device()
         self._graph = cap.graph
+        for a, copy in saved:
+            wp.copy(a, copy)
+        for a in (self._log_ema, self._nonfinite_total, self._log_out, self._ep_len):
+            a.zero_()
 
     # -- VecEnv API ---------------------------------------------------------------------------------
 

@@ -206,3 +206,19 @@ def test_invalid_options_fail_with_clear_errors():
     env = make_env("mdp", num_envs=2, device="cpu")
     with pytest.raises(ValueError, match="actions must have shape"):
         env.step(torch.zeros(3, 4))
+
+
+def test_graph_captured_step_equals_the_eager_step():
+    """The captured step (CUDA graph; Warp also captures on CPU) starts from and follows the same states
+    as the eager step for the same seed (regression: the warm-up step used to shift the random streams)."""
+    from uav_warp.world import SimCfg
+
+    envs = [make_env("flicker_0.1_noise_0.2", num_envs=4, device="cpu", seed=1, sim=SimCfg(use_cuda_graph=g))
+            for g in (False, True)]
+    assert envs[0]._graph is None and envs[1]._graph is not None
+    gen = torch.Generator().manual_seed(0)
+    for _ in range(30):
+        a = torch.rand(4, 4, generator=gen) * 0.6 - 0.6
+        (o0, r0, d0, _), (o1, r1, d1, _) = (e.step(a) for e in envs)
+        assert torch.equal(o0["policy"], o1["policy"]) and torch.equal(r0, r1) and torch.equal(d0, d1)
+    assert torch.equal(envs[0].drone_state()["pose"], envs[1].drone_state()["pose"])
