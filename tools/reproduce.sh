@@ -1,0 +1,64 @@
+#!/usr/bin/env bash
+# The whole results pipeline: train the MDP policies, fine-tune each POMDP scenario from them,
+# evaluate every policy and the Lee-EKF baseline on the same seeded held-out trials, tabulate.
+#
+#   bash tools/reproduce.sh                      # the reference recipe on a GPU (4096 envs, 500 + 500 its)
+#   NUM_ENVS=64 ITERS=2 FT_ITERS=1 TRIALS=8 SCENARIOS="flicker_0.3" ABLATION=0 bash tools/reproduce.sh  # smoke
+#
+# Environment knobs: OUT (default results/reproduce), NUM_ENVS, ITERS (MDP iterations), FT_ITERS
+# (fine-tuning iterations), TRIALS, SEED (training seed), EVAL_SEED (held-out trial seed), SCENARIOS
+# (POMDP rows; default the nine non-mdp rows of the reference table), ABLATION (1: also the ablation
+# algorithms on the three ablation scenarios), DEVICE (default auto).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+OUT=${OUT:-results/reproduce}
+NUM_ENVS=${NUM_ENVS:-4096}
+ITERS=${ITERS:-500}
+FT_ITERS=${FT_ITERS:-500}
+TRIALS=${TRIALS:-100}
+SEED=${SEED:-0}
+EVAL_SEED=${EVAL_SEED:-1}
+DEVICE=${DEVICE:-auto}
+ABLATION=${ABLATION:-1}
+SCENARIOS=${SCENARIOS:-"flicker_0.3 flicker_0.4 flicker_0.5 noise_0.15 noise_0.2 noise_0.25 flicker_0.1_noise_0.15 flicker_0.1_noise_0.2 flicker_0.1_noise_0.25"}
+ABLATION_SCENARIOS="flicker_0.3 noise_0.25 flicker_0.1_noise_0.25"
+mkdir -p "$OUT/checkpoints"
+
+train() {  # algo scenario [--init_from CKPT]
+  local algo=$1 scen=$2; shift 2
+  local iters=$ITERS; [ "$scen" = mdp ] || iters=$FT_ITERS
+  python tools/train.py --num_envs "$NUM_ENVS" --algo "$algo" --scenario "$scen" --max_iterations "$iters" \
+    --seed "$SEED" --device "$DEVICE" --log_dir "$OUT/logs/${algo}_${scen}" "$@"
+  cp "$OUT/logs/${algo}_${scen}/policy_small.pt" "$OUT/checkpoints/${algo}_${scen}.pt"
+}
+evaluate() {  # algo scenario
+  python tools/play.py --checkpoint "$OUT/checkpoints/$1_$2.pt" --scenarios "$2" --trials "$TRIALS" \
+    --seed "$EVAL_SEED" --device "$DEVICE" --out "$OUT/play/$1_$2"
+}
+
+algos=(rpo_full ppo)
+[ "$ABLATION" = 1 ] && algos+=(rpo rpo_critic rpo_lstm)
+for algo in "${algos[@]}"; do
+  train "$algo" mdp
+  evaluate "$algo" mdp
+  for scen in $SCENARIOS; do
+    case "$algo" in rpo_full|ppo) ;; *) [[ " $ABLATION_SCENARIOS " == *" $scen "* ]] || continue ;; esac
+    train "$algo" "$scen" --init_from "$OUT/checkpoints/${algo}_mdp.pt"
+    evaluate "$algo" "$scen"
+  done
+done
+for mode in naive gated; do
+  python tools/play.py --controller "lee_ekf:$mode" --scenarios "mdp,${SCENARIOS// /,}" --trials "$TRIALS" \
+    --seed "$EVAL_SEED" --device "$DEVICE" --out "$OUT/play/lee_ekf_$mode"
+done
+
+args=()
+for algo in "${algos[@]}"; do
+  files=("$OUT"/play/"${algo}"_*/play.json)
+  args+=("--$algo" "${files[@]}")
+done
+python tools/tables.py "${args[@]}" --lee_ekf "$OUT/play/lee_ekf_naive/play.json" \
+  --lee_ekf_gated "$OUT/play/lee_ekf_gated/play.json" \
+  --curves "$(ls "$OUT"/logs/rpo_full_mdp/events.out.tfevents.* | head -1)" \
+           "$(ls "$OUT"/logs/ppo_mdp/events.out.tfevents.* | head -1)" \
+  --out "$OUT/tables"
