@@ -178,7 +178,6 @@ class LandingEnv(VecEnv):
         p.scale_pos = c.obs_scale_pos
         p.scale_vel = c.obs_scale_vel
         p.scale_ang_vel = c.obs_scale_ang_vel
-        p.num_traj = len(self.trajectories)
         return p
 
     def _alloc(self) -> None:
@@ -230,7 +229,7 @@ class LandingEnv(VecEnv):
         w, tr = self.world, self._traj
         s = w.state_0
         wp.launch(K.reset_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
-            self._params, self._reset_mask, self._rng_reset, tr.drift, tr.amp, tr.omega, tr.phase,
+            self._params, self._reset_mask, self._rng_reset, tr,
             w.drone_body, w.drone_q, w.drone_qd, w.husky_body, w.husky_q, w.husky_qd,
             w.traj_id, w.t0, w.theta, w.env_time, w.thrust, self._ep_len, self._latch,
             s.body_q, s.body_qd, s.joint_q, s.joint_qd, w.world_mask])
@@ -250,7 +249,7 @@ class LandingEnv(VecEnv):
     def _events(self) -> None:
         w, tr = self.world, self._traj
         wp.launch(events_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
-            self._geo, tr.drift, tr.amp, tr.omega, tr.phase, w.traj_id, w.t0, w.theta, w.env_time,
+            self._geo, tr, w.traj_id, w.t0, w.theta, w.env_time,
             w.state_0.body_q, w.state_0.body_qd, w.drone_body, self._flags, self._deck])
 
     def _step_device(self) -> None:

@@ -10,7 +10,7 @@ import math
 import warp as wp
 
 from uav_warp.events import EVENT_GROUND, EVENT_LANDED, EVENT_NONFINITE, EVENT_ON_DECK, EventGeometry, deck_point_velocity
-from uav_warp.trajectories import PHASE_WINDOW, platform_state
+from uav_warp.trajectories import PHASE_WINDOW, TrajectoryArrays, platform_state
 from uav_warp.world import write_free_body
 
 # yaw / tilt term selectors (LandingEnvCfg.yaw_term / tilt_term)
@@ -73,7 +73,6 @@ class TaskParams:
     scale_pos: float
     scale_vel: float
     scale_ang_vel: float
-    num_traj: int
 
 
 @wp.func
@@ -219,10 +218,7 @@ def reset_kernel(
     p: TaskParams,
     reset_mask: wp.array[wp.bool],
     rng: wp.array[wp.uint32],
-    drift: wp.array[wp.vec2],
-    amp: wp.array[wp.vec2],
-    omega: wp.array[float],
-    phase: wp.array[wp.vec2],
+    tr: TrajectoryArrays,
     drone_body: wp.array[wp.int32],
     drone_q: wp.array[wp.int32],
     drone_qd: wp.array[wp.int32],
@@ -249,14 +245,14 @@ def reset_kernel(
     if not reset_mask[e]:
         return
     s = rng[e]
-    tid = wp.int32(wp.randi(s, 0, p.num_traj))
+    tid = wp.int32(wp.randi(s, 0, tr.count))
     ph = wp.randf(s, 0.0, PHASE_WINDOW)
     th = wp.randf(s, -math.pi, math.pi)
     traj_id[e] = tid
     t0[e] = ph
     theta[e] = th
     env_time[e] = 0.0
-    pos, vel, heading, yaw_rate = platform_state(drift, amp, omega, phase, tid, ph, th, 0.0)
+    pos, vel, heading, yaw_rate = platform_state(tr, tid, ph, th, 0.0)
     write_free_body(body_q, body_qd, joint_q, joint_qd, husky_body[e], husky_q[e], husky_qd[e],
                     wp.transform(wp.vec3(pos[0], pos[1], 0.0), wp.quat_from_axis_angle(wp.vec3(0.0, 0.0, 1.0), heading)),
                     wp.vec3(vel[0], vel[1], 0.0), wp.vec3(0.0, 0.0, yaw_rate))

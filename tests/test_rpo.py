@@ -21,13 +21,7 @@ from rl.distributions import BoundedGaussianDistribution  # noqa: E402
 from rl.rpo import RPO, RPOGaussianDistribution  # noqa: E402
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _single_torch_thread():
-    """Small nets on a shared 2-core box: one intra-op thread is ~10x faster than two under CPU contention."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("single_torch_thread")
 
 
 class FakeLandingEnv(VecEnv):

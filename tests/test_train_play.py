@@ -32,13 +32,7 @@ from tools import play, train  # noqa: E402
 EPISODE_S = "2.0"
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _single_torch_thread():
-    """Small nets on a shared 2-core box: one intra-op thread is ~10x faster than two under CPU contention."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("single_torch_thread")
 
 
 # --------------------------------------------------------------------------------------------- CLI validation

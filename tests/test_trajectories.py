@@ -26,7 +26,7 @@ def _sample_on_device(lib, n=4000, seed=0, horizon=60.0):
     t = rng.uniform(0, horizon, n).astype(np.float32)
     out = wp.zeros((n, 6), dtype=float, device="cpu")
     wp.launch(sample_platform_kernel, dim=n, device="cpu",
-              inputs=[arrays.drift, arrays.amp, arrays.omega, arrays.phase, wp.array(ids, dtype=wp.int32),
+              inputs=[arrays, wp.array(ids, dtype=wp.int32),
                       wp.array(t0), wp.array(theta), wp.array(t), out])
     return ids, t0, theta, t, out.numpy()
 
@@ -64,7 +64,7 @@ def test_yaw_rate_is_heading_derivative():
     arrays = lib.to_device("cpu")
     out2 = wp.zeros((500, 6), dtype=float, device="cpu")
     wp.launch(sample_platform_kernel, dim=500, device="cpu",
-              inputs=[arrays.drift, arrays.amp, arrays.omega, arrays.phase, wp.array(ids, dtype=wp.int32),
+              inputs=[arrays, wp.array(ids, dtype=wp.int32),
                       wp.array(t0), wp.array(theta), wp.array(t + h), out2])
     fd = np.angle(np.exp(1j * (out2.numpy()[:, 4] - out[:, 4]))) / h
     assert np.abs(fd - out[:, 5]).max() < 0.02

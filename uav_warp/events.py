@@ -16,7 +16,7 @@ from __future__ import annotations
 import warp as wp
 
 from .params import HuskyParams, QuadrotorParams
-from .trajectories import platform_state
+from .trajectories import TrajectoryArrays, platform_state
 
 EVENT_ON_DECK = wp.constant(1)
 EVENT_GROUND = wp.constant(2)
@@ -133,10 +133,7 @@ def compute_events(geo: EventGeometry, x: wp.transform, v: wp.spatial_vector, de
 @wp.kernel
 def events_kernel(
     geo: EventGeometry,
-    drift: wp.array[wp.vec2],
-    amp: wp.array[wp.vec2],
-    omega: wp.array[float],
-    phase: wp.array[wp.vec2],
+    tr: TrajectoryArrays,
     traj_id: wp.array[wp.int32],
     t0: wp.array[float],
     theta: wp.array[float],
@@ -149,7 +146,7 @@ def events_kernel(
 ):
     """Per env: event flags and the platform state ``deck[e] = (x, y, vx, vy, heading, yaw_rate)``."""
     e = wp.tid()
-    pos, vel, heading, yaw_rate = platform_state(drift, amp, omega, phase, traj_id[e], t0[e], theta[e], env_time[e])
+    pos, vel, heading, yaw_rate = platform_state(tr, traj_id[e], t0[e], theta[e], env_time[e])
     b = drone_body[e]
     flags[e] = compute_events(geo, body_q[b], body_qd[b], wp.vec3(pos[0], pos[1], 0.0), heading)
     deck[e, 0] = pos[0]

@@ -81,24 +81,24 @@ class TrajectorySet:
 
     def to_device(self, device) -> TrajectoryArrays:
         m = len(self)
-        return TrajectoryArrays(
-            count=m,
-            drift=wp.array(self.drift.astype(np.float32), dtype=wp.vec2, device=device),
-            amp=wp.array(self.amp.reshape(m * K_HARMONICS, 2).astype(np.float32), dtype=wp.vec2, device=device),
-            omega=wp.array(self.omega.reshape(-1).astype(np.float32), dtype=float, device=device),
-            phase=wp.array(self.phase.reshape(m * K_HARMONICS, 2).astype(np.float32), dtype=wp.vec2, device=device),
-        )
+        arrays = TrajectoryArrays()
+        arrays.count = m
+        arrays.drift = wp.array(self.drift.astype(np.float32), dtype=wp.vec2, device=device)
+        arrays.amp = wp.array(self.amp.reshape(m * K_HARMONICS, 2).astype(np.float32), dtype=wp.vec2, device=device)
+        arrays.omega = wp.array(self.omega.reshape(-1).astype(np.float32), dtype=float, device=device)
+        arrays.phase = wp.array(self.phase.reshape(m * K_HARMONICS, 2).astype(np.float32), dtype=wp.vec2, device=device)
+        return arrays
 
 
-@dataclass
+@wp.struct
 class TrajectoryArrays:
-    """Device copy of a :class:`TrajectorySet` (flattened (M*K) harmonic arrays)."""
+    """Device copy of a :class:`TrajectorySet`: drift (M,), harmonics flattened to (M*K,); passed to kernels."""
 
     count: int
-    drift: wp.array
-    amp: wp.array
-    omega: wp.array
-    phase: wp.array
+    drift: wp.array[wp.vec2]
+    amp: wp.array[wp.vec2]
+    omega: wp.array[float]
+    phase: wp.array[wp.vec2]
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -287,24 +287,17 @@ def make_trajectory_set(kind: str, count: int = 256, seed: int = 0, max_speed: f
 
 
 @wp.func
-def eval_trajectory(
-    drift: wp.array[wp.vec2],
-    amp: wp.array[wp.vec2],
-    omega: wp.array[float],
-    phase: wp.array[wp.vec2],
-    idx: int,
-    t: float,
-):
+def eval_trajectory(tr: TrajectoryArrays, idx: int, t: float):
     """Position, velocity and acceleration (world xy, relative to the curve's own origin) at time t [s]."""
-    v = drift[idx]
+    v = tr.drift[idx]
     pos = v * t
     vel = v
     acc = wp.vec2(0.0, 0.0)
     for k in range(K_HARMONICS):
         j = idx * K_HARMONICS + k
-        w = omega[j]
-        a = amp[j]
-        ph = phase[j]
+        w = tr.omega[j]
+        a = tr.amp[j]
+        ph = tr.phase[j]
         sx = wp.sin(w * t + ph[0])
         sy = wp.sin(w * t + ph[1])
         cx = wp.cos(w * t + ph[0])
@@ -316,23 +309,14 @@ def eval_trajectory(
 
 
 @wp.func
-def platform_state(
-    drift: wp.array[wp.vec2],
-    amp: wp.array[wp.vec2],
-    omega: wp.array[float],
-    phase: wp.array[wp.vec2],
-    idx: int,
-    t0: float,
-    theta: float,
-    t: float,
-):
+def platform_state(tr: TrajectoryArrays, idx: int, t0: float, theta: float, t: float):
     """Planar platform state of one env at episode time t [s].
 
     Returns (position xy [m], velocity xy [m/s], heading yaw [rad], yaw rate [rad/s]), world frame,
     for the curve rotated by ``theta`` and shifted so that the platform is at the origin at t = 0.
     """
-    p0, v0, a0 = eval_trajectory(drift, amp, omega, phase, idx, t0)
-    p, v, a = eval_trajectory(drift, amp, omega, phase, idx, t0 + t)
+    p0, v0, a0 = eval_trajectory(tr, idx, t0)
+    p, v, a = eval_trajectory(tr, idx, t0 + t)
     c = wp.cos(theta)
     s = wp.sin(theta)
     d = p - p0
@@ -345,10 +329,7 @@ def platform_state(
 
 @wp.kernel
 def sample_platform_kernel(
-    drift: wp.array[wp.vec2],
-    amp: wp.array[wp.vec2],
-    omega: wp.array[float],
-    phase: wp.array[wp.vec2],
+    tr: TrajectoryArrays,
     traj_id: wp.array[wp.int32],
     t0: wp.array[float],
     theta: wp.array[float],
@@ -357,7 +338,7 @@ def sample_platform_kernel(
 ):
     """Debug/test helper: out[i] = (x, y, vx, vy, heading, yaw_rate) at time t[i]."""
     i = wp.tid()
-    pos, vel, heading, yaw_rate = platform_state(drift, amp, omega, phase, traj_id[i], t0[i], theta[i], t[i])
+    pos, vel, heading, yaw_rate = platform_state(tr, traj_id[i], t0[i], theta[i], t[i])
     out[i, 0] = pos[0]
     out[i, 1] = pos[1]
     out[i, 2] = vel[0]

@@ -96,10 +96,7 @@ def write_free_body(
 
 @wp.kernel
 def platform_kernel(
-    drift: wp.array[wp.vec2],
-    amp: wp.array[wp.vec2],
-    omega: wp.array[float],
-    phase: wp.array[wp.vec2],
+    tr: TrajectoryArrays,
     traj_id: wp.array[wp.int32],
     t0: wp.array[float],
     theta: wp.array[float],
@@ -116,7 +113,7 @@ def platform_kernel(
     """Write every Husky's pose and velocity at its env time, then advance the env time by ``dt``."""
     e = wp.tid()
     t = env_time[e]
-    pos, vel, heading, yaw_rate = platform_state(drift, amp, omega, phase, traj_id[e], t0[e], theta[e], t)
+    pos, vel, heading, yaw_rate = platform_state(tr, traj_id[e], t0[e], theta[e], t)
     pose = wp.transform(wp.vec3(pos[0], pos[1], 0.0), wp.quat_from_axis_angle(wp.vec3(0.0, 0.0, 1.0), heading))
     write_free_body(body_q, body_qd, joint_q, joint_qd, husky_body[e], husky_q[e], husky_qd[e], pose,
                     wp.vec3(vel[0], vel[1], 0.0), wp.vec3(0.0, 0.0, yaw_rate))
@@ -274,7 +271,7 @@ class World:
         wp.launch(
             platform_kernel,
             dim=self.num_envs,
-            inputs=[tr.drift, tr.amp, tr.omega, tr.phase, self.traj_id, self.t0, self.theta, self.env_time,
+            inputs=[tr, self.traj_id, self.t0, self.theta, self.env_time,
                     self.cfg.substep_dt if advance else 0.0, self.husky_body, self.husky_q, self.husky_qd],
             outputs=[s.body_q, s.body_qd, s.joint_q, s.joint_qd],
             device=self.device,
