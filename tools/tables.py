@@ -107,7 +107,11 @@ def plot_curves(event_files: list[str], path: str, tags=("Train/mean_reward", "L
     fig, axes = plt.subplots(1, len(tags), figsize=(6 * len(tags), 4))
     for ax, tag in zip(axes, tags):
         for ev in event_files:
-            steps, vals = read_scalar(ev, tag)
+            try:
+                steps, vals = read_scalar(ev, tag)
+            except ValueError as e:  # e.g. a run too short to finish any episode
+                print(f"[tables] skipped: {e}")
+                continue
             ax.plot(steps, vals, label=os.path.basename(ev).split(".")[0])
         ax.set_xlabel("iteration")
         ax.set_title(tag)
