@@ -1,7 +1,10 @@
 """Named partial-observability scenarios and ``make_env``.
 
 Scenario names: ``mdp`` (clean), ``flicker_<p>`` (p in [0, 1)), ``noise_<s>`` (s >= 0) and
-``flicker_<p>_noise_<s>``, e.g. ``flicker_0.3``, ``noise_0.25``, ``flicker_0.1_noise_0.2``.
+``flicker_<p>_noise_<s>``, e.g. ``flicker_0.3``, ``noise_0.25``, ``flicker_0.1_noise_0.2``, each optionally
+followed by modifiers: ``_rates`` (per-episode sensor rates in [10, 60] Hz with sample-and-hold),
+``_sync`` (all envs flicker on the same steps) and ``_ramp<N>`` (noise ramped up over N control steps),
+e.g. ``flicker_0.3_rates``, ``noise_0.2_ramp1000000``, ``mdp_rates``.
 ``SCENARIOS`` lists the ten rows of the reference results table.
 """
 
@@ -30,23 +33,41 @@ SCENARIOS = (
 )
 _NUM = r"(\d+(?:\.\d*)?|\.\d+)"
 _PATTERN = re.compile(rf"^(?:flicker_{_NUM})?(?:_?noise_{_NUM})?$")
-_FORMS = "mdp, flicker_<p> (0 <= p < 1), noise_<s> (s >= 0), flicker_<p>_noise_<s>"
+_MODIFIER = re.compile(r"_(rates|sync|ramp\d+)$")
+_FORMS = ("mdp, flicker_<p> (0 <= p < 1), noise_<s> (s >= 0), flicker_<p>_noise_<s>; optional suffixes "
+          "_rates, _sync, _ramp<steps>")
 
 
 def scenario_sensor_cfg(name: str) -> SensorCfg:
     """The ``SensorCfg`` of a scenario name; raises ``ValueError`` listing the valid forms."""
-    if name == "mdp":
-        return SensorCfg()
+    mods: dict = {}
+    base = name
+    while (mm := _MODIFIER.search(base)) is not None:
+        tok = mm.group(1)
+        if tok == "rates":
+            mods["sensor_rates"] = True
+        elif tok == "sync":
+            mods["flicker_sync"] = True
+        else:
+            mods["noise_ramp_steps"] = int(tok[4:])
+        base = base[: mm.start()]
+    if base == "mdp":
+        return SensorCfg(**mods)
+    cfg = _base_sensor_cfg(base, name)
+    return SensorCfg(flicker_p=cfg.flicker_p, noise_s=cfg.noise_s, **mods)
+
+
+def _base_sensor_cfg(name: str, full: str) -> SensorCfg:
     m = _PATTERN.match(name)
     if not name or m is None or (m.group(1) is None and m.group(2) is None) or name.startswith("_"):
-        raise ValueError(f"unknown scenario {name!r}; valid forms: {_FORMS}")
+        raise ValueError(f"unknown scenario {full!r}; valid forms: {_FORMS}")
     p = float(m.group(1)) if m.group(1) is not None else 0.0
     s = float(m.group(2)) if m.group(2) is not None else 0.0
     cfg = SensorCfg(flicker_p=p, noise_s=s)
     try:
         cfg.validate()
     except ValueError as err:
-        raise ValueError(f"scenario {name!r}: {err}; valid forms: {_FORMS}") from None
+        raise ValueError(f"scenario {full!r}: {err}; valid forms: {_FORMS}") from None
     return cfg
 
 

@@ -44,7 +44,10 @@ def test_scenario_names():
     assert scenario_sensor_cfg("noise_0.25").noise_s == 0.25
     c = scenario_sensor_cfg("flicker_0.1_noise_0.2")
     assert (c.flicker_p, c.noise_s) == (0.1, 0.2)
-    for bad in ("flicker", "noise_-1", "flicker_1.0", "mdp2", "flicker_0.3noise_0.1x"):
+    r = scenario_sensor_cfg("flicker_0.3_noise_0.1_rates_sync_ramp500")
+    assert (r.flicker_p, r.noise_s, r.sensor_rates, r.flicker_sync, r.noise_ramp_steps) == (0.3, 0.1, True, True, 500)
+    assert scenario_sensor_cfg("mdp_rates") == SensorCfg(sensor_rates=True)
+    for bad in ("flicker", "noise_-1", "flicker_1.0", "mdp2", "flicker_0.3noise_0.1x", "flicker_0.3_fast", "_rates"):
         with pytest.raises(ValueError, match="valid forms"):
             scenario_sensor_cfg(bad)
 
