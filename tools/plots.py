@@ -11,6 +11,15 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
+def save_figure(fig, path: str) -> str:
+    """Lay out, write (creating the folder) and close a figure; returns ``path``."""
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def plot_landing_paths(path: str, uav: np.ndarray, deck: np.ndarray, alive: np.ndarray, touchdown: list,
                        outcomes: list[str], title: str) -> str:
     """3D and top-down plot of UAV and deck paths for a few trials.
@@ -45,11 +54,7 @@ def plot_landing_paths(path: str, uav: np.ndarray, deck: np.ndarray, alive: np.n
     ax2.set_title("top-down (o = start)")
     ax2.legend(fontsize=7, loc="best")
     fig.suptitle(title)
-    fig.tight_layout()
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def plot_success_bars(path: str, names: list[str], rates: list[float], ci: list[tuple[float, float]],
@@ -67,8 +72,4 @@ def plot_success_bars(path: str, names: list[str], rates: list[float], ci: list[
     ax.set_ylim(0, 110)
     ax.set_ylabel("successful landings [%]")
     ax.set_title(title)
-    fig.tight_layout()
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)

@@ -99,10 +99,7 @@ def read_scalar(event_file: str, tag: str) -> tuple[list[int], list[float]]:
 
 
 def plot_curves(event_files: list[str], path: str, tags=("Train/mean_reward", "Landing/success_rate")) -> str:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from tools.plots import plt, save_figure
 
     fig, axes = plt.subplots(1, len(tags), figsize=(6 * len(tags), 4))
     for ax, tag in zip(axes, tags):
@@ -117,10 +114,7 @@ def plot_curves(event_files: list[str], path: str, tags=("Train/mean_reward", "L
         ax.set_title(tag)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def main(argv=None) -> dict:
