@@ -230,9 +230,9 @@ class LandingEnv(VecEnv):
         s = w.state_0
         wp.launch(K.reset_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
             self._params, self._reset_mask, self._rng_reset, tr,
-            w.drone_body, w.drone_q, w.drone_qd, w.husky_body, w.husky_q, w.husky_qd,
-            w.traj_id, w.t0, w.theta, w.env_time, w.thrust, self._ep_len, self._latch,
+            w.drone_body, w.drone_q, w.drone_qd, w.traj_id, w.t0, w.theta, w.env_time, w.thrust, self._ep_len, self._latch,
             s.body_q, s.body_qd, s.joint_q, s.joint_qd, w.world_mask])
+        w.write_platform(advance=False)
         wp.launch(sensor_reset_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
             self._sensor_params, self._reset_mask, self._rng_sensor, self._sensor_rate, self._sensor_phase,
             self._time_since_valid])

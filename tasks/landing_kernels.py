@@ -10,7 +10,7 @@ import math
 import warp as wp
 
 from uav_warp.events import EVENT_GROUND, EVENT_LANDED, EVENT_NONFINITE, EVENT_ON_DECK, EventGeometry, deck_point_velocity
-from uav_warp.trajectories import PHASE_WINDOW, TrajectoryArrays, platform_state
+from uav_warp.trajectories import PHASE_WINDOW, TrajectoryArrays
 from uav_warp.world import write_free_body
 
 # yaw / tilt term selectors (LandingEnvCfg.yaw_term / tilt_term)
@@ -222,9 +222,6 @@ def reset_kernel(
     drone_body: wp.array[wp.int32],
     drone_q: wp.array[wp.int32],
     drone_qd: wp.array[wp.int32],
-    husky_body: wp.array[wp.int32],
-    husky_q: wp.array[wp.int32],
-    husky_qd: wp.array[wp.int32],
     traj_id: wp.array[wp.int32],
     t0: wp.array[float],
     theta: wp.array[float],
@@ -239,7 +236,8 @@ def reset_kernel(
     world_mask: wp.array[wp.bool],
 ):
     """Re-initialise the envs flagged in ``reset_mask`` (SPEC reset distribution, see LandingEnvCfg) and
-    flag their worlds in ``world_mask`` for ``solver.reset``."""
+    flag their worlds in ``world_mask`` for ``solver.reset``. The platform starts at the env origin
+    (trajectories are shifted so), and ``World.write_platform`` then places it at env time 0."""
     e = wp.tid()
     world_mask[e] = reset_mask[e]
     if not reset_mask[e]:
@@ -252,10 +250,6 @@ def reset_kernel(
     t0[e] = ph
     theta[e] = th
     env_time[e] = 0.0
-    pos, vel, heading, yaw_rate = platform_state(tr, tid, ph, th, 0.0)
-    write_free_body(body_q, body_qd, joint_q, joint_qd, husky_body[e], husky_q[e], husky_qd[e],
-                    wp.transform(wp.vec3(pos[0], pos[1], 0.0), wp.quat_from_axis_angle(wp.vec3(0.0, 0.0, 1.0), heading)),
-                    wp.vec3(vel[0], vel[1], 0.0), wp.vec3(0.0, 0.0, yaw_rate))
 
     r = p.spawn_radius * wp.sqrt(wp.randf(s))
     a = wp.randf(s, -math.pi, math.pi)
@@ -267,7 +261,7 @@ def reset_kernel(
     lv = wp.vec3(wp.randf(s, -1.0, 1.0), wp.randf(s, -1.0, 1.0), wp.randf(s, -1.0, 1.0)) * p.spawn_lin_vel
     av = wp.vec3(wp.randf(s, -1.0, 1.0), wp.randf(s, -1.0, 1.0), wp.randf(s, -1.0, 1.0)) * p.spawn_ang_vel
     write_free_body(body_q, body_qd, joint_q, joint_qd, drone_body[e], drone_q[e], drone_qd[e],
-                    wp.transform(wp.vec3(pos[0] + r * wp.cos(a), pos[1] + r * wp.sin(a), z), q), lv, av)
+                    wp.transform(wp.vec3(r * wp.cos(a), r * wp.sin(a), z), q), lv, av)
     for i in range(4):
         thrust[e, i] = p.hover_thrust
     episode_length[e] = 0
