@@ -32,7 +32,7 @@ import torch  # noqa: E402
 import warp as wp  # noqa: E402
 
 from tasks import make_env  # noqa: E402
-from uav_warp.rotors import RotorModel, action_to_thrust, motor_lag, rotor_wrench_body  # noqa: E402
+from uav_warp.rotors import RotorModel, rotor_wrench_body, step_motors  # noqa: E402
 
 
 @wp.kernel
@@ -51,12 +51,7 @@ def raw_quadrotor_kernel(
 ):
     """Reference ceiling: a complete quadrotor rigid-body substep in one kernel (semi-implicit Euler)."""
     e = wp.tid()
-    t = wp.vec4()
-    for i in range(4):
-        ti = motor_lag(thrust[e, i], action_to_thrust(actions[e, i], m.thrust_max), m.lag_up, m.lag_down)
-        thrust[e, i] = ti
-        t[i] = ti
-    f_b, tau_b = rotor_wrench_body(m, t)
+    f_b, tau_b = rotor_wrench_body(m, step_motors(m, actions, thrust, e))
     q = rot[e]
     w_b = omega[e]
     v_b = wp.quat_rotate_inv(q, vel[e])

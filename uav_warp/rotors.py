@@ -73,6 +73,17 @@ def motor_lag(thrust: float, cmd: float, lag_up: float, lag_down: float) -> floa
 
 
 @wp.func
+def step_motors(m: RotorModel, actions: wp.array2d[float], thrust: wp.array2d[float], e: int) -> wp.vec4:
+    """Advance env e's four motors one substep towards their commands; store and return the thrusts [N]."""
+    t = wp.vec4()
+    for i in range(4):
+        ti = motor_lag(thrust[e, i], action_to_thrust(actions[e, i], m.thrust_max), m.lag_up, m.lag_down)
+        thrust[e, i] = ti
+        t[i] = ti
+    return t
+
+
+@wp.func
 def rotor_wrench_body(m: RotorModel, t: wp.vec4):
     """Total thrust force and torque of the four rotors in the body frame (force [N], torque [N m])."""
     ez = wp.vec3(0.0, 0.0, 1.0)
@@ -97,13 +108,7 @@ def rotor_kernel(
     drone's world-frame wrench into ``body_f``."""
     e = wp.tid()
     b = drone_body[e]
-    t = wp.vec4()
-    for i in range(4):
-        cmd = action_to_thrust(actions[e, i], model.thrust_max)
-        ti = motor_lag(thrust[e, i], cmd, model.lag_up, model.lag_down)
-        thrust[e, i] = ti
-        t[i] = ti
-    f_b, tau_b = rotor_wrench_body(model, t)
+    f_b, tau_b = rotor_wrench_body(model, step_motors(model, actions, thrust, e))
 
     q = wp.transform_get_rotation(body_q[b])
     v_w = wp.spatial_top(body_qd[b])
