@@ -1,6 +1,7 @@
 """Results-table assembly from play.json fixture files."""
 
 import json
+import os
 
 from tools.tables import REFERENCE_TABLE2, TABLE2_ROWS, main
 
@@ -25,3 +26,35 @@ def test_table2_and_ablation_from_fixture_files(tmp_path):
     md = (tmp_path / "t" / "table2.md").read_text()
     assert md.startswith("| scenario | ppo | rpo_full |") and "| mdp | - | 99/100 |" in md
     assert (tmp_path / "t" / "ablation.csv").read_text().splitlines()[0].startswith("scenario,ppo,rpo")
+
+
+def _events(log_dir, values):
+    from torch.utils.tensorboard import SummaryWriter
+
+    w = SummaryWriter(str(log_dir))
+    for it, v in enumerate(values):
+        w.add_scalar("Train/mean_reward", v, it)
+    w.close()
+    (ev,) = log_dir.glob("events.out.tfevents.*")
+    return ev
+
+
+def test_scenario_curves_from_event_files_and_from_their_json(tmp_path):
+    from tools.tables import load_curves, split_run_name
+
+    assert split_run_name("rpo_full_flicker_0.3") == ("rpo_full", "flicker_0.3")
+    assert split_run_name("rpo_critic_noise_0.25") == ("rpo_critic", "noise_0.25")
+    assert split_run_name("rpo_flicker_0.1_noise_0.25") == ("rpo", "flicker_0.1_noise_0.25")
+    files = []
+    for name, vals in {"rpo_full_flicker_0.3": [1.0, 2.0, 3.0], "ppo_flicker_0.3": [1.0, 1.5],
+                       "rpo_full_noise_0.2": [4.0]}.items():
+        ev = _events(tmp_path / "logs" / name, vals)
+        files.append(str(ev.rename(tmp_path / f"{name}.tfevents")))
+    files.append(str(_events(tmp_path / "logs" / "ppo_noise_0.2", [2.0])))  # rsl_rl's own file name
+    out = main(["--scenario_curves", *files, "--out", str(tmp_path / "t")])
+    curves = json.loads((tmp_path / "t" / "curves.json").read_text())
+    assert curves["rpo_full_flicker_0.3"]["Train/mean_reward"] == [[0, 1.0], [1, 2.0], [2, 3.0]]
+    assert set(curves) == {"rpo_full_flicker_0.3", "ppo_flicker_0.3", "rpo_full_noise_0.2", "ppo_noise_0.2"}
+    assert os.path.getsize(out["scenario_curves"]) > 10_000
+    again = main(["--scenario_curves", str(tmp_path / "t" / "curves.json"), "--out", str(tmp_path / "t2")])
+    assert load_curves([str(tmp_path / "t2" / "curves.json")]) == curves and os.path.isfile(again["scenario_curves"])

@@ -5,6 +5,8 @@
 - A short CPU training on the real landing env writes every artefact (rsl_rl checkpoints, params, TensorBoard
   scalars incl. landing success rate, policy_small.pt, summary.json), checkpoints reload to identical actions,
   --init_from / Ctrl-C behave, and play.py evaluates a checkpoint into a valid play.json.
+- Fine-tuning the committed MDP policy on flicker 0.3 (real env, 256 envs, 24 iterations) clearly beats the same
+  run with a zero learning rate.
 """
 
 from __future__ import annotations
@@ -233,6 +235,23 @@ def test_init_from_small_and_full_checkpoints(trained, tmp_path):
         loaded = r2.alg.actor.state_dict()
         assert all(torch.equal(source[k], loaded[k]) for k in source)
         assert r2.current_learning_iteration == 0  # fine-tuning restarts the iteration counter
+
+
+def test_fine_tuning_on_the_real_env_learns(tmp_path):
+    """Learning on the real landing env (CPU): the committed MDP policy, run with 30 % of its observation
+    frames zeroed, is fine-tuned for two dozen iterations on 256 envs (the issue-4 recipe, scaled down). The
+    per-step reward of the last rollout must clearly beat the same run with a zero learning rate (same seed,
+    same envs, same episode phase: the rise every run shows as the UAVs close in on the deck is not learning)."""
+    ckpt = os.path.join(ROOT, "checkpoints", "rpo_full_mdp.pt")
+
+    def run(name: str, lr: str) -> dict:
+        return train.main(["--num_envs", "256", "--algo", "rpo_full", "--scenario", "flicker_0.3", "--init_from",
+                           ckpt, "--max_iterations", "24", "--seed", "0", "--device", "cpu", "--log_dir",
+                           str(tmp_path / name), "--agent", f"algorithm.learning_rate={lr}"])
+
+    frozen, tuned = run("frozen", "0.0"), run("tuned", "1e-3")
+    assert frozen["mean_step_reward_first"] == pytest.approx(tuned["mean_step_reward_first"], rel=0.05)
+    assert tuned["mean_step_reward_last"] > frozen["mean_step_reward_last"] + 0.3, (frozen, tuned)
 
 
 def test_ctrl_c_saves_checkpoint(tmp_path, monkeypatch):

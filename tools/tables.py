@@ -5,9 +5,14 @@ reference numbers, and draw training-reward curves from TensorBoard event files.
     python tools/tables.py --ppo results/ppo/play.json --rpo_full results/rpo_full/play.json \\
         --lee_ekf results/lee_ekf_naive/play.json --out docs/tables
     python tools/tables.py --curves docs/runs/rpo_full_mdp.tfevents docs/runs/ppo_mdp.tfevents --out docs/tables
+    python tools/tables.py --scenario_curves runs/*_flicker_0.3.tfevents ... --out docs/tables
 
 Each ``--<column>`` takes one or more play.json files (their scenarios are merged; a later file wins).
-Outputs in ``--out``: ``table2.md``/``.csv``, ``ablation.md``/``.csv``, ``tables.json``, ``training_curves.png``.
+Outputs in ``--out``: ``table2.md``/``.csv``, ``ablation.md``/``.csv``, ``tables.json``, ``training_curves.png``
+(``--curves``: reward and success rate of each run), ``scenario_curves.png`` (``--scenario_curves``: one panel
+per scenario, one line per algorithm; the runs are named ``<algo>_<scenario>.tfevents``) with ``curves.json``,
+the plotted series, which ``--scenario_curves`` also accepts in place of event files (the figure then
+regenerates without the multi-MB event files).
 """
 
 from __future__ import annotations
@@ -98,7 +103,78 @@ def read_scalar(event_file: str, tag: str) -> tuple[list[int], list[float]]:
     return [e.step for e in ev], [e.value for e in ev]
 
 
-def plot_curves(event_files: list[str], path: str, tags=("Train/mean_reward", "Landing/success_rate")) -> str:
+CURVE_TAGS = ("Train/mean_reward", "Landing/success_rate")
+
+
+def run_name(path: str) -> str:
+    """``<algo>_<scenario>`` of an event file: its name without ``.tfevents`` (or, for rsl_rl's
+    ``events.out.tfevents.*``, the name of its log dir)."""
+    base = os.path.basename(path)
+    if base.startswith("events.out.tfevents"):
+        return os.path.basename(os.path.dirname(os.path.abspath(path)))
+    return base[: -len(".tfevents")] if base.endswith(".tfevents") else os.path.splitext(base)[0]
+
+
+def split_run_name(name: str) -> tuple[str, str]:
+    """``("rpo_full", "flicker_0.3")`` from ``rpo_full_flicker_0.3`` (longest algorithm prefix wins)."""
+    from rl.configs import ALGOS
+
+    for algo in sorted(ALGOS, key=len, reverse=True):
+        if name.startswith(algo + "_"):
+            return algo, name[len(algo) + 1:]
+    raise ValueError(f"run {name!r} is not named <algo>_<scenario> (algos: {', '.join(ALGOS)})")
+
+
+def load_curves(paths: list[str], tags=CURVE_TAGS) -> dict[str, dict[str, list[list[float]]]]:
+    """``{run name: {tag: [[iteration, value], ...]}}`` from event files and/or curves.json files."""
+    curves: dict[str, dict[str, list[list[float]]]] = {}
+    for p in paths:
+        if p.endswith(".json"):
+            with open(p, encoding="utf-8") as f:
+                curves.update(json.load(f))
+            continue
+        series = {}
+        for tag in tags:
+            try:
+                steps, vals = read_scalar(p, tag)
+            except ValueError as e:  # e.g. a run too short to finish any episode
+                print(f"[tables] skipped: {e}")
+                continue
+            series[tag] = [[s, v] for s, v in zip(steps, vals)]
+        curves[run_name(p)] = series
+    return curves
+
+
+def plot_scenario_curves(curves: dict, path: str, tag: str = "Train/mean_reward") -> str:
+    """One panel per scenario (ordered as Table 2), one line per algorithm."""
+    from rl.configs import ALGOS
+    from tools.plots import plt, save_figure
+
+    by_scen: dict[str, dict[str, list]] = {}
+    for name, series in curves.items():
+        algo, scen = split_run_name(name)
+        if tag in series:
+            by_scen.setdefault(scen, {})[algo] = series[tag]
+    order = [s for s in TABLE2_ROWS if s in by_scen] + sorted(set(by_scen) - set(TABLE2_ROWS))
+    if not order:
+        raise ValueError(f"no run has the scalar {tag!r}")
+    cols = min(3, len(order))
+    rows = -(-len(order) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(5 * cols, 3.4 * rows), squeeze=False)
+    for ax in axes.flat[len(order):]:
+        ax.set_visible(False)
+    for ax, scen in zip(axes.flat, order):
+        for algo, pts in sorted(by_scen[scen].items()):  # one colour per algorithm in every panel
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], label=algo, color=f"C{ALGOS.index(algo)}")
+        ax.set_title(scen)
+        ax.set_xlabel("iteration")
+        ax.set_ylabel(tag)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    return save_figure(fig, path)
+
+
+def plot_curves(event_files: list[str], path: str, tags=CURVE_TAGS) -> str:
     from tools.plots import plt, save_figure
 
     fig, axes = plt.subplots(1, len(tags), figsize=(6 * len(tags), 4))
@@ -109,7 +185,7 @@ def plot_curves(event_files: list[str], path: str, tags=("Train/mean_reward", "L
             except ValueError as e:  # e.g. a run too short to finish any episode
                 print(f"[tables] skipped: {e}")
                 continue
-            ax.plot(steps, vals, label=os.path.basename(ev).split(".")[0])
+            ax.plot(steps, vals, label=run_name(ev))
         ax.set_xlabel("iteration")
         ax.set_title(tag)
         ax.grid(alpha=0.3)
@@ -122,15 +198,18 @@ def main(argv=None) -> dict:
     for c in sorted(set(TABLE2_COLUMNS) | set(ABLATION_COLUMNS)):
         ap.add_argument(f"--{c}", nargs="+", default=[], metavar="PLAY_JSON", help=f"play.json file(s) of {c}")
     ap.add_argument("--curves", nargs="+", default=[], metavar="TFEVENTS", help="TensorBoard event files to plot")
+    ap.add_argument("--scenario_curves", nargs="+", default=[], metavar="FILE",
+                    help="<algo>_<scenario>.tfevents files and/or curves.json: reward per scenario panel")
     ap.add_argument("--out", required=True, help="output directory")
     args = ap.parse_args(argv)
     for c in set(TABLE2_COLUMNS) | set(ABLATION_COLUMNS):
         for p in getattr(args, c):
             if not os.path.isfile(p):
                 ap.error(f"--{c}: no such file {p!r}")
-    for p in args.curves:
-        if not os.path.isfile(p):
-            ap.error(f"--curves: no such file {p!r}")
+    for opt in ("curves", "scenario_curves"):
+        for p in getattr(args, opt):
+            if not os.path.isfile(p):
+                ap.error(f"--{opt}: no such file {p!r}")
     os.makedirs(args.out, exist_ok=True)
     results = {c: load_results(getattr(args, c)) for c in set(TABLE2_COLUMNS) | set(ABLATION_COLUMNS)}
     t2 = build_table(TABLE2_ROWS, TABLE2_COLUMNS, results, REFERENCE_TABLE2, ("PPO", "RPO-LSTM", "Lee-EKF"))
@@ -141,6 +220,11 @@ def main(argv=None) -> dict:
     out = {"table2": t2, "ablation": ab}
     if args.curves:
         out["curves"] = plot_curves(args.curves, os.path.join(args.out, "training_curves.png"))
+    if args.scenario_curves:
+        curves = load_curves(args.scenario_curves)
+        with open(os.path.join(args.out, "curves.json"), "w", encoding="utf-8") as f:
+            json.dump(curves, f, separators=(",", ":"))
+        out["scenario_curves"] = plot_scenario_curves(curves, os.path.join(args.out, "scenario_curves.png"))
     with open(os.path.join(args.out, "tables.json"), "w", encoding="utf-8") as f:
         json.dump(out, f, indent=2)
     print(to_markdown(t2))

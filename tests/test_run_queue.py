@@ -1,0 +1,77 @@
+"""tools/run_queue.py: the job plan, the MDP selection and the deadline logic (no training is run)."""
+
+import json
+
+import pytest
+
+from tools import run_queue
+
+
+def _play(path, successes):
+    path.write_text(json.dumps({"scenarios": {"mdp": {"trials": 500, "successes": successes}}}))
+
+
+def _names(args, state):
+    return [j.name for j in run_queue.plan(args, state)]
+
+
+def _cmd(args, state, name):
+    (job,) = [j for j in run_queue.plan(args, state) if j.name == name]
+    return job.commands[0]
+
+
+def test_plan_order_and_defaults(tmp_path):
+    args = run_queue.parse_args(["--list", "--state", str(tmp_path)])
+    names = _names(args, tmp_path)
+    assert names[:4] == ["eval_base", "rpo_full_mdp_g995", "rpo_full_mdp_g998", "select"]
+    assert names[-1] == "benchmark"
+    assert sum(n.startswith("ft_rpo_full_") for n in names) == 9 and sum(n.startswith("ft_ppo_") for n in names) == 9
+    for algo in ("rpo", "rpo_critic", "rpo_lstm"):
+        assert f"{algo}_mdp" in names
+        assert {f"ft_{algo}_{s}" for s in run_queue.ABLATION_SCENARIOS} <= set(names)
+    assert "ppo_mdp" not in names  # committed ppo checkpoint reused while gamma stays 0.99
+    cmd = _cmd(args, tmp_path, "ft_rpo_full_flicker_0.5")
+    assert cmd[cmd.index("--init_from") + 1] == "checkpoints/rpo_full_mdp.pt"
+    assert cmd[cmd.index("--max_iterations") + 1] == "150" and cmd[cmd.index("--num_envs") + 1] == "4096"
+
+
+def test_select_picks_most_successes_and_propagates_gamma(tmp_path):
+    args = run_queue.parse_args(["--list", "--state", str(tmp_path), "--ft_iterations", "40"])
+    res = tmp_path / "results"
+    res.mkdir()
+    _play(res / "rpo_full_mdp_base_play.json", 480)
+    _play(res / "rpo_full_mdp_g995_play.json", 493)
+    _play(res / "rpo_full_mdp_g998_play.json", 490)
+    run_queue.select(args, tmp_path)
+    sel = json.loads((tmp_path / "select.json").read_text())
+    assert sel["gamma"] == 0.995 and sel["successes"] == 493 and sel["checkpoint"].endswith("rpo_full_mdp_g995.pt")
+    names = _names(args, tmp_path)
+    assert "ppo_mdp" in names and names.index("ppo_mdp") < names.index("ft_ppo_flicker_0.3")
+    ft = _cmd(args, tmp_path, "ft_rpo_full_noise_0.2")
+    assert ft[ft.index("--init_from") + 1] == sel["checkpoint"] and "algorithm.gamma=0.995" in ft
+    ppo = _cmd(args, tmp_path, "ft_ppo_noise_0.2")
+    assert ppo[ppo.index("--init_from") + 1].endswith("ppo_mdp/policy_small.pt")
+
+
+def test_select_tie_keeps_committed_checkpoint(tmp_path):
+    args = run_queue.parse_args(["--list", "--state", str(tmp_path), "--gammas", "0.995"])
+    (tmp_path / "results").mkdir()
+    _play(tmp_path / "results" / "rpo_full_mdp_base_play.json", 490)
+    _play(tmp_path / "results" / "rpo_full_mdp_g995_play.json", 490)
+    run_queue.select(args, tmp_path)
+    sel = json.loads((tmp_path / "select.json").read_text())
+    assert sel["checkpoint"] == "checkpoints/rpo_full_mdp.pt" and sel["gamma"] == 0.99
+
+
+def test_deadline_leaves_jobs_for_the_next_call(tmp_path):
+    run_queue.main(["--out", str(tmp_path / "out"), "--state", str(tmp_path / "s"), "--deadline", "5"])
+    log = (tmp_path / "out" / "queue.log").read_text()
+    assert "stop: eval_base needs" in log and not list((tmp_path / "s" / "done").iterdir())
+    assert not (tmp_path / "out" / "results.tar.gz").exists()
+
+
+@pytest.mark.parametrize("argv", [["--deadline", "0", "--out", "x"], ["--ft_iterations", "0", "--list"], []])
+def test_rejects_bad_options(argv, capsys):
+    with pytest.raises(SystemExit):
+        run_queue.parse_args(argv)
+    assert "--" in capsys.readouterr().err

@@ -1,0 +1,244 @@
+"""Resumable job queue for the results pipeline on a time-limited GPU machine.
+
+The device machine runs one command of at most ~10 minutes per call and keeps ``/tmp`` only while it stays
+warm, so the pipeline of ``tools/reproduce.sh`` (MDP training, per-scenario fine-tuning, ablations) is cut
+into jobs that each call runs until a deadline. Every call runs the *same* command; jobs already done (a
+marker under ``--state``) are skipped, a job whose estimated duration does not fit the time left is left for
+the next call, and the files of the jobs finished in this call are packed into ``OUT/results.tar.gz``
+(with ``OUT/queue.log``), so that whatever ran comes back even if the machine is later lost::
+
+    python tools/run_queue.py --out $OUT --deadline 540            # repeat while device time lasts
+    python tools/run_queue.py --list                                # the plan, with estimates
+
+The plan (in order):
+
+1. ``eval_base``: the committed ``checkpoints/rpo_full_mdp.pt`` on ``--select_trials`` held-out trials of
+   ``--select_seed`` (a set used for this selection only).
+2. ``rpo_full_mdp_g<gamma>`` for each ``--gammas``: ``rpo_full`` on ``mdp`` from scratch (4096 envs, 500
+   iterations) with that discount, evaluated on the same trials.
+3. ``select``: the MDP policy with the most successes (ties: the committed one) becomes the initial policy of
+   every ``rpo_full`` fine-tuning run, and its gamma the gamma of every later run (fair ablations).
+4. ``ft_rpo_full_<scenario>`` for each scenario: fine-tune for ``--ft_iterations``.
+5. ``ppo_mdp`` (retrained only if the selected gamma differs from the committed checkpoint's 0.99), then
+   ``ft_ppo_<scenario>``.
+6. ablations ``rpo``, ``rpo_critic``, ``rpo_lstm``: MDP training, then fine-tuning on the three ablation
+   scenarios.
+7. ``benchmark``: ``tools/benchmark.py`` at 1024 ... 65536 envs on the current step.
+
+Training and evaluation go through ``tools/train.py`` and ``tools/play.py`` exactly as documented; this
+module only orders them. Evaluation of the fine-tuned policies is left to ``tools/evaluate_checkpoints.sh``
+(31 s per 100 trials on a 2-core CPU), which keeps device time for training.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import tarfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+TABLE_SCENARIOS = ("flicker_0.3", "flicker_0.4", "flicker_0.5", "noise_0.15", "noise_0.2", "noise_0.25",
+                   "flicker_0.1_noise_0.15", "flicker_0.1_noise_0.2", "flicker_0.1_noise_0.25")
+ABLATION_SCENARIOS = ("flicker_0.3", "noise_0.25", "flicker_0.1_noise_0.25")
+SECONDS_PER_ITERATION = {"rpo_full": 0.26, "rpo_lstm": 0.26, "ppo": 0.12, "rpo": 0.12, "rpo_critic": 0.12}
+"""H100 seconds per training iteration at 4096 envs (measured: rpo_full 125.7 s, ppo 56.7 s for 500)."""
+STARTUP_S = 20.0
+"""Process start, imports and cached-kernel load per tools/*.py call (estimate)."""
+COMPILE_S = 120.0
+"""Extra first-call time on a fresh machine: CUDA kernel compilation (estimate)."""
+COMMITTED_GAMMA = 0.99
+
+
+@dataclass
+class Job:
+    name: str
+    est_s: float
+    commands: list[list[str]] = field(default_factory=list)
+    outputs: dict[str, str] = field(default_factory=dict)
+    """result file name -> produced path (copied into the state's results dir when the job succeeds)."""
+
+
+NUM_ENVS = [4096]
+"""Training envs (``--num_envs``; module state so the job builders stay short)."""
+
+
+def _train(algo: str, scenario: str, iterations: int, log_dir: Path, gamma: float, init_from: str | None) -> list[str]:
+    cmd = [sys.executable, "tools/train.py", "--num_envs", str(NUM_ENVS[0]), "--algo", algo, "--scenario", scenario,
+           "--max_iterations", str(iterations), "--seed", "0", "--log_dir", str(log_dir),
+           "--agent", f"algorithm.gamma={gamma}"]
+    if init_from:
+        cmd += ["--init_from", init_from]
+    return cmd
+
+
+def _play(ckpt: str, trials: int, seed: int, out: Path) -> list[str]:
+    return [sys.executable, "tools/play.py", "--checkpoint", ckpt, "--scenarios", "mdp", "--trials", str(trials),
+            "--seed", str(seed), "--out", str(out)]
+
+
+def _training_outputs(stem: str, log_dir: Path) -> dict[str, str]:
+    return {f"{stem}.pt": str(log_dir / "policy_small.pt"), f"{stem}_summary.json": str(log_dir / "summary.json"),
+            f"{stem}.tfevents": str(log_dir / "events.out.tfevents*")}
+
+
+def plan(args, state: Path) -> list[Job]:
+    """The job list; jobs after ``select`` read its choice from ``state/select.json`` (defaults before it)."""
+    logs = state / "logs"
+    sel = json.loads((state / "select.json").read_text()) if (state / "select.json").exists() else {}
+    gamma = sel.get("gamma", COMMITTED_GAMMA)
+    best = sel.get("checkpoint", "checkpoints/rpo_full_mdp.pt")
+    jobs = [Job("eval_base", STARTUP_S + 10, [_play("checkpoints/rpo_full_mdp.pt", args.select_trials,
+                                                    args.select_seed, logs / "eval_base")],
+                {"rpo_full_mdp_base_play.json": str(logs / "eval_base" / "play.json")})]
+    for g in args.gammas:
+        stem = f"rpo_full_mdp_g{str(g).replace('0.', '')}"
+        log = logs / stem
+        jobs.append(Job(stem, 2 * STARTUP_S + 10 + args.mdp_iterations * SECONDS_PER_ITERATION["rpo_full"],
+                        [_train("rpo_full", "mdp", args.mdp_iterations, log, g, None),
+                         _play(str(log / "policy_small.pt"), args.select_trials, args.select_seed, log / "play")],
+                        {**_training_outputs(stem, log), f"{stem}_play.json": str(log / "play" / "play.json")}))
+    jobs.append(Job("select", 1.0))
+
+    def fine_tune(algo: str, init: str, scenarios) -> None:
+        for scen in scenarios:
+            stem = f"{algo}_{scen}"
+            log = logs / stem
+            jobs.append(Job(f"ft_{stem}", STARTUP_S + args.ft_iterations * SECONDS_PER_ITERATION[algo],
+                            [_train(algo, scen, args.ft_iterations, log, gamma, init)], _training_outputs(stem, log)))
+
+    def mdp(algo: str) -> str:
+        log = logs / f"{algo}_mdp"
+        jobs.append(Job(f"{algo}_mdp", STARTUP_S + args.mdp_iterations * SECONDS_PER_ITERATION[algo],
+                        [_train(algo, "mdp", args.mdp_iterations, log, gamma, None)], _training_outputs(f"{algo}_mdp", log)))
+        return str(log / "policy_small.pt")
+
+    fine_tune("rpo_full", best, TABLE_SCENARIOS)
+    ppo_init = "checkpoints/ppo_mdp.pt" if gamma == COMMITTED_GAMMA else mdp("ppo")
+    fine_tune("ppo", ppo_init, TABLE_SCENARIOS)
+    for algo in ("rpo", "rpo_critic", "rpo_lstm"):
+        fine_tune(algo, mdp(algo), ABLATION_SCENARIOS)
+    bench = logs / "benchmark.json"
+    jobs.append(Job("benchmark", STARTUP_S + 90, [[sys.executable, "tools/benchmark.py", "--num_envs",
+                                                    "1024,4096,16384,65536", "--out", str(bench)]],
+                    {"benchmarks_h100.json": str(bench)}))
+    return jobs
+
+
+def select(args, state: Path) -> None:
+    """Pick the MDP policy with the most successes on the selection trials."""
+    res = state / "results"
+    cands = [("checkpoints/rpo_full_mdp.pt", COMMITTED_GAMMA, res / "rpo_full_mdp_base_play.json")]
+    for g in args.gammas:
+        stem = f"rpo_full_mdp_g{str(g).replace('0.', '')}"
+        cands.append((str(res / f"{stem}.pt"), g, res / f"{stem}_play.json"))
+    scored = []
+    for ckpt, g, play in cands:
+        if play.exists():
+            row = json.loads(play.read_text())["scenarios"]["mdp"]
+            scored.append((row["successes"], -len(scored), ckpt, g))
+    succ, _, ckpt, g = max(scored)
+    (state / "select.json").write_text(json.dumps({"checkpoint": ckpt, "gamma": g, "successes": succ,
+                                                   "candidates": [s[2:] + (s[0],) for s in scored]}, indent=1))
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--out", default=None, help="where this call's results go (the device tool's $OUT)")
+    p.add_argument("--state", default="/tmp/uav_queue", help="queue state dir (default /tmp/uav_queue)")
+    p.add_argument("--deadline", type=float, default=540.0, help="seconds this call may run (default 540)")
+    p.add_argument("--gammas", type=float, nargs="*", default=[0.995, 0.998], help="MDP gamma variants")
+    p.add_argument("--num_envs", type=int, default=4096, help="training envs (default 4096)")
+    p.add_argument("--mdp_iterations", type=int, default=500, help="MDP training iterations (default 500)")
+    p.add_argument("--ft_iterations", type=int, default=150, help="fine-tuning iterations (default 150)")
+    p.add_argument("--select_trials", type=int, default=500, help="trials of the MDP selection (default 500)")
+    p.add_argument("--select_seed", type=int, default=11, help="held-out seed of the MDP selection (default 11)")
+    p.add_argument("--list", action="store_true", help="print the plan and exit")
+    args = p.parse_args(argv)
+    if min(args.deadline, args.ft_iterations, args.mdp_iterations, args.select_trials, args.num_envs) <= 0:
+        p.error("--deadline, --num_envs, --mdp_iterations, --ft_iterations and --select_trials must be positive")
+    if not args.list and args.out is None:
+        p.error("--out is required (unless --list)")
+    NUM_ENVS[0] = args.num_envs
+    return args
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = parse_args(argv)
+    state = Path(args.state)
+    (state / "done").mkdir(parents=True, exist_ok=True)
+    (state / "results").mkdir(exist_ok=True)
+    if args.list:
+        for job in plan(args, state):
+            mark = "done" if (state / "done" / job.name).exists() else ""
+            print(f"{job.name:32s} {job.est_s:6.0f} s  {mark}")
+        return
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.monotonic()
+    fresh = not (state / "warm").exists()
+    log_lines, finished = [], []
+
+    def log(msg: str) -> None:
+        line = f"[{time.monotonic() - t0:6.1f}s] {msg}"
+        print(line, flush=True)
+        log_lines.append(line)
+
+    while True:
+        pending = [j for j in plan(args, state) if not (state / "done" / j.name).exists()]
+        if not pending:
+            log("queue empty")
+            break
+        job = pending[0]
+        est = job.est_s + (COMPILE_S if fresh else 0.0)
+        left = args.deadline - (time.monotonic() - t0)
+        if est > left:
+            log(f"stop: {job.name} needs ~{est:.0f} s, {left:.0f} s left")
+            break
+        if job.name == "select":
+            select(args, state)
+            log(f"select: {(state / 'select.json').read_text()}")
+        else:
+            log(f"start {job.name} (est {est:.0f} s)")
+            ok = True
+            for cmd in job.commands:
+                left = args.deadline - (time.monotonic() - t0)
+                try:
+                    r = subprocess.run(cmd, cwd=ROOT, timeout=max(left, 1.0), capture_output=True, text=True)
+                except subprocess.TimeoutExpired:
+                    log(f"timeout in {job.name}: {' '.join(cmd)}")
+                    ok = False
+                    break
+                keep = [ln for ln in r.stdout.splitlines() if ln.startswith(("[train]", "| mdp", "[play]"))]
+                for ln in keep[-6:]:
+                    log("  " + ln)
+                if r.returncode != 0:
+                    log(f"FAILED rc={r.returncode}: {' '.join(cmd)}\n{r.stderr[-3000:]}")
+                    ok = False
+                    break
+            if not ok:
+                break
+            for name, src in job.outputs.items():
+                matches = sorted(Path(src).parent.glob(Path(src).name), key=lambda f: f.stat().st_mtime)
+                shutil.copy(matches[-1], state / "results" / name)  # newest: a timed-out try may have left one
+                finished.append(name)
+            log(f"done {job.name}")
+        (state / "done" / job.name).touch()
+        (state / "warm").touch()
+        fresh = False
+    if finished or (state / "select.json").exists():
+        with tarfile.open(out / "results.tar.gz", "w:gz") as tar:
+            for name in finished:
+                tar.add(state / "results" / name, arcname=name)
+            if (state / "select.json").exists():
+                tar.add(state / "select.json", arcname="select.json")
+    (out / "queue.log").write_text("\n".join(log_lines) + "\n")
+
+
+if __name__ == "__main__":
+    main()
