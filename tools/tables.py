@@ -106,6 +106,14 @@ def read_scalar(event_file: str, tag: str) -> tuple[list[int], list[float]]:
 CURVE_TAGS = ("Train/mean_reward", "Landing/success_rate")
 
 
+def _scalar_or_none(event_file: str, tag: str) -> tuple[list[int], list[float]] | None:
+    try:
+        return read_scalar(event_file, tag)
+    except ValueError as e:  # e.g. a run too short to finish any episode
+        print(f"[tables] skipped: {e}")
+        return None
+
+
 def run_name(path: str) -> str:
     """``<algo>_<scenario>`` of an event file: its name without ``.tfevents`` (or, for rsl_rl's
     ``events.out.tfevents.*``, the name of its log dir)."""
@@ -133,15 +141,8 @@ def load_curves(paths: list[str], tags=CURVE_TAGS) -> dict[str, dict[str, list[l
             with open(p, encoding="utf-8") as f:
                 curves.update(json.load(f))
             continue
-        series = {}
-        for tag in tags:
-            try:
-                steps, vals = read_scalar(p, tag)
-            except ValueError as e:  # e.g. a run too short to finish any episode
-                print(f"[tables] skipped: {e}")
-                continue
-            series[tag] = [[s, v] for s, v in zip(steps, vals)]
-        curves[run_name(p)] = series
+        found = {tag: _scalar_or_none(p, tag) for tag in tags}
+        curves[run_name(p)] = {tag: [[s, v] for s, v in zip(*sv)] for tag, sv in found.items() if sv}
     return curves
 
 
@@ -180,12 +181,8 @@ def plot_curves(event_files: list[str], path: str, tags=CURVE_TAGS) -> str:
     fig, axes = plt.subplots(1, len(tags), figsize=(6 * len(tags), 4))
     for ax, tag in zip(axes, tags):
         for ev in event_files:
-            try:
-                steps, vals = read_scalar(ev, tag)
-            except ValueError as e:  # e.g. a run too short to finish any episode
-                print(f"[tables] skipped: {e}")
-                continue
-            ax.plot(steps, vals, label=run_name(ev))
+            if sv := _scalar_or_none(ev, tag):
+                ax.plot(*sv, label=run_name(ev))
         ax.set_xlabel("iteration")
         ax.set_title(tag)
         ax.grid(alpha=0.3)
