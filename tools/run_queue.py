@@ -43,9 +43,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-TABLE_SCENARIOS = ("flicker_0.3", "flicker_0.4", "flicker_0.5", "noise_0.15", "noise_0.2", "noise_0.25",
-                   "flicker_0.1_noise_0.15", "flicker_0.1_noise_0.2", "flicker_0.1_noise_0.25")
-ABLATION_SCENARIOS = ("flicker_0.3", "noise_0.25", "flicker_0.1_noise_0.25")
+sys.path.insert(0, str(ROOT))
+
+from tools.tables import ABLATION_ROWS as ABLATION_SCENARIOS  # noqa: E402
+from tools.tables import TABLE2_ROWS  # noqa: E402
+
+TABLE_SCENARIOS = tuple(s for s in TABLE2_ROWS if s != "mdp")
+"""The nine POMDP rows of Table 2, each fine-tuned from the MDP policy."""
 SECONDS_PER_ITERATION = {"rpo_full": 0.26, "rpo_lstm": 0.26, "ppo": 0.12, "rpo": 0.12, "rpo_critic": 0.12}
 """H100 seconds per training iteration at 4096 envs (measured: rpo_full 125.7 s, ppo 56.7 s for 500)."""
 STARTUP_S = 20.0
@@ -53,6 +57,7 @@ STARTUP_S = 20.0
 COMPILE_S = 120.0
 """Extra first-call time on a fresh machine: CUDA kernel compilation (estimate)."""
 COMMITTED_GAMMA = 0.99
+COMMITTED_MDP = "checkpoints/rpo_full_mdp.pt"
 
 
 @dataclass
@@ -64,12 +69,9 @@ class Job:
     """result file name -> produced path (copied into the state's results dir when the job succeeds)."""
 
 
-NUM_ENVS = [4096]
-"""Training envs (``--num_envs``; module state so the job builders stay short)."""
-
-
-def _train(algo: str, scenario: str, iterations: int, log_dir: Path, gamma: float, init_from: str | None) -> list[str]:
-    cmd = [sys.executable, "tools/train.py", "--num_envs", str(NUM_ENVS[0]), "--algo", algo, "--scenario", scenario,
+def _train(args, algo: str, scenario: str, iterations: int, log_dir: Path, gamma: float,
+           init_from: str | None) -> list[str]:
+    cmd = [sys.executable, "tools/train.py", "--num_envs", str(args.num_envs), "--algo", algo, "--scenario", scenario,
            "--max_iterations", str(iterations), "--seed", "0", "--log_dir", str(log_dir),
            "--agent", f"algorithm.gamma={gamma}"]
     if init_from:
@@ -82,6 +84,11 @@ def _play(ckpt: str, trials: int, seed: int, out: Path) -> list[str]:
             "--seed", str(seed), "--out", str(out)]
 
 
+def _gamma_stem(gamma: float) -> str:
+    """``rpo_full_mdp_g995`` for gamma 0.995."""
+    return f"rpo_full_mdp_g{str(gamma).replace('0.', '')}"
+
+
 def _training_outputs(stem: str, log_dir: Path) -> dict[str, str]:
     return {f"{stem}.pt": str(log_dir / "policy_small.pt"), f"{stem}_summary.json": str(log_dir / "summary.json"),
             f"{stem}.tfevents": str(log_dir / "events.out.tfevents*")}
@@ -92,15 +99,15 @@ def plan(args, state: Path) -> list[Job]:
     logs = state / "logs"
     sel = json.loads((state / "select.json").read_text()) if (state / "select.json").exists() else {}
     gamma = sel.get("gamma", COMMITTED_GAMMA)
-    best = sel.get("checkpoint", "checkpoints/rpo_full_mdp.pt")
-    jobs = [Job("eval_base", STARTUP_S + 10, [_play("checkpoints/rpo_full_mdp.pt", args.select_trials,
+    best = sel.get("checkpoint", COMMITTED_MDP)
+    jobs = [Job("eval_base", STARTUP_S + 10, [_play(COMMITTED_MDP, args.select_trials,
                                                     args.select_seed, logs / "eval_base")],
                 {"rpo_full_mdp_base_play.json": str(logs / "eval_base" / "play.json")})]
     for g in args.gammas:
-        stem = f"rpo_full_mdp_g{str(g).replace('0.', '')}"
+        stem = _gamma_stem(g)
         log = logs / stem
         jobs.append(Job(stem, 2 * STARTUP_S + 10 + args.mdp_iterations * SECONDS_PER_ITERATION["rpo_full"],
-                        [_train("rpo_full", "mdp", args.mdp_iterations, log, g, None),
+                        [_train(args, "rpo_full", "mdp", args.mdp_iterations, log, g, None),
                          _play(str(log / "policy_small.pt"), args.select_trials, args.select_seed, log / "play")],
                         {**_training_outputs(stem, log), f"{stem}_play.json": str(log / "play" / "play.json")}))
     jobs.append(Job("select", 1.0))
@@ -110,12 +117,12 @@ def plan(args, state: Path) -> list[Job]:
             stem = f"{algo}_{scen}"
             log = logs / stem
             jobs.append(Job(f"ft_{stem}", STARTUP_S + args.ft_iterations * SECONDS_PER_ITERATION[algo],
-                            [_train(algo, scen, args.ft_iterations, log, gamma, init)], _training_outputs(stem, log)))
+                            [_train(args, algo, scen, args.ft_iterations, log, gamma, init)], _training_outputs(stem, log)))
 
     def mdp(algo: str) -> str:
         log = logs / f"{algo}_mdp"
         jobs.append(Job(f"{algo}_mdp", STARTUP_S + args.mdp_iterations * SECONDS_PER_ITERATION[algo],
-                        [_train(algo, "mdp", args.mdp_iterations, log, gamma, None)], _training_outputs(f"{algo}_mdp", log)))
+                        [_train(args, algo, "mdp", args.mdp_iterations, log, gamma, None)], _training_outputs(f"{algo}_mdp", log)))
         return str(log / "policy_small.pt")
 
     fine_tune("rpo_full", best, TABLE_SCENARIOS)
@@ -133,9 +140,9 @@ def plan(args, state: Path) -> list[Job]:
 def select(args, state: Path) -> None:
     """Pick the MDP policy with the most successes on the selection trials."""
     res = state / "results"
-    cands = [("checkpoints/rpo_full_mdp.pt", COMMITTED_GAMMA, res / "rpo_full_mdp_base_play.json")]
+    cands = [(COMMITTED_MDP, COMMITTED_GAMMA, res / "rpo_full_mdp_base_play.json")]
     for g in args.gammas:
-        stem = f"rpo_full_mdp_g{str(g).replace('0.', '')}"
+        stem = _gamma_stem(g)
         cands.append((str(res / f"{stem}.pt"), g, res / f"{stem}_play.json"))
     scored = []
     for ckpt, g, play in cands:
@@ -164,7 +171,6 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error("--deadline, --num_envs, --mdp_iterations, --ft_iterations and --select_trials must be positive")
     if not args.list and args.out is None:
         p.error("--out is required (unless --list)")
-    NUM_ENVS[0] = args.num_envs
     return args
 
 
