@@ -7,7 +7,7 @@ import pytest
 import torch
 import warp as wp
 
-from helpers import drone_pose, drone_twist, make_world
+from helpers import drone_pose, drone_twist, hover_action, make_world
 from tasks import LandingEnvCfg, make_env, scenario_sensor_cfg
 from uav_warp.control import EkfParams, LeeController, LeeEkfController, LeeGains, RelativeDeckEkf, allocation_matrix
 from uav_warp.control.lee import quat_to_rotmat
@@ -55,7 +55,7 @@ def test_allocate_is_exact_when_feasible_and_bounded_otherwise():
     assert w[0, 1] > 0 and abs(float(w[0, 2])) < 1e-4
     assert torch.nn.functional.cosine_similarity(w[1:, 1:3], M[1:, 0:2]).item() > 0.999
     a = lee.thrust_to_action(torch.tensor([[0.0, q.thrust_max, q.hover_thrust, 2 * q.thrust_max]]))
-    assert torch.allclose(a, torch.tensor([[-1.0, 1.0, 2 * q.hover_thrust / q.thrust_max - 1.0, 1.0]]))
+    assert torch.allclose(a, torch.tensor([[-1.0, 1.0, hover_action(q), 1.0]]))
 
 
 def test_gains_follow_the_airframe():
@@ -263,7 +263,7 @@ def test_controller_interface_and_dropped_frames():
         a = c.act(zero)  # a dropped first frame: no estimate yet
         assert a.shape == (4, 4) and torch.isfinite(a).all() and (a.abs() <= 1).all()
         if mode == "gated":  # waits level at hover thrust; naive believes it sits on the target
-            hover = 2 * q.hover_thrust / q.thrust_max - 1
+            hover = hover_action(q)
             assert torch.allclose(a, torch.full_like(a, hover), atol=0.05), a
             assert bool(c.waiting.all())
         obs = torch.zeros(4, 13)

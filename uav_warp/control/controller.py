@@ -24,7 +24,7 @@ import torch
 
 from uav_warp.params import GRAVITY, QuadrotorParams
 
-from .ekf import MODES, EkfParams, RelativeDeckEkf
+from .ekf import EkfParams, RelativeDeckEkf
 from .lee import LeeController, LeeGains, quat_mul, quat_normalize, quat_to_rotmat, yaw_of_rotmat
 from .planner import LANDED, WAIT, LandingPlanner, PlannerParams
 
@@ -63,8 +63,6 @@ class LeeEkfController:
     def __init__(self, env_cfg_or_params, num_envs: int, device: str | torch.device = "cpu", mode: str = "naive",
                  dt: float = 0.01, noise_ratio: float | None = None, gains: LeeGains | None = None,
                  ekf_params: EkfParams | None = None, planner_params: PlannerParams | None = None):
-        if mode not in MODES:
-            raise ValueError(f"mode must be one of {MODES} (got {mode!r})")
         quad, scales, noise_s, cfg_dt = _unpack(env_cfg_or_params)
         if cfg_dt is not None and abs(cfg_dt - dt) > 1e-9:
             raise ValueError(f"dt={dt} does not match the env's control period {cfg_dt}")
@@ -84,9 +82,6 @@ class LeeEkfController:
         self.planner = LandingPlanner(num_envs, dt, planner_params, self.device)
 
         dev, f32 = self.device, torch.float32
-        self.J = torch.tensor(quad.inertia, dtype=f32, device=dev)
-        self.drag = torch.tensor(quad.drag_linear, dtype=f32, device=dev)
-        self.e3 = torch.tensor([0.0, 0.0, 1.0], dtype=f32, device=dev)
         self.lag_up = 1.0 - math.exp(-dt / quad.tau_up)
         self.lag_down = 1.0 - math.exp(-dt / quad.tau_down)
         n = num_envs
@@ -136,7 +131,7 @@ class LeeEkfController:
         # own attitude: measurement, or (gated, dropped frame) the rigid body driven by the applied moment
         R_prev = quat_to_rotmat(self.q)
         q_pred, w_pred = self._predict_attitude()
-        use = torch.ones_like(empty) if self.mode == "naive" else ~empty
+        use = self.ekf.usable(empty)
         self.q = torch.where(use[:, None], q, q_pred)
         self.omega = torch.where(use[:, None], w, w_pred)
         R = quat_to_rotmat(self.q)
@@ -162,8 +157,8 @@ class LeeEkfController:
         """One Euler step of ``J w' = M - w x J w - c w`` and ``q' = q (1, w dt / 2)``."""
         w = self.omega
         M = self.wrench_applied[:, 1:]
-        Jw = self.J * w
-        w_dot = (M - torch.cross(w, Jw, dim=1) - self.quad.drag_angular * w) / self.J
+        J = self.lee.J
+        w_dot = (M - torch.cross(w, J * w, dim=1) - self.quad.drag_angular * w) / J
         w_new = w + self.dt * w_dot
         w_mid = 0.5 * (w + w_new)
         dq = torch.cat([0.5 * self.dt * w_mid, torch.ones_like(w[:, :1])], 1)
@@ -175,8 +170,8 @@ class LeeEkfController:
         f = self.wrench_applied[:, 0:1]
         v = self.ekf.v_uav
         v_b = torch.einsum("nji,nj->ni", R, v)
-        drag = torch.einsum("nij,nj->ni", R, self.drag * v_b)
-        a = (R[:, :, 2] * f - drag) / self.quad.mass - GRAVITY * self.e3
+        drag = torch.einsum("nij,nj->ni", R, self.lee.drag * v_b)
+        a = (R[:, :, 2] * f - drag) / self.quad.mass - GRAVITY * self.lee.e3
         return torch.where(self.ekf.initialized[:, None], a, torch.zeros_like(a))
 
     def _advance_motors(self, T_cmd: torch.Tensor) -> None:

@@ -117,7 +117,6 @@ class RelativeDeckEkf:
         Gp = torch.cat([0.5 * dt * dt * I3, dt * I3, Z3], 0) * sp  # platform acceleration noise
         Gu = self.B * self.p.sigma_uav  # UAV acceleration-model noise
         self.Q = Gp @ Gp.T + Gu @ Gu.T
-        self._I9 = torch.eye(9, device=dev, dtype=f32)
         self.x = torch.zeros(num_envs, 9, device=dev, dtype=f32)
         self.P = torch.eye(9, device=dev, dtype=f32).repeat(num_envs, 1, 1)
         self.initialized = torch.zeros(num_envs, dtype=torch.bool, device=dev)
@@ -177,10 +176,14 @@ class RelativeDeckEkf:
         self.x = self.x @ self.F.T + a_uav @ self.B.T
         self.P = self.F @ self.P @ self.F.T + self.Q
 
+    def usable(self, empty: torch.Tensor) -> torch.Tensor:
+        """(N,) bool: which frames count as measurements — every frame (naive) or the non-empty ones (gated)."""
+        return torch.ones_like(empty) if self.mode == "naive" else ~empty
+
     def update(self, d: torch.Tensor, v: torch.Tensor, empty: torch.Tensor) -> None:
         """Measurement update with the unscaled observation ``d`` (N, 3) [m] and ``v`` (N, 3) [m/s];
         ``empty`` (N,) marks all-zero (flickered) frames."""
-        use = torch.ones_like(empty) if self.mode == "naive" else ~empty
+        use = self.usable(empty)
         fresh = use & ~self.initialized
         self._init_from(fresh, d, v)
         self.initialized |= fresh
