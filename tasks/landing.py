@@ -232,7 +232,7 @@ class LandingEnv(VecEnv):
             self._params, self._reset_mask, self._rng_reset, tr,
             w.drone_body, w.drone_q, w.drone_qd, w.traj_id, w.t0, w.theta, w.env_time, w.thrust, self._ep_len, self._latch,
             s.body_q, s.body_qd, s.joint_q, s.joint_qd, w.world_mask])
-        w.write_platform(advance=False)
+        w.write_platform(advance=False, mask=self._reset_mask)  # the others are in place since simulate()
         wp.launch(sensor_reset_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
             self._sensor_params, self._reset_mask, self._rng_sensor, self._sensor_rate, self._sensor_phase,
             self._time_since_valid])

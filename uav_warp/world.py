@@ -105,13 +105,17 @@ def platform_kernel(
     husky_body: wp.array[wp.int32],
     husky_q: wp.array[wp.int32],
     husky_qd: wp.array[wp.int32],
+    mask: wp.array[wp.bool],
     body_q: wp.array[wp.transform],
     body_qd: wp.array[wp.spatial_vector],
     joint_q: wp.array[float],
     joint_qd: wp.array[float],
 ):
-    """Write every Husky's pose and velocity at its env time, then advance the env time by ``dt``."""
+    """Write the pose and velocity of every Husky flagged in ``mask`` at its env time, then advance its env
+    time by ``dt``."""
     e = wp.tid()
+    if not mask[e]:
+        return
     t = env_time[e]
     pos, vel, heading, yaw_rate = platform_state(tr, traj_id[e], t0[e], theta[e], t)
     pose = wp.transform(wp.vec3(pos[0], pos[1], 0.0), wp.quat_from_axis_angle(wp.vec3(0.0, 0.0, 1.0), heading))
@@ -192,6 +196,7 @@ class World:
         self.env_time = wp.zeros(n, dtype=float, device=dev)
         self.world_mask = wp.zeros(n + 1, dtype=wp.bool, device=dev)
         """Worlds reset this step (length N + 1, last entry = global world), for ``solver.reset``."""
+        self._all_envs = wp.ones(n, dtype=wp.bool, device=dev)
         self.write_platform(advance=False)
 
     # -- construction -------------------------------------------------------------------------------
@@ -263,16 +268,19 @@ class World:
 
     # -- stepping -----------------------------------------------------------------------------------
 
-    def write_platform(self, advance: bool = True, state: newton.State | None = None) -> None:
+    def write_platform(self, advance: bool = True, state: newton.State | None = None,
+                       mask: wp.array | None = None) -> None:
         """Write the platform pose/velocity at ``env_time`` into ``state`` (default ``state_0``) and, if
-        ``advance``, move ``env_time`` forward by one substep."""
+        ``advance``, move ``env_time`` forward by one substep; only the envs flagged in ``mask`` ((N,) bool;
+        default all)."""
         s = state or self.state_0
         tr = self.traj
         wp.launch(
             platform_kernel,
             dim=self.num_envs,
             inputs=[tr, self.traj_id, self.t0, self.theta, self.env_time,
-                    self.cfg.substep_dt if advance else 0.0, self.husky_body, self.husky_q, self.husky_qd],
+                    self.cfg.substep_dt if advance else 0.0, self.husky_body, self.husky_q, self.husky_qd,
+                    self._all_envs if mask is None else mask],
             outputs=[s.body_q, s.body_qd, s.joint_q, s.joint_qd],
             device=self.device,
         )
