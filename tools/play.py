@@ -302,10 +302,7 @@ def evaluate(
         "device": str(device),
         "trajectory_set": "heldout",
     }
-    if usd and os.path.splitext(usd)[1] not in (".usdc", ".usda", ".usd"):
-        raise ValueError(f"--usd must end in .usdc, .usda or .usd (got {usd!r})")
-    if usd_envs < 1:
-        raise ValueError(f"--usd_envs must be >= 1 (got {usd_envs})")
+    check_usd(usd, usd_envs)
     for scenario in scenarios:
         torch.manual_seed(seed)
         env = make_env(scenario=scenario, num_envs=trials, device=device, seed=seed, trajectory_set="heldout",
@@ -393,15 +390,21 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-SCENARIO_GROUPS = {"table2": "the ten rows of the reference table (tasks.SCENARIOS)",
-                   "ablation": "flicker_0.3, noise_0.25, flicker_0.1_noise_0.25"}
+def check_usd(usd: str | None, usd_envs: int) -> None:
+    """ValueError naming ``--usd`` / ``--usd_envs`` when the stage path or the recorded-trial count is invalid."""
+    if usd and os.path.splitext(usd)[1] not in (".usdc", ".usda", ".usd"):
+        raise ValueError(f"--usd must end in .usdc, .usda or .usd (got {usd!r})")
+    if usd_envs < 1:
+        raise ValueError(f"--usd_envs must be >= 1 (got {usd_envs})")
 
 
 def expand_scenarios(text: str) -> list[str]:
-    """Comma-separated scenario names; ``table2`` and ``ablation`` expand to their rows."""
+    """Comma-separated scenario names; ``table2`` (tasks.SCENARIOS) and ``ablation`` (tools.tables.ABLATION_ROWS)
+    expand to their rows."""
     from tasks import SCENARIOS
+    from tools.tables import ABLATION_ROWS
 
-    groups = {"table2": list(SCENARIOS), "ablation": ["flicker_0.3", "noise_0.25", "flicker_0.1_noise_0.25"]}
+    groups = {"table2": list(SCENARIOS), "ablation": list(ABLATION_ROWS)}
     out: list[str] = []
     for name in (s.strip() for s in text.split(",")):
         for n in groups.get(name, [name] if name else []):
@@ -431,10 +434,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         check_scenario(name, parser, "--scenarios")
     if args.episode_length_s is not None and not args.episode_length_s > 0:
         parser.error(f"--episode_length_s must be > 0 (got {args.episode_length_s})")
-    if args.usd and os.path.splitext(args.usd)[1] not in (".usdc", ".usda", ".usd"):
-        parser.error(f"--usd must end in .usdc, .usda or .usd (got {args.usd!r})")
-    if args.usd_envs < 1:
-        parser.error(f"--usd_envs must be >= 1 (got {args.usd_envs})")
+    try:
+        check_usd(args.usd, args.usd_envs)
+    except ValueError as e:
+        parser.error(str(e))
     args.device = resolve_device(args.device, parser)
     if args.out is None:
         base = os.path.dirname(os.path.abspath(args.checkpoint)) if args.checkpoint else os.getcwd()
