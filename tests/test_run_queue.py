@@ -1,6 +1,7 @@
 """tools/run_queue.py: the job plan, the MDP selection and the deadline logic (no training is run)."""
 
 import json
+import sys
 
 import pytest
 
@@ -32,7 +33,7 @@ def test_plan_order_and_defaults(tmp_path):
     assert "ppo_mdp" not in names  # committed ppo checkpoint reused while gamma stays 0.99
     cmd = _cmd(args, tmp_path, "ft_rpo_full_flicker_0.5")
     assert cmd[cmd.index("--init_from") + 1] == "checkpoints/rpo_full_mdp.pt"
-    assert cmd[cmd.index("--max_iterations") + 1] == "150" and cmd[cmd.index("--num_envs") + 1] == "4096"
+    assert cmd[cmd.index("--max_iterations") + 1] == "500" and cmd[cmd.index("--num_envs") + 1] == "4096"
 
 
 def test_select_picks_most_successes_and_propagates_gamma(tmp_path):
@@ -66,11 +67,49 @@ def test_select_tie_keeps_committed_checkpoint(tmp_path):
 def test_deadline_leaves_jobs_for_the_next_call(tmp_path):
     run_queue.main(["--out", str(tmp_path / "out"), "--state", str(tmp_path / "s"), "--deadline", "5"])
     log = (tmp_path / "out" / "queue.log").read_text()
-    assert "stop: eval_base needs" in log and not list((tmp_path / "s" / "done").iterdir())
+    assert "skip: eval_base needs" in log and not list((tmp_path / "s" / "done").iterdir())
     assert not (tmp_path / "out" / "results.tar.gz").exists()
 
 
-@pytest.mark.parametrize("argv", [["--deadline", "0", "--out", "x"], ["--ft_iterations", "0", "--list"], []])
+def test_no_gamma_variants_fine_tunes_the_committed_policy(tmp_path):
+    args = run_queue.parse_args(["--list", "--state", str(tmp_path), "--gammas"])
+    names = _names(args, tmp_path)
+    assert names[0] == "select" and "eval_base" not in names
+    run_queue.select(args, tmp_path)
+    sel = json.loads((tmp_path / "select.json").read_text())
+    assert sel["checkpoint"] == "checkpoints/rpo_full_mdp.pt" and sel["gamma"] == 0.99
+
+
+def test_parallel_jobs_overlap_and_wait_for_what_they_need(tmp_path, monkeypatch):
+    stamps = tmp_path / "stamps"
+    stamps.mkdir()
+
+    def job(name, after=(), exclusive=False):
+        code = (f"import pathlib, time; p = pathlib.Path({str(stamps)!r}); "
+                f"(p / '{name}.start').write_text(repr(time.time())); time.sleep(0.5); "
+                f"(p / '{name}.end').write_text(repr(time.time()))")
+        return run_queue.Job(name, 1.0, [[sys.executable, "-c", code]], after=after, exclusive=exclusive)
+
+    jobs = [job("a"), job("b"), job("c", after=("a",)), job("bench", after=("a",), exclusive=True)]
+    monkeypatch.setattr(run_queue, "plan", lambda args, state: jobs)
+    monkeypatch.setattr(run_queue, "WARMUP", None)
+    (tmp_path / "s").mkdir()
+    (tmp_path / "s" / "warm").touch()  # kernels compiled: no compile allowance in the estimates
+    run_queue.main(["--out", str(tmp_path / "out"), "--state", str(tmp_path / "s"), "--parallel", "2",
+                    "--deadline", "60"])
+
+    def t(name, edge):
+        return float((stamps / f"{name}.{edge}").read_text())
+
+    assert t("a", "start") < t("b", "end") and t("b", "start") < t("a", "end")  # a and b ran together
+    assert t("c", "start") >= t("a", "end")  # c needs a
+    assert t("bench", "start") >= max(t("b", "end"), t("c", "end"))  # exclusive: alone, after the rest
+    assert sorted(f.name for f in (tmp_path / "s" / "done").iterdir()) == ["a", "b", "bench", "c"]
+    assert "queue empty" in (tmp_path / "out" / "queue.log").read_text()
+
+
+@pytest.mark.parametrize("argv", [["--deadline", "0", "--out", "x"], ["--ft_iterations", "0", "--list"], [],
+                                  ["--parallel", "0", "--list"], ["--parallel_slowdown", "0.5", "--list"]])
 def test_rejects_bad_options(argv, capsys):
     with pytest.raises(SystemExit):
         run_queue.parse_args(argv)

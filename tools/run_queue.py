@@ -8,17 +8,25 @@ the next call, and the files of the jobs finished in this call are packed into `
 (with ``OUT/queue.log``), so that whatever ran comes back even if the machine is later lost::
 
     python tools/run_queue.py --out $OUT --deadline 540            # repeat while device time lasts
+    python tools/run_queue.py --out $OUT --deadline 540 --parallel 3   # three trainings share the GPU
     python tools/run_queue.py --list                                # the plan, with estimates
+
+At 4096 envs one training leaves most of an H100 idle (small kernels, Python-side launch overhead), so
+``--parallel N`` runs up to N ready jobs at once (each job's estimate is scaled by ``--parallel_slowdown``).
+A job starts only once the jobs it needs are done (a fine-tuning run needs ``select``, an ablation's
+fine-tuning its MDP training); the benchmark runs alone. On a fresh machine a one-iteration warm-up
+compiles the CUDA kernels once before parallel jobs start.
 
 The plan (in order):
 
 1. ``eval_base``: the committed ``checkpoints/rpo_full_mdp.pt`` on ``--select_trials`` held-out trials of
-   ``--select_seed`` (a set used for this selection only).
+   ``--select_seed`` (a set used for this selection only); planned only when ``--gammas`` names variants.
 2. ``rpo_full_mdp_g<gamma>`` for each ``--gammas``: ``rpo_full`` on ``mdp`` from scratch (4096 envs, 500
    iterations) with that discount, evaluated on the same trials.
 3. ``select``: the MDP policy with the most successes (ties: the committed one) becomes the initial policy of
    every ``rpo_full`` fine-tuning run, and its gamma the gamma of every later run (fair ablations).
-4. ``ft_rpo_full_<scenario>`` for each scenario: fine-tune for ``--ft_iterations``.
+4. ``ft_rpo_full_<scenario>`` for each scenario: fine-tune for ``--ft_iterations`` (default 500, the
+   reference recipe).
 5. ``ppo_mdp`` (retrained only if the selected gamma differs from the committed checkpoint's 0.99), then
    ``ft_ppo_<scenario>``.
 6. ablations ``rpo``, ``rpo_critic``, ``rpo_lstm``: MDP training, then fine-tuning on the three ablation
@@ -38,6 +46,7 @@ import shutil
 import subprocess
 import sys
 import tarfile
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -67,6 +76,10 @@ class Job:
     commands: list[list[str]] = field(default_factory=list)
     outputs: dict[str, str] = field(default_factory=dict)
     """result file name -> produced path (copied into the state's results dir when the job succeeds)."""
+    after: tuple[str, ...] = ()
+    """Jobs that must be done before this one starts."""
+    exclusive: bool = False
+    """Run with no other job beside it (timings)."""
 
 
 def _train(args, algo: str, scenario: str, iterations: int, log_dir: Path, gamma: float,
@@ -100,9 +113,11 @@ def plan(args, state: Path) -> list[Job]:
     sel = json.loads((state / "select.json").read_text()) if (state / "select.json").exists() else {}
     gamma = sel.get("gamma", COMMITTED_GAMMA)
     best = sel.get("checkpoint", COMMITTED_MDP)
-    jobs = [Job("eval_base", STARTUP_S + 10, [_play(COMMITTED_MDP, args.select_trials,
-                                                    args.select_seed, logs / "eval_base")],
-                {"rpo_full_mdp_base_play.json": str(logs / "eval_base" / "play.json")})]
+    jobs = []
+    if args.gammas:
+        jobs.append(Job("eval_base", STARTUP_S + 10, [_play(COMMITTED_MDP, args.select_trials,
+                                                           args.select_seed, logs / "eval_base")],
+                        {"rpo_full_mdp_base_play.json": str(logs / "eval_base" / "play.json")}))
     for g in args.gammas:
         stem = _gamma_stem(g)
         log = logs / stem
@@ -110,30 +125,34 @@ def plan(args, state: Path) -> list[Job]:
                         [_train(args, "rpo_full", "mdp", args.mdp_iterations, log, g, None),
                          _play(str(log / "policy_small.pt"), args.select_trials, args.select_seed, log / "play")],
                         {**_training_outputs(stem, log), f"{stem}_play.json": str(log / "play" / "play.json")}))
-    jobs.append(Job("select", 1.0))
+    jobs.append(Job("select", 1.0, after=tuple(j.name for j in jobs)))
 
-    def fine_tune(algo: str, init: str, scenarios) -> None:
+    def fine_tune(algo: str, init: str, scenarios, after: str) -> None:
         for scen in scenarios:
             stem = f"{algo}_{scen}"
             log = logs / stem
             jobs.append(Job(f"ft_{stem}", STARTUP_S + args.ft_iterations * SECONDS_PER_ITERATION[algo],
-                            [_train(args, algo, scen, args.ft_iterations, log, gamma, init)], _training_outputs(stem, log)))
+                            [_train(args, algo, scen, args.ft_iterations, log, gamma, init)],
+                            _training_outputs(stem, log), after=(after,)))
 
     def mdp(algo: str) -> str:
         log = logs / f"{algo}_mdp"
         jobs.append(Job(f"{algo}_mdp", STARTUP_S + args.mdp_iterations * SECONDS_PER_ITERATION[algo],
-                        [_train(args, algo, "mdp", args.mdp_iterations, log, gamma, None)], _training_outputs(f"{algo}_mdp", log)))
+                        [_train(args, algo, "mdp", args.mdp_iterations, log, gamma, None)],
+                        _training_outputs(f"{algo}_mdp", log), after=("select",)))
         return str(log / "policy_small.pt")
 
-    fine_tune("rpo_full", best, TABLE_SCENARIOS)
-    ppo_init = "checkpoints/ppo_mdp.pt" if gamma == COMMITTED_GAMMA else mdp("ppo")
-    fine_tune("ppo", ppo_init, TABLE_SCENARIOS)
+    fine_tune("rpo_full", best, TABLE_SCENARIOS, "select")
+    if gamma == COMMITTED_GAMMA:
+        fine_tune("ppo", "checkpoints/ppo_mdp.pt", TABLE_SCENARIOS, "select")
+    else:
+        fine_tune("ppo", mdp("ppo"), TABLE_SCENARIOS, "ppo_mdp")
     for algo in ("rpo", "rpo_critic", "rpo_lstm"):
-        fine_tune(algo, mdp(algo), ABLATION_SCENARIOS)
+        fine_tune(algo, mdp(algo), ABLATION_SCENARIOS, f"{algo}_mdp")
     bench = logs / "benchmark.json"
     jobs.append(Job("benchmark", STARTUP_S + 90, [[sys.executable, "tools/benchmark.py", "--num_envs",
                                                     "1024,4096,16384,65536", "--out", str(bench)]],
-                    {"benchmarks_h100.json": str(bench)}))
+                    {"benchmarks_h100.json": str(bench)}, after=("select",), exclusive=True))
     return jobs
 
 
@@ -149,7 +168,9 @@ def select(args, state: Path) -> None:
         if play.exists():
             row = json.loads(play.read_text())["scenarios"]["mdp"]
             scored.append((row["successes"], -len(scored), ckpt, g))
-    succ, _, ckpt, g = max(scored)
+    if not scored:  # no variants planned: the committed policy, unevaluated here
+        scored.append((None, 0, COMMITTED_MDP, COMMITTED_GAMMA))
+    succ, _, ckpt, g = max(scored, key=lambda s: (-1 if s[0] is None else s[0], s[1]))
     (state / "select.json").write_text(json.dumps({"checkpoint": ckpt, "gamma": g, "successes": succ,
                                                    "candidates": [s[2:] + (s[0],) for s in scored]}, indent=1))
 
@@ -159,84 +180,143 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--out", default=None, help="where this call's results go (the device tool's $OUT)")
     p.add_argument("--state", default="/tmp/uav_queue", help="queue state dir (default /tmp/uav_queue)")
     p.add_argument("--deadline", type=float, default=540.0, help="seconds this call may run (default 540)")
-    p.add_argument("--gammas", type=float, nargs="*", default=[0.995, 0.998], help="MDP gamma variants")
+    p.add_argument("--gammas", type=float, nargs="*", default=[0.995, 0.998],
+                   help="MDP gamma variants (none: fine-tune the committed MDP policy)")
     p.add_argument("--num_envs", type=int, default=4096, help="training envs (default 4096)")
     p.add_argument("--mdp_iterations", type=int, default=500, help="MDP training iterations (default 500)")
-    p.add_argument("--ft_iterations", type=int, default=150, help="fine-tuning iterations (default 150)")
+    p.add_argument("--ft_iterations", type=int, default=500, help="fine-tuning iterations (default 500)")
     p.add_argument("--select_trials", type=int, default=500, help="trials of the MDP selection (default 500)")
     p.add_argument("--select_seed", type=int, default=11, help="held-out seed of the MDP selection (default 11)")
+    p.add_argument("--parallel", type=int, default=1, help="jobs run at once on the one GPU (1..8, default 1)")
+    p.add_argument("--parallel_slowdown", type=float, default=1.5,
+                   help="factor on each job's estimate when --parallel > 1 (>= 1, default 1.5)")
     p.add_argument("--list", action="store_true", help="print the plan and exit")
     args = p.parse_args(argv)
     if min(args.deadline, args.ft_iterations, args.mdp_iterations, args.select_trials, args.num_envs) <= 0:
         p.error("--deadline, --num_envs, --mdp_iterations, --ft_iterations and --select_trials must be positive")
+    if not 1 <= args.parallel <= 8:
+        p.error(f"--parallel must be in [1, 8], got {args.parallel}")
+    if args.parallel_slowdown < 1.0:
+        p.error(f"--parallel_slowdown must be >= 1, got {args.parallel_slowdown}")
     if not args.list and args.out is None:
         p.error("--out is required (unless --list)")
     return args
 
 
+WARMUP = [sys.executable, "tools/train.py", "--num_envs", "256", "--algo", "ppo", "--max_iterations", "1",
+          "--log_dir", "/tmp/uav_queue_warmup"]
+"""One iteration that compiles (and caches) the CUDA kernels before parallel jobs share the cache."""
+
+
+def _run_job(job: Job, stop_at: float, log_dir: Path) -> tuple[bool, str]:
+    """Run a job's commands in order until ``stop_at`` (monotonic s); returns (ok, log lines)."""
+    lines = []
+    for k, cmd in enumerate(job.commands):
+        try:
+            r = subprocess.run(cmd, cwd=ROOT, timeout=max(stop_at - time.monotonic(), 1.0), capture_output=True,
+                               text=True)
+        except subprocess.TimeoutExpired:
+            return False, f"timeout in {job.name}: {' '.join(cmd)}"
+        (log_dir / f"{job.name}.{k}.out").write_text(r.stdout + "\n--- stderr ---\n" + r.stderr)
+        keep = [ln for ln in r.stdout.splitlines() if ln.startswith(("[train]", "| mdp", "[play]"))]
+        lines += ["  " + ln for ln in keep[-6:]]
+        if r.returncode != 0:
+            return False, "\n".join(lines + [f"FAILED rc={r.returncode}: {' '.join(cmd)}\n{r.stderr[-3000:]}"])
+    return True, "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> None:
     args = parse_args(argv)
     state = Path(args.state)
-    (state / "done").mkdir(parents=True, exist_ok=True)
-    (state / "results").mkdir(exist_ok=True)
+    for sub in ("done", "results", "joblogs"):
+        (state / sub).mkdir(parents=True, exist_ok=True)
     if args.list:
         for job in plan(args, state):
             mark = "done" if (state / "done" / job.name).exists() else ""
-            print(f"{job.name:32s} {job.est_s:6.0f} s  {mark}")
+            print(f"{job.name:36s} {job.est_s:6.0f} s  {mark}")
         return
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
+    stop_at = t0 + args.deadline
     fresh = not (state / "warm").exists()
     log_lines, finished = [], []
+    running: dict[str, tuple[Job, threading.Thread, list]] = {}
+    failed: set[str] = set()
+    skipped: set[str] = set()
 
     def log(msg: str) -> None:
         line = f"[{time.monotonic() - t0:6.1f}s] {msg}"
         print(line, flush=True)
         log_lines.append(line)
 
+    def is_done(name: str) -> bool:
+        return (state / "done" / name).exists()
+
+    if fresh and args.parallel > 1 and WARMUP:
+        log("warm-up: compiling kernels once")
+        ok, text = _run_job(Job("warmup", COMPILE_S, [WARMUP]), min(stop_at, time.monotonic() + 2 * COMPILE_S),
+                            state / "joblogs")
+        log(f"warm-up {'ok' if ok else 'failed'}" + ("" if ok else f"\n{text}"))
+        fresh = not ok
+    stopped = False
     while True:
-        pending = [j for j in plan(args, state) if not (state / "done" / j.name).exists()]
-        if not pending:
+        for name, (job, thread, result) in list(running.items()):
+            if thread.is_alive():
+                continue
+            del running[name]
+            ok, text = result
+            if text:
+                log(text)
+            if not ok:
+                failed.add(name)
+                stopped = True  # a failure is a bug to look at, not something to work around in the queue
+                continue
+            for res_name, src in job.outputs.items():
+                matches = sorted(Path(src).parent.glob(Path(src).name), key=lambda f: f.stat().st_mtime)
+                shutil.copy(matches[-1], state / "results" / res_name)  # newest: a timed-out try may have left one
+                finished.append(res_name)
+            (state / "done" / name).touch()
+            (state / "warm").touch()
+            fresh = False
+            log(f"done {name}")
+        pending = [j for j in plan(args, state) if not is_done(j.name) and j.name not in running
+                   and j.name not in failed]
+        if not pending and not running:
             log("queue empty")
             break
-        job = pending[0]
-        est = job.est_s + (COMPILE_S if fresh else 0.0)
-        left = args.deadline - (time.monotonic() - t0)
-        if est > left:
-            log(f"stop: {job.name} needs ~{est:.0f} s, {left:.0f} s left")
-            break
-        if job.name == "select":
-            select(args, state)
-            log(f"select: {(state / 'select.json').read_text()}")
-        else:
-            log(f"start {job.name} (est {est:.0f} s)")
-            ok = True
-            for cmd in job.commands:
-                left = args.deadline - (time.monotonic() - t0)
-                try:
-                    r = subprocess.run(cmd, cwd=ROOT, timeout=max(left, 1.0), capture_output=True, text=True)
-                except subprocess.TimeoutExpired:
-                    log(f"timeout in {job.name}: {' '.join(cmd)}")
-                    ok = False
-                    break
-                keep = [ln for ln in r.stdout.splitlines() if ln.startswith(("[train]", "| mdp", "[play]"))]
-                for ln in keep[-6:]:
-                    log("  " + ln)
-                if r.returncode != 0:
-                    log(f"FAILED rc={r.returncode}: {' '.join(cmd)}\n{r.stderr[-3000:]}")
-                    ok = False
-                    break
-            if not ok:
+        exclusive_running = any(j.exclusive for j, _, _ in running.values())
+        started = False
+        for job in pending:
+            if stopped or exclusive_running or len(running) >= args.parallel:
                 break
-            for name, src in job.outputs.items():
-                matches = sorted(Path(src).parent.glob(Path(src).name), key=lambda f: f.stat().st_mtime)
-                shutil.copy(matches[-1], state / "results" / name)  # newest: a timed-out try may have left one
-                finished.append(name)
-            log(f"done {job.name}")
-        (state / "done" / job.name).touch()
-        (state / "warm").touch()
-        fresh = False
+            if not all(is_done(a) for a in job.after) or (job.exclusive and running):
+                continue
+            scale = args.parallel_slowdown if args.parallel > 1 and not job.exclusive else 1.0
+            est = job.est_s * scale + (COMPILE_S if fresh else 0.0)
+            left = stop_at - time.monotonic()
+            if est > left:
+                if job.name not in skipped:
+                    log(f"skip: {job.name} needs ~{est:.0f} s, {left:.0f} s left")
+                    skipped.add(job.name)
+                continue
+            if job.name == "select":
+                select(args, state)
+                (state / "done" / "select").touch()
+                log(f"select: {(state / 'select.json').read_text()}")
+                started = True
+                break  # the plan changes with the selection
+            log(f"start {job.name} (est {est:.0f} s)")
+            result: list = []
+            thread = threading.Thread(target=lambda j=job, r=result: r.extend(_run_job(j, stop_at, state / "joblogs")))
+            thread.start()
+            running[job.name] = (job, thread, result)
+            started = True
+        if not running and not started:
+            log("stop: nothing else fits or is ready")
+            break
+        if not started:
+            time.sleep(0.5)
     if finished or (state / "select.json").exists():
         with tarfile.open(out / "results.tar.gz", "w:gz") as tar:
             for name in finished:
