@@ -3,21 +3,17 @@
 from __future__ import annotations
 
 import json
-import os
-import sys
 
 import pytest
 import torch
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from rsl_rl.algorithms import PPO
+from rsl_rl.models import MLPModel, RNNModel
+from rsl_rl.runners import OnPolicyRunner
 
-from rsl_rl.algorithms import PPO  # noqa: E402
-from rsl_rl.models import MLPModel, RNNModel  # noqa: E402
-from rsl_rl.runners import OnPolicyRunner  # noqa: E402
-
-from rl.configs import ALGOS, DEFAULT_ALGO, agent_cfg, make_agent_cfg  # noqa: E402
-from rl.distributions import BoundedGaussianDistribution  # noqa: E402
-from rl.rpo import RPO, RPOGaussianDistribution  # noqa: E402
+from rl.configs import ALGOS, DEFAULT_ALGO, agent_cfg, make_agent_cfg
+from rl.distributions import BoundedGaussianDistribution
+from rl.rpo import RPO, RPOGaussianDistribution
 
 
 pytestmark = pytest.mark.usefixtures("single_torch_thread")

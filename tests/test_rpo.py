@@ -2,23 +2,18 @@
 
 from __future__ import annotations
 
-import os
-import sys
-
 import pytest
 import torch
 from tensordict import TensorDict
 from torch.distributions import Normal
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from rsl_rl.env import VecEnv
+from rsl_rl.models import MLPModel
+from rsl_rl.runners import OnPolicyRunner
 
-from rsl_rl.env import VecEnv  # noqa: E402
-from rsl_rl.models import MLPModel  # noqa: E402
-from rsl_rl.runners import OnPolicyRunner  # noqa: E402
-
-from rl.configs import make_agent_cfg  # noqa: E402
-from rl.distributions import BoundedGaussianDistribution  # noqa: E402
-from rl.rpo import RPO, RPOGaussianDistribution  # noqa: E402
+from rl.configs import make_agent_cfg
+from rl.distributions import BoundedGaussianDistribution
+from rl.rpo import RPO, RPOGaussianDistribution
 
 
 pytestmark = pytest.mark.usefixtures("single_torch_thread")

@@ -108,6 +108,20 @@ def test_parallel_jobs_overlap_and_wait_for_what_they_need(tmp_path, monkeypatch
     assert "queue empty" in (tmp_path / "out" / "queue.log").read_text()
 
 
+def test_skip_patterns_count_as_done(tmp_path, monkeypatch, capsys):
+    ran = []
+    jobs = [run_queue.Job("ft_rpo_full_noise_0.2", 1.0, [[sys.executable, "-c", "pass"]]),
+            run_queue.Job("ft_ppo_noise_0.2", 1.0, [[sys.executable, "-c", "pass"]], after=("ft_rpo_full_noise_0.2",))]
+    monkeypatch.setattr(run_queue, "plan", lambda args, state: jobs)
+    monkeypatch.setattr(run_queue, "_run_job", lambda job, stop_at, log_dir: (ran.append(job.name), (True, ""))[1])
+    (tmp_path / "s").mkdir()
+    (tmp_path / "s" / "warm").touch()
+    run_queue.main(["--out", str(tmp_path / "out"), "--state", str(tmp_path / "s"), "--skip", "ft_rpo_full_*"])
+    assert ran == ["ft_ppo_noise_0.2"]  # the skipped job is not run, and what needs it may start
+    run_queue.main(["--list", "--state", str(tmp_path / "s"), "--skip", "ft_rpo_full_*"])
+    assert "skip" in capsys.readouterr().out
+
+
 @pytest.mark.parametrize("argv", [["--deadline", "0", "--out", "x"], ["--ft_iterations", "0", "--list"], [],
                                   ["--parallel", "0", "--list"], ["--parallel_slowdown", "0.5", "--list"]])
 def test_rejects_bad_options(argv, capsys):

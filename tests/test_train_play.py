@@ -14,7 +14,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import sys
 from dataclasses import asdict, dataclass
 
 import pytest
@@ -22,14 +21,13 @@ import torch
 from tensordict import TensorDict
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, ROOT)
 
-from rsl_rl.env import VecEnv  # noqa: E402
+from rsl_rl.env import VecEnv
 
-import tasks  # noqa: E402
-from rl.checkpoint import SMALL_FORMAT, build_actor, load_checkpoint  # noqa: E402
-from rl.episode_stats import LandingStatsEnv  # noqa: E402
-from tools import play, train  # noqa: E402
+import tasks
+from rl.checkpoint import SMALL_FORMAT, build_actor, load_checkpoint
+from rl.episode_stats import LandingStatsEnv
+from tools import play, train
 
 EPISODE_S = "2.0"
 

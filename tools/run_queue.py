@@ -11,8 +11,11 @@ the next call, and the files of the jobs finished in this call are packed into `
     python tools/run_queue.py --out $OUT --deadline 540 --parallel 3   # three trainings share the GPU
     python tools/run_queue.py --list                                # the plan, with estimates
 
-At 4096 envs one training leaves most of an H100 idle (small kernels, Python-side launch overhead), so
 ``--parallel N`` runs up to N ready jobs at once (each job's estimate is scaled by ``--parallel_slowdown``).
+Measured on one H100 at 4096 envs (500 iterations each): three ``rpo_full`` fine-tunings side by side took
+306 s each against 125.7 s alone (2.4x per run, 1.23x more env steps per second in all); three ``ppo`` runs
+163 s against 56.7 s (2.9x, 1.04x). A single training already keeps the GPU ~99 % busy, so the gain is
+small; it is worth having where the start-up and compile time of many short jobs dominate.
 A job starts only once the jobs it needs are done (a fine-tuning run needs ``select``, an ablation's
 fine-tuning its MDP training); the benchmark runs alone. On a fresh machine a one-iteration warm-up
 compiles the CUDA kernels once before parallel jobs start.
@@ -41,6 +44,7 @@ module only orders them. Evaluation of the fine-tuned policies is left to ``tool
 from __future__ import annotations
 
 import argparse
+import fnmatch
 import json
 import shutil
 import subprocess
@@ -188,8 +192,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--select_trials", type=int, default=500, help="trials of the MDP selection (default 500)")
     p.add_argument("--select_seed", type=int, default=11, help="held-out seed of the MDP selection (default 11)")
     p.add_argument("--parallel", type=int, default=1, help="jobs run at once on the one GPU (1..8, default 1)")
-    p.add_argument("--parallel_slowdown", type=float, default=1.5,
-                   help="factor on each job's estimate when --parallel > 1 (>= 1, default 1.5)")
+    p.add_argument("--parallel_slowdown", type=float, default=2.5,
+                   help="factor on each job's estimate when --parallel > 1 (>= 1, default 2.5; measured 2.4 at 3)")
+    p.add_argument("--skip", nargs="*", default=[], metavar="PATTERN",
+                   help="job names (shell patterns) to treat as done, e.g. rows whose results are committed")
     p.add_argument("--list", action="store_true", help="print the plan and exit")
     args = p.parse_args(argv)
     if min(args.deadline, args.ft_iterations, args.mdp_iterations, args.select_trials, args.num_envs) <= 0:
@@ -225,6 +231,10 @@ def _run_job(job: Job, stop_at: float, log_dir: Path) -> tuple[bool, str]:
     return True, "\n".join(lines)
 
 
+def _skipped(args, name: str) -> bool:
+    return any(fnmatch.fnmatchcase(name, pat) for pat in args.skip)
+
+
 def main(argv: list[str] | None = None) -> None:
     args = parse_args(argv)
     state = Path(args.state)
@@ -232,7 +242,7 @@ def main(argv: list[str] | None = None) -> None:
         (state / sub).mkdir(parents=True, exist_ok=True)
     if args.list:
         for job in plan(args, state):
-            mark = "done" if (state / "done" / job.name).exists() else ""
+            mark = "done" if (state / "done" / job.name).exists() else "skip" if _skipped(args, job.name) else ""
             print(f"{job.name:36s} {job.est_s:6.0f} s  {mark}")
         return
     out = Path(args.out)
@@ -251,7 +261,7 @@ def main(argv: list[str] | None = None) -> None:
         log_lines.append(line)
 
     def is_done(name: str) -> bool:
-        return (state / "done" / name).exists()
+        return (state / "done" / name).exists() or _skipped(args, name)
 
     if fresh and args.parallel > 1 and WARMUP:
         log("warm-up: compiling kernels once")
