@@ -3,6 +3,8 @@
 import json
 import os
 
+import pytest
+
 from tools.tables import REFERENCE_TABLE2, TABLE2_ROWS, main
 
 
@@ -26,6 +28,25 @@ def test_table2_and_ablation_from_fixture_files(tmp_path):
     md = (tmp_path / "t" / "table2.md").read_text()
     assert md.startswith("| scenario | ppo | rpo_full |") and "| mdp | - | 99/100 |" in md
     assert (tmp_path / "t" / "ablation.csv").read_text().splitlines()[0].startswith("scenario,ppo,rpo")
+
+
+def test_summaries_tag_each_learned_cell_with_its_budget(tmp_path):
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    for scen, device, envs, its in (("mdp", "cuda:0", 4096, 500), ("flicker_0.3", "cpu", 1024, 150)):
+        (runs / f"rpo_full_{scen}_summary.json").write_text(json.dumps(
+            {"algo": "rpo_full", "scenario": scen, "device": device, "num_envs": envs, "iterations": its}))
+    a = _play(tmp_path / "a.json", {"mdp": 99, "flicker_0.3": 92, "noise_0.2": 90})
+    lee = _play(tmp_path / "lee.json", {"mdp": 100})
+    out = main(["--rpo_full", a, "--lee_ekf", lee, "--summaries", str(runs), "--out", str(tmp_path / "t")])
+    rows = {r["scenario"]: r for r in out["table2"]["rows"]}
+    assert rows["mdp"]["rpo_full"] == "99/100 [GPU 4096x500]"
+    assert rows["flicker_0.3"]["rpo_full"] == "92/100 [CPU 1024x150]"
+    assert rows["noise_0.2"]["rpo_full"] == "90/100"  # no summary: no tag
+    assert rows["mdp"]["lee_ekf"] == "100/100" and rows["flicker_0.5"]["rpo_full"] == "-"
+    (runs / "bad_summary.json").write_text("{}")
+    with pytest.raises(ValueError, match="summary"):
+        main(["--rpo_full", a, "--summaries", str(runs), "--out", str(tmp_path / "t")])
 
 
 def _events(log_dir, values):

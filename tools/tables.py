@@ -8,6 +8,9 @@ reference numbers, and draw training-reward curves from TensorBoard event files.
     python tools/tables.py --scenario_curves runs/*_flicker_0.3.tfevents ... --out docs/tables
 
 Each ``--<column>`` takes one or more play.json files (their scenarios are merged; a later file wins).
+``--summaries DIR ...`` (folders of train.py's ``<algo>_<scenario>_summary.json``) tags every learned cell
+with the budget that trained it, e.g. ``94/100 [GPU 4096x500]`` (device, envs x iterations), for tables
+whose rows come from different machines.
 Outputs in ``--out``: ``table2.md``/``.csv``, ``ablation.md``/``.csv``, ``tables.json``, ``training_curves.png``
 (``--curves``: reward and success rate of each run), ``scenario_curves.png`` (``--scenario_curves``: one panel
 per scenario, one line per algorithm; the runs are named ``<algo>_<scenario>.tfevents``) with ``curves.json``,
@@ -19,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import glob
 import json
 import os
 import sys
@@ -61,13 +65,31 @@ def _cell(entry: dict | None) -> str:
     return f"{entry['successes']}/{entry['trials']}"
 
 
-def build_table(rows, columns, results: dict[str, dict[str, dict]], reference: dict, ref_names) -> dict:
-    """``{"columns": [...], "rows": [{"scenario", <col>: cell, "ref <name>": n}]}``."""
+def load_budgets(dirs: list[str]) -> dict[tuple[str, str], str]:
+    """``{(algo, scenario): "GPU 4096x500"}`` from the train.py summaries in ``dirs`` (a later dir wins)."""
+    budgets = {}
+    for d in dirs:
+        for path in sorted(glob.glob(os.path.join(d, "*_summary.json"))):
+            with open(path, encoding="utf-8") as f:
+                s = json.load(f)
+            if not {"algo", "scenario", "device", "num_envs", "iterations"} <= s.keys():
+                raise ValueError(f"{path}: not a train.py summary.json")
+            dev = "GPU" if str(s["device"]).startswith("cuda") else "CPU"
+            budgets[(s["algo"], s["scenario"])] = f"{dev} {s['num_envs']}x{s['iterations']}"
+    return budgets
+
+
+def build_table(rows, columns, results: dict[str, dict[str, dict]], reference: dict, ref_names,
+                budgets: dict[tuple[str, str], str] | None = None) -> dict:
+    """``{"columns": [...], "rows": [{"scenario", <col>: cell, "ref <name>": n}]}``; with ``budgets`` a
+    learned cell reads ``"94/100 [GPU 4096x500]"``."""
     out = []
     for r in rows:
         row = {"scenario": r}
         for c in columns:
             row[c] = _cell(results.get(c, {}).get(r))
+            if budgets and row[c] != "-" and (c, r) in budgets:
+                row[c] += f" [{budgets[(c, r)]}]"
         for name, v in zip(ref_names, reference.get(r, ())):
             row[f"ref {name}"] = v
         out.append(row)
@@ -197,6 +219,8 @@ def main(argv=None) -> dict:
     ap.add_argument("--curves", nargs="+", default=[], metavar="TFEVENTS", help="TensorBoard event files to plot")
     ap.add_argument("--scenario_curves", nargs="+", default=[], metavar="FILE",
                     help="<algo>_<scenario>.tfevents files and/or curves.json: reward per scenario panel")
+    ap.add_argument("--summaries", nargs="+", default=[], metavar="DIR",
+                    help="folders of <algo>_<scenario>_summary.json: tag each learned cell with its budget")
     ap.add_argument("--out", required=True, help="output directory")
     args = ap.parse_args(argv)
     for c in set(TABLE2_COLUMNS) | set(ABLATION_COLUMNS):
@@ -207,11 +231,16 @@ def main(argv=None) -> dict:
         for p in getattr(args, opt):
             if not os.path.isfile(p):
                 ap.error(f"--{opt}: no such file {p!r}")
+    for d in args.summaries:
+        if not os.path.isdir(d):
+            ap.error(f"--summaries: no such directory {d!r}")
+    budgets = load_budgets(args.summaries)
     os.makedirs(args.out, exist_ok=True)
     results = {c: load_results(getattr(args, c)) for c in set(TABLE2_COLUMNS) | set(ABLATION_COLUMNS)}
-    t2 = build_table(TABLE2_ROWS, TABLE2_COLUMNS, results, REFERENCE_TABLE2, ("PPO", "RPO-LSTM", "Lee-EKF"))
+    t2 = build_table(TABLE2_ROWS, TABLE2_COLUMNS, results, REFERENCE_TABLE2, ("PPO", "RPO-LSTM", "Lee-EKF"),
+                     budgets)
     ab = build_table(ABLATION_ROWS, ABLATION_COLUMNS, results, REFERENCE_ABLATION,
-                     ("PPO", "RPO", "RPO+Critic", "RPO+LSTM", "Full"))
+                     ("PPO", "RPO", "RPO+Critic", "RPO+LSTM", "Full"), budgets)
     write_table(t2, os.path.join(args.out, "table2"))
     write_table(ab, os.path.join(args.out, "ablation"))
     out = {"table2": t2, "ablation": ab}
