@@ -122,6 +122,13 @@ def test_skip_patterns_count_as_done(tmp_path, monkeypatch, capsys):
     assert "skip" in capsys.readouterr().out
 
 
+def test_only_runs_the_named_jobs_and_the_selection(tmp_path, capsys):
+    run_queue.main(["--list", "--state", str(tmp_path), "--gammas", "--only", "ft_rpo_full_flicker_0.1_*"])
+    lines = [ln.split() for ln in capsys.readouterr().out.splitlines()]
+    pending = [ln[0] for ln in lines if ln[-1] not in ("skip", "done")]
+    assert pending == ["select"] + [f"ft_rpo_full_flicker_0.1_noise_{s}" for s in ("0.15", "0.2", "0.25")]
+
+
 @pytest.mark.parametrize("argv", [["--deadline", "0", "--out", "x"], ["--ft_iterations", "0", "--list"], [],
                                   ["--parallel", "0", "--list"], ["--parallel_slowdown", "0.5", "--list"]])
 def test_rejects_bad_options(argv, capsys):

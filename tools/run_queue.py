@@ -196,6 +196,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help="factor on each job's estimate when --parallel > 1 (>= 1, default 2.5; measured 2.4 at 3)")
     p.add_argument("--skip", nargs="*", default=[], metavar="PATTERN",
                    help="job names (shell patterns) to treat as done, e.g. rows whose results are committed")
+    p.add_argument("--only", nargs="*", default=[], metavar="PATTERN",
+                   help="run only the jobs matching these shell patterns (and the selection they need)")
     p.add_argument("--list", action="store_true", help="print the plan and exit")
     args = p.parse_args(argv)
     if min(args.deadline, args.ft_iterations, args.mdp_iterations, args.select_trials, args.num_envs) <= 0:
@@ -232,7 +234,10 @@ def _run_job(job: Job, stop_at: float, log_dir: Path) -> tuple[bool, str]:
 
 
 def _skipped(args, name: str) -> bool:
-    return any(fnmatch.fnmatchcase(name, pat) for pat in args.skip)
+    """Left out by ``--skip``, or not named by ``--only`` (``select`` always runs: the plan depends on it)."""
+    if any(fnmatch.fnmatchcase(name, pat) for pat in args.skip):
+        return True
+    return bool(args.only) and name != "select" and not any(fnmatch.fnmatchcase(name, pat) for pat in args.only)
 
 
 def main(argv: list[str] | None = None) -> None:
