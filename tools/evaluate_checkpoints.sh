@@ -29,4 +29,4 @@ fi
 args=()
 for algo in "${!files[@]}"; do args+=("--$algo" ${files[$algo]}); done
 python tools/tables.py "${args[@]}" --lee_ekf "$lee_dir/lee_ekf_naive/play.json" \
-  --lee_ekf_gated "$lee_dir/lee_ekf_gated/play.json" --out "$OUT/tables"
+  --lee_ekf_gated "$lee_dir/lee_ekf_gated/play.json" --summaries docs/runs docs/runs/finetune --out "$OUT/tables"
