@@ -113,27 +113,25 @@ def write_table(table: dict, stem: str) -> None:
         w.writerows(table["rows"])
 
 
-def read_scalar(event_file: str, tag: str) -> tuple[list[int], list[float]]:
-    """(steps, values) of one scalar tag from a TensorBoard event file."""
+CURVE_TAGS = ("Train/mean_reward", "Landing/success_rate")
+
+
+def read_scalars(event_file: str, tags=CURVE_TAGS) -> dict[str, tuple[list[int], list[float]]]:
+    """``{tag: (steps, values)}`` of the scalar ``tags`` in a TensorBoard event file, read once; a tag the
+    file lacks (e.g. a run too short to finish any episode) is reported and left out."""
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     acc = EventAccumulator(event_file, size_guidance={"scalars": 0})
     acc.Reload()
-    if tag not in acc.Tags().get("scalars", []):
-        raise ValueError(f"{event_file}: no scalar {tag!r}; has {sorted(acc.Tags().get('scalars', []))[:20]}")
-    ev = acc.Scalars(tag)
-    return [e.step for e in ev], [e.value for e in ev]
-
-
-CURVE_TAGS = ("Train/mean_reward", "Landing/success_rate")
-
-
-def _scalar_or_none(event_file: str, tag: str) -> tuple[list[int], list[float]] | None:
-    try:
-        return read_scalar(event_file, tag)
-    except ValueError as e:  # e.g. a run too short to finish any episode
-        print(f"[tables] skipped: {e}")
-        return None
+    have = acc.Tags().get("scalars", [])
+    out = {}
+    for tag in tags:
+        if tag not in have:
+            print(f"[tables] skipped: {event_file}: no scalar {tag!r}; has {sorted(have)[:20]}")
+            continue
+        ev = acc.Scalars(tag)
+        out[tag] = ([e.step for e in ev], [e.value for e in ev])
+    return out
 
 
 def run_name(path: str) -> str:
@@ -163,8 +161,7 @@ def load_curves(paths: list[str], tags=CURVE_TAGS) -> dict[str, dict[str, list[l
             with open(p, encoding="utf-8") as f:
                 curves.update(json.load(f))
             continue
-        found = {tag: _scalar_or_none(p, tag) for tag in tags}
-        curves[run_name(p)] = {tag: [[s, v] for s, v in zip(*sv)] for tag, sv in found.items() if sv}
+        curves[run_name(p)] = {tag: [[s, v] for s, v in zip(*sv)] for tag, sv in read_scalars(p, tags).items()}
     return curves
 
 
@@ -200,11 +197,12 @@ def plot_scenario_curves(curves: dict, path: str, tag: str = "Train/mean_reward"
 def plot_curves(event_files: list[str], path: str, tags=CURVE_TAGS) -> str:
     from tools.plots import plt, save_figure
 
+    runs = [(run_name(ev), read_scalars(ev, tags)) for ev in event_files]  # each file read once
     fig, axes = plt.subplots(1, len(tags), figsize=(6 * len(tags), 4))
     for ax, tag in zip(axes, tags):
-        for ev in event_files:
-            if sv := _scalar_or_none(ev, tag):
-                ax.plot(*sv, label=run_name(ev))
+        for name, found in runs:
+            if tag in found:
+                ax.plot(*found[tag], label=name)
         ax.set_xlabel("iteration")
         ax.set_title(tag)
         ax.grid(alpha=0.3)
