@@ -174,7 +174,7 @@ def select(args, state: Path) -> None:
             scored.append((row["successes"], -len(scored), ckpt, g))
     if not scored:  # no variants planned: the committed policy, unevaluated here
         scored.append((None, 0, COMMITTED_MDP, COMMITTED_GAMMA))
-    succ, _, ckpt, g = max(scored, key=lambda s: (-1 if s[0] is None else s[0], s[1]))
+    succ, _, ckpt, g = max(scored)
     (state / "select.json").write_text(json.dumps({"checkpoint": ckpt, "gamma": g, "successes": succ,
                                                    "candidates": [s[2:] + (s[0],) for s in scored]}, indent=1))
 
