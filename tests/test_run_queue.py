@@ -90,7 +90,8 @@ def test_parallel_jobs_overlap_and_wait_for_what_they_need(tmp_path, monkeypatch
                 f"(p / '{name}.end').write_text(repr(time.time()))")
         return run_queue.Job(name, 1.0, [[sys.executable, "-c", code]], after=after, exclusive=exclusive)
 
-    jobs = [job("a"), job("b"), job("c", after=("a",)), job("bench", after=("a",), exclusive=True)]
+    jobs = [job("a"), job("b"), job("c", after=("a",)), job("bench", after=("a",), exclusive=True),
+            job("d", after=("c",))]
     monkeypatch.setattr(run_queue, "plan", lambda args, state: jobs)
     monkeypatch.setattr(run_queue, "WARMUP", None)
     (tmp_path / "s").mkdir()
@@ -103,8 +104,9 @@ def test_parallel_jobs_overlap_and_wait_for_what_they_need(tmp_path, monkeypatch
 
     assert t("a", "start") < t("b", "end") and t("b", "start") < t("a", "end")  # a and b ran together
     assert t("c", "start") >= t("a", "end")  # c needs a
-    assert t("bench", "start") >= max(t("b", "end"), t("c", "end"))  # exclusive: alone, after the rest
-    assert sorted(f.name for f in (tmp_path / "s" / "done").iterdir()) == ["a", "b", "bench", "c"]
+    assert t("bench", "start") >= max(t("b", "end"), t("c", "end"))  # exclusive: waits for the running jobs
+    assert t("d", "start") >= t("bench", "end") or t("d", "end") <= t("bench", "start")  # and nothing beside it
+    assert sorted(f.name for f in (tmp_path / "s" / "done").iterdir()) == ["a", "b", "bench", "c", "d"]
     assert "queue empty" in (tmp_path / "out" / "queue.log").read_text()
 
 

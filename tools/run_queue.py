@@ -240,6 +240,130 @@ def _skipped(args, name: str) -> bool:
     return bool(args.only) and name != "select" and not any(fnmatch.fnmatchcase(name, pat) for pat in args.only)
 
 
+class Scheduler:
+    """Runs the plan's ready jobs (up to ``--parallel`` at once) until the queue is empty or nothing fits."""
+
+    def __init__(self, args: argparse.Namespace, state: Path) -> None:
+        self.args, self.state = args, state
+        self.t0 = time.monotonic()
+        self.stop_at = self.t0 + args.deadline
+        self.fresh = not (state / "warm").exists()
+        self.log_lines: list[str] = []
+        self.finished: list[str] = []
+        """Result files of the jobs finished in this call."""
+        self.running: dict[str, tuple[Job, threading.Thread, list]] = {}
+        self.failed: set[str] = set()
+        self.announced: set[str] = set()
+        """Jobs already logged as not fitting the time left."""
+        self.stopped = False
+        """Set by a failure: no new job starts (a failure is a bug to look at, not to work around)."""
+
+    def log(self, msg: str) -> None:
+        line = f"[{time.monotonic() - self.t0:6.1f}s] {msg}"
+        print(line, flush=True)
+        self.log_lines.append(line)
+
+    def is_done(self, name: str) -> bool:
+        return (self.state / "done" / name).exists() or _skipped(self.args, name)
+
+    def warm_up(self) -> None:
+        """Compile the CUDA kernels once before parallel jobs would each compile them."""
+        if not (self.fresh and self.args.parallel > 1 and WARMUP):
+            return
+        self.log("warm-up: compiling kernels once")
+        ok, text = _run_job(Job("warmup", COMPILE_S, [WARMUP]), min(self.stop_at, time.monotonic() + 2 * COMPILE_S),
+                            self.state / "joblogs")
+        self.log(f"warm-up {'ok' if ok else 'failed'}" + ("" if ok else f"\n{text}"))
+        self.fresh = not ok
+
+    def reap(self) -> None:
+        """Collect the jobs that ended: copy their results and mark them done, or record the failure."""
+        for name, (job, thread, result) in list(self.running.items()):
+            if thread.is_alive():
+                continue
+            del self.running[name]
+            ok, text = result
+            if text:
+                self.log(text)
+            if not ok:
+                self.failed.add(name)
+                self.stopped = True
+                continue
+            for res_name, src in job.outputs.items():
+                matches = sorted(Path(src).parent.glob(Path(src).name), key=lambda f: f.stat().st_mtime)
+                shutil.copy(matches[-1], self.state / "results" / res_name)  # newest: a timed-out try may have left one
+                self.finished.append(res_name)
+            (self.state / "done" / name).touch()
+            (self.state / "warm").touch()
+            self.fresh = False
+            self.log(f"done {name}")
+
+    def _estimate(self, job: Job) -> float | None:
+        """The job's expected run time [s] now (scaled for sharing, plus compiling), or None if it does not fit."""
+        scale = self.args.parallel_slowdown if self.args.parallel > 1 and not job.exclusive else 1.0
+        est = job.est_s * scale + (COMPILE_S if self.fresh else 0.0)
+        left = self.stop_at - time.monotonic()
+        if est <= left:
+            return est
+        if job.name not in self.announced:
+            self.log(f"skip: {job.name} needs ~{est:.0f} s, {left:.0f} s left")
+            self.announced.add(job.name)
+        return None
+
+    def start_ready(self, pending: list[Job]) -> bool:
+        """Start what is ready and fits; returns whether anything started (or the selection was made)."""
+        started = False
+        for job in pending:
+            if self.stopped or any(j.exclusive for j, _, _ in self.running.values()) \
+                    or len(self.running) >= self.args.parallel:
+                break
+            if not all(self.is_done(a) for a in job.after) or (job.exclusive and self.running):
+                continue
+            est = self._estimate(job)
+            if est is None:
+                continue
+            if job.name == "select":
+                select(self.args, self.state)
+                (self.state / "done" / "select").touch()
+                self.log(f"select: {(self.state / 'select.json').read_text()}")
+                return True  # the plan changes with the selection
+            self.log(f"start {job.name} (est {est:.0f} s)")
+            result: list = []
+            thread = threading.Thread(target=lambda j=job, r=result: r.extend(_run_job(j, self.stop_at,
+                                                                                      self.state / "joblogs")))
+            thread.start()
+            self.running[job.name] = (job, thread, result)
+            started = True
+        return started
+
+    def run(self) -> None:
+        self.warm_up()
+        while True:
+            self.reap()
+            pending = [j for j in plan(self.args, self.state) if not self.is_done(j.name)
+                       and j.name not in self.running and j.name not in self.failed]
+            if not pending and not self.running:
+                self.log("queue empty")
+                return
+            started = self.start_ready(pending)
+            if not self.running and not started:
+                self.log("stop: nothing else fits or is ready")
+                return
+            if not started:
+                time.sleep(0.5)
+
+    def write_outputs(self, out: Path) -> None:
+        """``out/results.tar.gz`` (this call's result files and the selection) and ``out/queue.log``."""
+        out.mkdir(parents=True, exist_ok=True)
+        if self.finished or (self.state / "select.json").exists():
+            with tarfile.open(out / "results.tar.gz", "w:gz") as tar:
+                for name in self.finished:
+                    tar.add(self.state / "results" / name, arcname=name)
+                if (self.state / "select.json").exists():
+                    tar.add(self.state / "select.json", arcname="select.json")
+        (out / "queue.log").write_text("\n".join(self.log_lines) + "\n")
+
+
 def main(argv: list[str] | None = None) -> None:
     args = parse_args(argv)
     state = Path(args.state)
@@ -250,95 +374,10 @@ def main(argv: list[str] | None = None) -> None:
             mark = "done" if (state / "done" / job.name).exists() else "skip" if _skipped(args, job.name) else ""
             print(f"{job.name:36s} {job.est_s:6.0f} s  {mark}")
         return
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    t0 = time.monotonic()
-    stop_at = t0 + args.deadline
-    fresh = not (state / "warm").exists()
-    log_lines, finished = [], []
-    running: dict[str, tuple[Job, threading.Thread, list]] = {}
-    failed: set[str] = set()
-    skipped: set[str] = set()
-
-    def log(msg: str) -> None:
-        line = f"[{time.monotonic() - t0:6.1f}s] {msg}"
-        print(line, flush=True)
-        log_lines.append(line)
-
-    def is_done(name: str) -> bool:
-        return (state / "done" / name).exists() or _skipped(args, name)
-
-    if fresh and args.parallel > 1 and WARMUP:
-        log("warm-up: compiling kernels once")
-        ok, text = _run_job(Job("warmup", COMPILE_S, [WARMUP]), min(stop_at, time.monotonic() + 2 * COMPILE_S),
-                            state / "joblogs")
-        log(f"warm-up {'ok' if ok else 'failed'}" + ("" if ok else f"\n{text}"))
-        fresh = not ok
-    stopped = False
-    while True:
-        for name, (job, thread, result) in list(running.items()):
-            if thread.is_alive():
-                continue
-            del running[name]
-            ok, text = result
-            if text:
-                log(text)
-            if not ok:
-                failed.add(name)
-                stopped = True  # a failure is a bug to look at, not something to work around in the queue
-                continue
-            for res_name, src in job.outputs.items():
-                matches = sorted(Path(src).parent.glob(Path(src).name), key=lambda f: f.stat().st_mtime)
-                shutil.copy(matches[-1], state / "results" / res_name)  # newest: a timed-out try may have left one
-                finished.append(res_name)
-            (state / "done" / name).touch()
-            (state / "warm").touch()
-            fresh = False
-            log(f"done {name}")
-        pending = [j for j in plan(args, state) if not is_done(j.name) and j.name not in running
-                   and j.name not in failed]
-        if not pending and not running:
-            log("queue empty")
-            break
-        exclusive_running = any(j.exclusive for j, _, _ in running.values())
-        started = False
-        for job in pending:
-            if stopped or exclusive_running or len(running) >= args.parallel:
-                break
-            if not all(is_done(a) for a in job.after) or (job.exclusive and running):
-                continue
-            scale = args.parallel_slowdown if args.parallel > 1 and not job.exclusive else 1.0
-            est = job.est_s * scale + (COMPILE_S if fresh else 0.0)
-            left = stop_at - time.monotonic()
-            if est > left:
-                if job.name not in skipped:
-                    log(f"skip: {job.name} needs ~{est:.0f} s, {left:.0f} s left")
-                    skipped.add(job.name)
-                continue
-            if job.name == "select":
-                select(args, state)
-                (state / "done" / "select").touch()
-                log(f"select: {(state / 'select.json').read_text()}")
-                started = True
-                break  # the plan changes with the selection
-            log(f"start {job.name} (est {est:.0f} s)")
-            result: list = []
-            thread = threading.Thread(target=lambda j=job, r=result: r.extend(_run_job(j, stop_at, state / "joblogs")))
-            thread.start()
-            running[job.name] = (job, thread, result)
-            started = True
-        if not running and not started:
-            log("stop: nothing else fits or is ready")
-            break
-        if not started:
-            time.sleep(0.5)
-    if finished or (state / "select.json").exists():
-        with tarfile.open(out / "results.tar.gz", "w:gz") as tar:
-            for name in finished:
-                tar.add(state / "results" / name, arcname=name)
-            if (state / "select.json").exists():
-                tar.add(state / "select.json", arcname="select.json")
-    (out / "queue.log").write_text("\n".join(log_lines) + "\n")
+    Path(args.out).mkdir(parents=True, exist_ok=True)
+    scheduler = Scheduler(args, state)
+    scheduler.run()
+    scheduler.write_outputs(Path(args.out))
 
 
 if __name__ == "__main__":
