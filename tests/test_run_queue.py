@@ -131,6 +131,18 @@ def test_only_runs_the_named_jobs_and_the_selection(tmp_path, capsys):
     assert pending == ["select"] + [f"ft_rpo_full_flicker_0.1_noise_{s}" for s in ("0.15", "0.2", "0.25")]
 
 
+def test_skipped_ablation_mdp_fine_tunes_from_the_committed_policy(tmp_path):
+    args = run_queue.parse_args(["--list", "--state", str(tmp_path), "--gammas", "--skip", "rpo_lstm_mdp", "rpo_mdp"])
+    names = _names(args, tmp_path)
+    assert "rpo_lstm_mdp" not in names and "rpo_critic_mdp" in names
+    cmd = _cmd(args, tmp_path, "ft_rpo_lstm_flicker_0.3")
+    assert cmd[cmd.index("--init_from") + 1] == "checkpoints/rpo_lstm_mdp.pt"  # committed (H100 run)
+    cmd = _cmd(args, tmp_path, "ft_rpo_noise_0.25")
+    assert cmd[cmd.index("--init_from") + 1] == "checkpoints/rpo_mdp.pt"
+    cmd = _cmd(args, tmp_path, "ft_rpo_critic_noise_0.25")  # not skipped: trained in the queue
+    assert cmd[cmd.index("--init_from") + 1] == str(tmp_path / "logs" / "rpo_critic_mdp" / "policy_small.pt")
+
+
 @pytest.mark.parametrize("argv", [["--deadline", "0", "--out", "x"], ["--ft_iterations", "0", "--list"], [],
                                   ["--parallel", "0", "--list"], ["--parallel_slowdown", "0.5", "--list"]])
 def test_rejects_bad_options(argv, capsys):

@@ -33,7 +33,8 @@ The plan (in order):
 5. ``ppo_mdp`` (retrained only if the selected gamma differs from the committed checkpoint's 0.99), then
    ``ft_ppo_<scenario>``.
 6. ablations ``rpo``, ``rpo_critic``, ``rpo_lstm``: MDP training, then fine-tuning on the three ablation
-   scenarios.
+   scenarios (from the committed ``checkpoints/<algo>_mdp.pt`` where the MDP job is left out by ``--skip`` or
+   ``--only`` and that file exists).
 7. ``benchmark``: ``tools/benchmark.py`` at 1024 ... 65536 envs on the current step.
 
 Training and evaluation go through ``tools/train.py`` and ``tools/play.py`` exactly as documented; this
@@ -63,8 +64,9 @@ from tools.tables import TABLE2_ROWS  # noqa: E402
 
 TABLE_SCENARIOS = tuple(s for s in TABLE2_ROWS if s != "mdp")
 """The nine POMDP rows of Table 2, each fine-tuned from the MDP policy."""
-SECONDS_PER_ITERATION = {"rpo_full": 0.26, "rpo_lstm": 0.26, "ppo": 0.12, "rpo": 0.12, "rpo_critic": 0.12}
-"""H100 seconds per training iteration at 4096 envs (measured: rpo_full 125.7 s, ppo 56.7 s for 500)."""
+SECONDS_PER_ITERATION = {"rpo_full": 0.26, "rpo_lstm": 0.39, "ppo": 0.12, "rpo": 0.12, "rpo_critic": 0.12}
+"""H100 seconds per training iteration at 4096 envs, measured on the MDP (500 iterations: rpo_full 125.7 s,
+rpo_lstm 195.2 s, ppo 56.7 s; rpo and rpo_critic assumed like ppo)."""
 STARTUP_S = 20.0
 """Process start, imports and cached-kernel load per tools/*.py call (estimate)."""
 COMPILE_S = 120.0
@@ -140,6 +142,10 @@ def plan(args, state: Path) -> list[Job]:
                             _training_outputs(stem, log), after=(after,)))
 
     def mdp(algo: str) -> str:
+        """Plan ``<algo>_mdp``; returns the policy its fine-tunings start from (the committed one if skipped)."""
+        committed = f"checkpoints/{algo}_mdp.pt"
+        if _skipped(args, f"{algo}_mdp") and (ROOT / committed).exists():
+            return committed
         log = logs / f"{algo}_mdp"
         jobs.append(Job(f"{algo}_mdp", STARTUP_S + args.mdp_iterations * SECONDS_PER_ITERATION[algo],
                         [_train(args, algo, "mdp", args.mdp_iterations, log, gamma, None)],
