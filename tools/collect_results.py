@@ -28,9 +28,13 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from rl.configs import ALGOS  # noqa: E402
+
 LOG_ROOT = "<log_root>"
 _PATH_KEYS = ("checkpoint", "small_checkpoint", "log_dir")
-_TRAINING = re.compile(r"^(?P<stem>(ppo|rpo|rpo_critic|rpo_lstm|rpo_full)_.+?)(?P<kind>\.pt|_summary\.json|\.tfevents)$")
+_TRAINING = re.compile(rf"^(?P<stem>({'|'.join(ALGOS)})_.+?)(?P<kind>\.pt|_summary\.json|\.tfevents)$")
 
 
 def _anonymise_summary(src: Path, dst: Path) -> None:
@@ -68,7 +72,7 @@ def collect(archives: list[str], root: Path, events: Path, other: Path) -> list[
             for src in sorted(Path(tmp).iterdir()):
                 dst = destination(src.name, root, events, other)
                 dst.parent.mkdir(parents=True, exist_ok=True)
-                if src.name.endswith("_summary.json") and dst.parent.name in ("runs", "finetune"):
+                if src.name.endswith("_summary.json") and root / "docs" in dst.parents:  # a row's summary
                     _anonymise_summary(src, dst)
                 else:
                     shutil.copyfile(src, dst)

@@ -380,7 +380,6 @@ def main(argv: list[str] | None = None) -> None:
             mark = "done" if (state / "done" / job.name).exists() else "skip" if _skipped(args, job.name) else ""
             print(f"{job.name:36s} {job.est_s:6.0f} s  {mark}")
         return
-    Path(args.out).mkdir(parents=True, exist_ok=True)
     scheduler = Scheduler(args, state)
     scheduler.run()
     scheduler.write_outputs(Path(args.out))
