@@ -1,14 +1,12 @@
 """Small builders shared by the tests (CPU, few envs)."""
 
 import numpy as np
+import torch
 import warp as wp
 
 from uav_warp.params import default_husky, default_quadrotor
 from uav_warp.trajectories import training_library
 from uav_warp.world import SimCfg, World
-
-HOVER_ACTION = None
-
 
 def make_world(num_envs=2, quad=None, sim=None, traj_ids=None):
     quad = quad or default_quadrotor()
@@ -20,7 +18,13 @@ def make_world(num_envs=2, quad=None, sim=None, traj_ids=None):
 
 
 def hover_action(quad) -> float:
+    """Closed form of the hover command (kept apart from QuadrotorParams.hover_action, which a test checks)."""
     return 2.0 * quad.hover_thrust / quad.thrust_max - 1.0
+
+
+def hover(env):
+    """Hover commands for every env of a task, (num_envs, 4) torch tensor."""
+    return torch.full((env.num_envs, 4), hover_action(env.cfg.quadrotor))
 
 
 def set_actions(world, value):

@@ -16,6 +16,7 @@ def test_hover_holds_altitude():
     q = default_quadrotor()
     w = make_world(2)
     w.set_drone_state([0, 1], FAR)
+    assert q.hover_action == pytest.approx(hover_action(q))  # the property train.py seeds the policy mean with
     set_actions(w, hover_action(q))
     z0 = drone_pose(w)[:, 2].copy()
     run(w, 100)  # 1 s

@@ -149,3 +149,15 @@ def test_rejects_bad_options(argv, capsys):
     with pytest.raises(SystemExit):
         run_queue.parse_args(argv)
     assert "--" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, scale", [([], 1.0), (["--parallel", "3"], 2.5), (["--parallel_slowdown", "2.9"], 2.9),
+                                         (["--parallel", "3", "--parallel_slowdown", "2.0"], 2.0)])
+def test_estimates_are_scaled_when_the_gpu_is_shared(tmp_path, argv, scale):
+    """Another queue beside this one (--parallel 1 --parallel_slowdown F) slows its jobs as much as its own would."""
+    args = run_queue.parse_args(["--out", str(tmp_path / "out"), "--state", str(tmp_path), "--deadline", "1000"] + argv)
+    sched = run_queue.Scheduler(args, tmp_path)
+    sched.fresh = False
+    assert sched._estimate(run_queue.Job("a", 100.0)) == pytest.approx(100.0 * scale)
+    assert sched._estimate(run_queue.Job("b", 100.0, exclusive=True)) == pytest.approx(100.0)
+    assert sched._estimate(run_queue.Job("c", 1000.0 / scale + 1.0)) is None  # does not fit the deadline

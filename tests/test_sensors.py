@@ -4,13 +4,9 @@ import numpy as np
 import pytest
 import torch
 
+from helpers import hover
 from tasks import make_env, scenario_sensor_cfg
 from uav_warp.sensors import SensorCfg
-
-
-def hover(env):
-    q = env.cfg.quadrotor
-    return torch.full((env.num_envs, 4), 2 * q.hover_thrust / q.thrust_max - 1.0)
 
 
 def rollout(env, steps):

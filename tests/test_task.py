@@ -7,14 +7,10 @@ import pytest
 import torch
 import warp as wp
 
+from helpers import hover
 from tasks import CRITIC_DIM, make_env
 from tasks.landing_kernels import TILT_PITCH, TILT_UP, YAW_ANGLE, YAW_RATE, landing_reward
 from uav_warp.sensors import OBS_DIM
-
-
-def hover(env):
-    q = env.cfg.quadrotor
-    return torch.full((env.num_envs, 4), 2 * q.hover_thrust / q.thrust_max - 1.0)
 
 
 def deck_target(env):

@@ -11,7 +11,8 @@ the next call, and the files of the jobs finished in this call are packed into `
     python tools/run_queue.py --out $OUT --deadline 540 --parallel 3   # three trainings share the GPU
     python tools/run_queue.py --list                                # the plan, with estimates
 
-``--parallel N`` runs up to N ready jobs at once (each job's estimate is scaled by ``--parallel_slowdown``).
+``--parallel N`` runs up to N ready jobs at once (each job's estimate is scaled by ``--parallel_slowdown``;
+give that at ``--parallel 1`` too when a second queue, e.g. another ``--state``, shares the GPU).
 Measured on one H100 at 4096 envs (500 iterations each): three ``rpo_full`` fine-tunings side by side took
 306 s each against 125.7 s alone (2.4x per run, 1.23x more env steps per second in all); three ``ppo`` runs
 163 s against 56.7 s (2.9x, 1.04x). A single training already keeps the GPU ~99 % busy, so the gain is
@@ -198,8 +199,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--select_trials", type=int, default=500, help="trials of the MDP selection (default 500)")
     p.add_argument("--select_seed", type=int, default=11, help="held-out seed of the MDP selection (default 11)")
     p.add_argument("--parallel", type=int, default=1, help="jobs run at once on the one GPU (1..8, default 1)")
-    p.add_argument("--parallel_slowdown", type=float, default=2.5,
-                   help="factor on each job's estimate when --parallel > 1 (>= 1, default 2.5; measured 2.4 at 3)")
+    p.add_argument("--parallel_slowdown", type=float, default=None,
+                   help="factor on each job's estimate (>= 1; default 2.5 when --parallel > 1, else 1; measured 2.4 "
+                        "at 3). Give it at --parallel 1 when another process shares the GPU")
     p.add_argument("--skip", nargs="*", default=[], metavar="PATTERN",
                    help="job names (shell patterns) to treat as done, e.g. rows whose results are committed")
     p.add_argument("--only", nargs="*", default=[], metavar="PATTERN",
@@ -210,6 +212,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error("--deadline, --num_envs, --mdp_iterations, --ft_iterations and --select_trials must be positive")
     if not 1 <= args.parallel <= 8:
         p.error(f"--parallel must be in [1, 8], got {args.parallel}")
+    if args.parallel_slowdown is None:
+        args.parallel_slowdown = 2.5 if args.parallel > 1 else 1.0
     if args.parallel_slowdown < 1.0:
         p.error(f"--parallel_slowdown must be >= 1, got {args.parallel_slowdown}")
     if not args.list and args.out is None:
@@ -306,7 +310,7 @@ class Scheduler:
 
     def _estimate(self, job: Job) -> float | None:
         """The job's expected run time [s] now (scaled for sharing, plus compiling), or None if it does not fit."""
-        scale = self.args.parallel_slowdown if self.args.parallel > 1 and not job.exclusive else 1.0
+        scale = 1.0 if job.exclusive else self.args.parallel_slowdown
         est = job.est_s * scale + (COMPILE_S if self.fresh else 0.0)
         left = self.stop_at - time.monotonic()
         if est <= left:

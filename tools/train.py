@@ -291,7 +291,7 @@ def train(args: argparse.Namespace):
     dist_over = getattr(args, "agent_overrides", {}).get("actor", {}).get("distribution_cfg", {})
     q = getattr(env.cfg, "quadrotor", None)
     if q is not None and "init_mean" not in dist_over and "init_mean" in agent_cfg["actor"].get("distribution_cfg", {}):
-        agent_cfg["actor"]["distribution_cfg"]["init_mean"] = 2.0 * q.hover_thrust / q.thrust_max - 1.0
+        agent_cfg["actor"]["distribution_cfg"]["init_mean"] = q.hover_action
     stats_env = LandingStatsEnv(env, agent_cfg["num_steps_per_env"])
     runner = OnPolicyRunner(stats_env, agent_cfg, log_dir=log_dir, device=args.device)
     runner.add_git_repo_to_log(ROOT)

@@ -116,6 +116,11 @@ class QuadrotorParams:
         return self.weight / 4.0
 
     @property
+    def hover_action(self) -> float:
+        """The rotor command in [-1, 1] whose thrust (a + 1) / 2 * thrust_max is the hover thrust."""
+        return 2.0 * self.hover_thrust / self.thrust_max - 1.0
+
+    @property
     def thrust_to_weight(self) -> float:
         return 4.0 * self.thrust_max / self.weight
 
