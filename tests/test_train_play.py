@@ -90,6 +90,23 @@ def test_wilson_interval():
     assert play.wilson_interval(0, 10)[0] == 0.0 and play.wilson_interval(10, 10)[1] == 1.0
 
 
+def test_trial_metrics_break_the_failures_down():
+    nan = float("nan")
+    # trials: landed, ground before the deck, ground after bouncing off it, out of range, time-out after touching
+    # the deck off target, time-out hovering, unfinished (no record)
+    col = {"landed": [1, 0, 0, 0, 0, 0, nan], "crashed": [0, 1, 1, 0, 0, 0, nan],
+           "out_of_range": [0, 0, 0, 1, 0, 0, nan], "time_out": [1, 0, 0, 0, 1, 1, nan],
+           "stayed_on_deck": [1, 0, 0, 0, 0, 0, nan], "touchdown_speed": [0.5, nan, 2.0, nan, 0.8, nan, nan],
+           "touchdown_error": [0.1, nan, nan, nan, nan, nan, nan], "time_to_land": [2.0] + [nan] * 6,
+           "final_distance": [0.05, 1.0, 1.0, 8.1, 0.4, 0.45, nan], "finished": [1, 1, 1, 1, 1, 1, 0]}
+    m = play.trial_metrics({k: torch.tensor(v, dtype=torch.float32) for k, v in col.items()})
+    assert m["successes"] == 1 and m["unfinished"] == 1
+    assert m["failures"] == {"crash_before_deck": 1, "crash_after_deck": 1, "out_of_range": 1,
+                             "time_out_touched_deck": 1, "time_out_never_touched": 1, "other": 1}
+    table = play.failure_table({"scenarios": {"mdp": m}})
+    assert table.splitlines()[-1] == "| mdp | 6 | 1 | 1 | 1 | 1 | 1 | 1 |"
+
+
 # ------------------------------------------------------------------------------- learning, on a fake landing task
 @dataclass
 class _FakeCfg:

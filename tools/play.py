@@ -240,6 +240,28 @@ def _mean(x: torch.Tensor) -> float | None:
     return float(x.mean()) if x.numel() > 0 else None
 
 
+FAILURE_MODES = ("crash_before_deck", "crash_after_deck", "out_of_range", "time_out_touched_deck",
+                 "time_out_never_touched", "other")
+"""How a trial that did not land ended: ground contact before / after its first deck contact, out of range, the
+time-out after touching the deck without ever being within the success radius of the target (off-target or
+bounced off), the time-out without any deck contact (hovering), or neither (non-finite state, unfinished)."""
+
+
+def failure_counts(flag: dict[str, torch.Tensor], touched: torch.Tensor) -> dict[str, int]:
+    """Counts of :data:`FAILURE_MODES` among the trials that did not land (they add up to trials - successes)."""
+    fail = ~flag["landed"]
+    modes = {
+        "crash_before_deck": flag["crashed"] & ~touched,
+        "crash_after_deck": flag["crashed"] & touched,
+        "out_of_range": flag["out_of_range"],
+        "time_out_touched_deck": flag["time_out"] & touched,
+        "time_out_never_touched": flag["time_out"] & ~touched,
+    }
+    counts = {name: int((m & fail).sum()) for name, m in modes.items()}
+    counts["other"] = int(fail.sum()) - sum(counts.values())
+    return counts
+
+
 def trial_metrics(records: dict[str, torch.Tensor]) -> dict[str, Any]:
     """Aggregate per-trial records into the per-scenario entry of ``play.json``."""
     n = int(records["landed"].numel())
@@ -249,6 +271,7 @@ def trial_metrics(records: dict[str, torch.Tensor]) -> dict[str, Any]:
     k = int(landed.sum())
     lo, hi = wilson_interval(k, n)
     unfinished = int(n - records["finished"].sum())
+    touched = torch.isfinite(records["touchdown_speed"])  # recorded at the first deck contact
     return {
         "trials": n,
         "successes": k,
@@ -263,6 +286,7 @@ def trial_metrics(records: dict[str, torch.Tensor]) -> dict[str, Any]:
         "time_to_land_s": _mean(records["time_to_land"][landed]),
         "final_distance_m": _mean(records["final_distance"]),
         "unfinished": unfinished,
+        "failures": failure_counts(flag, touched),
     }
 
 
@@ -355,6 +379,17 @@ def markdown_table(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def failure_table(result: dict[str, Any]) -> str:
+    """How the trials that did not land ended (:data:`FAILURE_MODES`), one row per scenario, in Markdown."""
+    lines = ["| scenario | failed | " + " | ".join(m.replace("_", " ") for m in FAILURE_MODES) + " |",
+             "|" + "|".join("---" for _ in range(len(FAILURE_MODES) + 2)) + "|"]
+    for name, m in result["scenarios"].items():
+        f = m.get("failures") or {}
+        lines.append(f"| {name} | {m['trials'] - m['successes']} | "
+                     + " | ".join(str(f.get(k, "-")) for k in FAILURE_MODES) + " |")
+    return "\n".join(lines)
+
+
 def write_outputs(result: dict[str, Any], out_dir: str) -> dict[str, str]:
     """Write play.json, play.md and play.csv into ``out_dir``; returns their paths."""
     os.makedirs(out_dir, exist_ok=True)
@@ -363,13 +398,13 @@ def write_outputs(result: dict[str, Any], out_dir: str) -> dict[str, str]:
         json.dump(result, f, indent=2)
         f.write("\n")
     with open(paths["md"], "w", encoding="utf-8") as f:
-        f.write(markdown_table(result) + "\n")
+        f.write(markdown_table(result) + "\n\nFailed trials by how they ended:\n\n" + failure_table(result) + "\n")
     keys = sorted({k for m in result["scenarios"].values() for k in m})
     with open(paths["csv"], "w", encoding="utf-8", newline="") as f:
         w = csv.writer(f)
         w.writerow(["scenario", *keys])
         for name, m in result["scenarios"].items():
-            w.writerow([name, *[json.dumps(m.get(k)) if isinstance(m.get(k), list) else m.get(k) for k in keys]])
+            w.writerow([name, *[json.dumps(m.get(k)) if isinstance(m.get(k), (list, dict)) else m.get(k) for k in keys]])
     return paths
 
 
@@ -454,6 +489,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                       plot_dir=args.plot)
     paths = write_outputs(result, args.out)
     print(markdown_table(result))
+    print("\nFailed trials by how they ended:\n" + failure_table(result))
     print(f"\n[play] wrote {paths['json']}")
     return result
 
