@@ -24,7 +24,9 @@ def _cmd(args, state, name):
 def test_plan_order_and_defaults(tmp_path):
     args = run_queue.parse_args(["--list", "--state", str(tmp_path)])
     names = _names(args, tmp_path)
-    assert names[:4] == ["eval_base", "rpo_full_mdp_g995", "rpo_full_mdp_g998", "select"]
+    assert names[0] == "select"  # no gamma variants by default (gamma 0.995 did worse, docs/results.md)
+    gammas = run_queue.parse_args(["--list", "--state", str(tmp_path), "--gammas", "0.995", "0.998"])
+    assert _names(gammas, tmp_path)[:4] == ["eval_base", "rpo_full_mdp_g995", "rpo_full_mdp_g998", "select"]
     assert names[-1] == "benchmark"
     assert sum(n.startswith("ft_rpo_full_") for n in names) == 9 and sum(n.startswith("ft_ppo_") for n in names) == 9
     for algo in ("rpo", "rpo_critic", "rpo_lstm"):
@@ -37,7 +39,8 @@ def test_plan_order_and_defaults(tmp_path):
 
 
 def test_select_picks_most_successes_and_propagates_gamma(tmp_path):
-    args = run_queue.parse_args(["--list", "--state", str(tmp_path), "--ft_iterations", "40"])
+    args = run_queue.parse_args(["--list", "--state", str(tmp_path), "--ft_iterations", "40", "--gammas", "0.995",
+                                 "0.998"])
     res = tmp_path / "results"
     res.mkdir()
     _play(res / "rpo_full_mdp_base_play.json", 480)
@@ -65,7 +68,8 @@ def test_select_tie_keeps_committed_checkpoint(tmp_path):
 
 
 def test_deadline_leaves_jobs_for_the_next_call(tmp_path):
-    run_queue.main(["--out", str(tmp_path / "out"), "--state", str(tmp_path / "s"), "--deadline", "5"])
+    run_queue.main(["--out", str(tmp_path / "out"), "--state", str(tmp_path / "s"), "--deadline", "5",
+                    "--gammas", "0.995"])
     log = (tmp_path / "out" / "queue.log").read_text()
     assert "skip: eval_base needs" in log and not list((tmp_path / "s" / "done").iterdir())
     assert not (tmp_path / "out" / "results.tar.gz").exists()

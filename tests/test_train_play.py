@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import os
@@ -105,6 +106,13 @@ def test_trial_metrics_break_the_failures_down():
                              "time_out_touched_deck": 1, "time_out_never_touched": 1, "other": 1}
     table = play.failure_table({"scenarios": {"mdp": m}})
     assert table.splitlines()[-1] == "| mdp | 6 | 1 | 1 | 1 | 1 | 1 | 1 |"
+    records = {k: torch.tensor(v, dtype=torch.float32) for k, v in col.items()}
+    records.update(start_distance_xy=torch.full((7,), 3.0), start_height=torch.full((7,), 2.0),
+                   episode_s=torch.tensor([20.0, 1.2, 3.4, 5.0, 20.0, 20.0, nan]))
+    rows = play.per_trial_rows(records)
+    assert [r["outcome"] for r in rows] == ["landed", "crash_before_deck", "crash_after_deck", "out_of_range",
+                                            "time_out_touched_deck", "time_out_never_touched", "other"]
+    assert rows[1]["episode_s"] == pytest.approx(1.2) and rows[1]["touchdown_speed"] is None
 
 
 # ------------------------------------------------------------------------------- learning, on a fake landing task
@@ -313,6 +321,14 @@ def test_play_writes_valid_json(trained, tmp_path, capsys):
         if m["successes"] == 0:
             assert m["touchdown_error_m"] is None
     assert os.path.isfile(out / "play.md") and os.path.isfile(out / "play.csv")
+    with open(out / "trials.csv") as f:  # one row per trial, outcomes adding up to the counts
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 32 and {r["scenario"] for r in rows} == {"mdp", "flicker_0.3"}
+    for name, m in on_disk["scenarios"].items():
+        outcomes = [r["outcome"] for r in rows if r["scenario"] == name]
+        assert outcomes.count("landed") == m["successes"]
+        assert all(outcomes.count(k) == v for k, v in m["failures"].items())
+    assert all(0.0 <= float(r["start_distance_xy"]) <= 5.5 and 0.0 < float(r["episode_s"]) for r in rows)
     # A full rsl_rl checkpoint evaluates to the same numbers (same policy, same seed).
     full = play.evaluate(summary["checkpoint"], ["mdp"], trials=16, seed=1, device="cpu",
                          env_overrides={"episode_length_s": float(EPISODE_S)})

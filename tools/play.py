@@ -11,7 +11,8 @@ heldout_seed=seed, seed=seed)``, runs the deterministic policy (Gaussian mean; r
 every episode boundary) and records exactly the first episode of each env: ``trials`` independent trials.
 A trial succeeds if the UAV lands on the deck before any crash or out-of-range (the env's ``landed`` flag).
 
-Outputs: a Markdown table on stdout and ``<out>/play.json`` (plus ``play.md``, ``play.csv``)::
+Outputs: a Markdown table on stdout and ``<out>/play.json`` (plus ``play.md``, ``play.csv``, and ``trials.csv``
+with one row per trial: its outcome, start distance and height, episode length, touchdown values)::
 
     {"scenarios": {"mdp": {"trials": 100, "successes": 99, "success_rate": 0.99,
                            "success_ci95": [lo, hi],              # Wilson score interval
@@ -19,7 +20,8 @@ Outputs: a Markdown table on stdout and ``<out>/play.json`` (plus ``play.md``, `
                            "stayed_on_deck_rate": ...,            # among landed trials
                            "touchdown_error_m": ..., "touchdown_speed_mps": ..., "time_to_land_s": ...,
                                                                  # means over landed trials (null if none)
-                           "final_distance_m": ...}},             # mean over all trials
+                           "final_distance_m": ...,               # mean over all trials
+                           "failures": {"crash_before_deck": ..., ...}}},  # FAILURE_MODES counts
      "checkpoint": ..., "controller": "policy", "seed": ..., "trials": ..., "device": ...}
 
 Extension points: :data:`CONTROLLERS` maps ``--controller`` names to factories ``(args, env) -> Controller``
@@ -203,7 +205,9 @@ def run_trials(env, controller: Controller, max_steps: int | None = None,
     """Run until every env has finished its first episode; return the per-env records of that episode.
 
     Returns a dict of (num_envs,) float tensors (NaN where a quantity is undefined) for :data:`RECORD_KEYS`,
-    plus ``finished`` (1 where the first episode ended within ``max_steps``).
+    plus ``finished`` (1 where the first episode ended within ``max_steps``), the start conditions
+    ``start_distance_xy`` and ``start_height`` (the UAV relative to the deck target: horizontal distance and
+    height above it [m]) and ``episode_s`` (length of the first episode [s]).
     """
     n = env.num_envs
     device = env.device
@@ -211,10 +215,14 @@ def run_trials(env, controller: Controller, max_steps: int | None = None,
     out = {k: torch.full((n,), float("nan"), device=device) for k in RECORD_KEYS}
     recorded = torch.zeros(n, dtype=torch.bool, device=device)
     obs = env.get_observations()
+    d0 = obs["critic"][:, :3].to(device) / env.cfg.obs_scale_pos  # deck target minus UAV, world frame [m]
+    out["start_distance_xy"] = d0[:, :2].norm(dim=1)
+    out["start_height"] = -d0[:, 2]
+    out["episode_s"] = torch.full((n,), float("nan"), device=device)
     controller.reset()
     for o in observers:
         o.start(env, obs)
-    for _ in range(max_steps):
+    for step in range(max_steps):
         actions = controller(obs)
         obs, _, dones, _ = env.step(actions.to(device))
         controller.reset(dones)
@@ -226,6 +234,7 @@ def run_trials(env, controller: Controller, max_steps: int | None = None,
             for k in RECORD_KEYS:
                 if k in ep:
                     out[k][new] = ep[k][new].float()
+            out["episode_s"][new] = (step + 1) * env.cfg.sim.dt
             recorded |= new
             if bool(recorded.all()):
                 break
@@ -247,31 +256,46 @@ time-out after touching the deck without ever being within the success radius of
 bounced off), the time-out without any deck contact (hovering), or neither (non-finite state, unfinished)."""
 
 
-def failure_counts(flag: dict[str, torch.Tensor], touched: torch.Tensor) -> dict[str, int]:
-    """Counts of :data:`FAILURE_MODES` among the trials that did not land (they add up to trials - successes)."""
-    fail = ~flag["landed"]
-    modes = {
-        "crash_before_deck": flag["crashed"] & ~touched,
-        "crash_after_deck": flag["crashed"] & touched,
-        "out_of_range": flag["out_of_range"],
-        "time_out_touched_deck": flag["time_out"] & touched,
-        "time_out_never_touched": flag["time_out"] & ~touched,
-    }
-    counts = {name: int((m & fail).sum()) for name, m in modes.items()}
-    counts["other"] = int(fail.sum()) - sum(counts.values())
-    return counts
+def _flags(records: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    return {k: (records[k].nan_to_num(0.0) > 0.5) for k in ("landed", "crashed", "out_of_range", "time_out",
+                                                            "stayed_on_deck")}
+
+
+def trial_outcomes(records: dict[str, torch.Tensor]) -> list[str]:
+    """Per trial: ``landed``, or the first of :data:`FAILURE_MODES` that describes how it ended."""
+    flag = _flags(records)
+    touched = torch.isfinite(records["touchdown_speed"])  # recorded at the first deck contact
+    masks = (("landed", flag["landed"]),
+             ("crash_before_deck", flag["crashed"] & ~touched), ("crash_after_deck", flag["crashed"] & touched),
+             ("out_of_range", flag["out_of_range"]),
+             ("time_out_touched_deck", flag["time_out"] & touched),
+             ("time_out_never_touched", flag["time_out"] & ~touched))
+    hits = torch.stack([m for _, m in masks] + [torch.ones_like(flag["landed"])])  # "other" matches everything
+    names = [name for name, _ in masks] + ["other"]
+    return [names[i] for i in hits.int().argmax(dim=0).tolist()]  # argmax: the first match
+
+
+PER_TRIAL_COLUMNS = ("outcome", "start_distance_xy", "start_height", "episode_s", "touchdown_speed",
+                     "touchdown_error", "time_to_land", "final_distance")
+"""Columns of ``trials.csv`` after scenario and trial index (units of :func:`run_trials`' records)."""
+
+
+def per_trial_rows(records: dict[str, torch.Tensor]) -> list[dict[str, Any]]:
+    """One dict per trial with :data:`PER_TRIAL_COLUMNS` (floats rounded to 1e-3; None where undefined)."""
+    cols = {k: records[k].cpu().tolist() for k in PER_TRIAL_COLUMNS[1:]}
+    return [{"outcome": o, **{k: (None if math.isnan(v[i]) else round(v[i], 3)) for k, v in cols.items()}}
+            for i, o in enumerate(trial_outcomes(records))]
 
 
 def trial_metrics(records: dict[str, torch.Tensor]) -> dict[str, Any]:
     """Aggregate per-trial records into the per-scenario entry of ``play.json``."""
     n = int(records["landed"].numel())
-    flag = {k: (records[k].nan_to_num(0.0) > 0.5) for k in ("landed", "crashed", "out_of_range", "time_out",
-                                                            "stayed_on_deck")}
+    flag = _flags(records)
     landed = flag["landed"]
     k = int(landed.sum())
     lo, hi = wilson_interval(k, n)
     unfinished = int(n - records["finished"].sum())
-    touched = torch.isfinite(records["touchdown_speed"])  # recorded at the first deck contact
+    outcomes = trial_outcomes(records)
     return {
         "trials": n,
         "successes": k,
@@ -286,7 +310,7 @@ def trial_metrics(records: dict[str, torch.Tensor]) -> dict[str, Any]:
         "time_to_land_s": _mean(records["time_to_land"][landed]),
         "final_distance_m": _mean(records["final_distance"]),
         "unfinished": unfinished,
-        "failures": failure_counts(flag, touched),
+        "failures": {mode: outcomes.count(mode) for mode in FAILURE_MODES},
     }
 
 
@@ -301,8 +325,11 @@ def evaluate(
     usd: str | None = None,
     usd_envs: int = 16,
     plot_dir: str | None = None,
+    per_trial: dict[str, list[dict[str, Any]]] | None = None,
 ) -> dict[str, Any]:
     """Evaluate ``controller`` (default: the policy in ``checkpoint``) on each scenario; returns play.json's dict.
+
+    ``per_trial``: if given, filled with scenario -> :func:`per_trial_rows` (what ``trials.csv`` holds).
 
     ``usd``: record the first ``usd_envs`` trials of each scenario to this stage (``<stem>_<scenario><ext>``
     when several scenarios run); ``plot_dir``: write ``<scenario>_paths.png`` per scenario and, for several
@@ -339,7 +366,10 @@ def evaluate(
         if plot_dir:
             observers.append(PlotObserver(os.path.join(plot_dir, f"{scenario}_paths.png"), 6,
                                           f"{controller} on {scenario} (held-out seed {seed})"))
-        result["scenarios"][scenario] = trial_metrics(run_trials(env, ctrl, observers=tuple(observers)))
+        records = run_trials(env, ctrl, observers=tuple(observers))
+        result["scenarios"][scenario] = trial_metrics(records)
+        if per_trial is not None:
+            per_trial[scenario] = per_trial_rows(records)
         close = getattr(env, "close", None)
         if callable(close):
             close()
@@ -390,10 +420,19 @@ def failure_table(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def write_outputs(result: dict[str, Any], out_dir: str) -> dict[str, str]:
-    """Write play.json, play.md and play.csv into ``out_dir``; returns their paths."""
+def write_outputs(result: dict[str, Any], out_dir: str,
+                  per_trial: dict[str, list[dict[str, Any]]] | None = None) -> dict[str, str]:
+    """Write play.json, play.md and play.csv (and trials.csv from ``per_trial``) into ``out_dir``; returns paths."""
     os.makedirs(out_dir, exist_ok=True)
     paths = {ext: os.path.join(out_dir, f"play.{ext}") for ext in ("json", "md", "csv")}
+    if per_trial:
+        paths["trials"] = os.path.join(out_dir, "trials.csv")
+        with open(paths["trials"], "w", encoding="utf-8", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["scenario", "trial", *PER_TRIAL_COLUMNS])
+            for name, rows in per_trial.items():
+                for i, row in enumerate(rows):
+                    w.writerow([name, i, *["" if row[k] is None else row[k] for k in PER_TRIAL_COLUMNS]])
     with open(paths["json"], "w", encoding="utf-8") as f:
         json.dump(result, f, indent=2)
         f.write("\n")
@@ -486,8 +525,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     overrides = {} if args.episode_length_s is None else {"episode_length_s": args.episode_length_s}
     result = evaluate(args.checkpoint, args.scenarios, trials=args.trials, seed=args.seed, device=args.device,
                       controller=args.controller, env_overrides=overrides, usd=args.usd, usd_envs=args.usd_envs,
-                      plot_dir=args.plot)
-    paths = write_outputs(result, args.out)
+                      plot_dir=args.plot, per_trial=(per_trial := {}))
+    paths = write_outputs(result, args.out, per_trial)
     print(markdown_table(result))
     print("\nFailed trials by how they ended:\n" + failure_table(result))
     print(f"\n[play] wrote {paths['json']}")

@@ -68,6 +68,9 @@ TABLE_SCENARIOS = tuple(s for s in TABLE2_ROWS if s != "mdp")
 SECONDS_PER_ITERATION = {"rpo_full": 0.26, "rpo_lstm": 0.39, "ppo": 0.12, "rpo": 0.12, "rpo_critic": 0.12}
 """H100 seconds per training iteration at 4096 envs, measured on the MDP (500 iterations: rpo_full 125.7 s,
 rpo_lstm 195.2 s, ppo 56.7 s; rpo and rpo_critic assumed like ppo)."""
+FT_SECONDS_PER_ITERATION = {"ppo": 0.23, "rpo": 0.23, "rpo_critic": 0.23}
+"""Fine-tuning on a corrupted scenario where it differs: a ``ppo`` noise fine-tuning alone took 113 s for 500
+iterations on an H200 (0.23 s/it, twice its MDP rate); rpo and rpo_critic assumed like it."""
 STARTUP_S = 20.0
 """Process start, imports and cached-kernel load per tools/*.py call (estimate)."""
 COMPILE_S = 120.0
@@ -138,7 +141,8 @@ def plan(args, state: Path) -> list[Job]:
         for scen in scenarios:
             stem = f"{algo}_{scen}"
             log = logs / stem
-            jobs.append(Job(f"ft_{stem}", STARTUP_S + args.ft_iterations * SECONDS_PER_ITERATION[algo],
+            rate = FT_SECONDS_PER_ITERATION.get(algo, SECONDS_PER_ITERATION[algo])
+            jobs.append(Job(f"ft_{stem}", STARTUP_S + args.ft_iterations * rate,
                             [_train(args, algo, scen, args.ft_iterations, log, gamma, init)],
                             _training_outputs(stem, log), after=(after,)))
 
@@ -191,8 +195,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--out", default=None, help="where this call's results go (the device tool's $OUT)")
     p.add_argument("--state", default="/tmp/uav_queue", help="queue state dir (default /tmp/uav_queue)")
     p.add_argument("--deadline", type=float, default=540.0, help="seconds this call may run (default 540)")
-    p.add_argument("--gammas", type=float, nargs="*", default=[0.995, 0.998],
-                   help="MDP gamma variants (none: fine-tune the committed MDP policy)")
+    p.add_argument("--gammas", type=float, nargs="*", default=[],
+                   help="MDP gamma variants to train and select from, e.g. 0.995 0.998 (default none: fine-tune the "
+                        "committed MDP policy; gamma 0.995 landed 19/500 vs 460/500 for 0.99)")
     p.add_argument("--num_envs", type=int, default=4096, help="training envs (default 4096)")
     p.add_argument("--mdp_iterations", type=int, default=500, help="MDP training iterations (default 500)")
     p.add_argument("--ft_iterations", type=int, default=500, help="fine-tuning iterations (default 500)")
