@@ -165,3 +165,16 @@ def test_estimates_are_scaled_when_the_gpu_is_shared(tmp_path, argv, scale):
     assert sched._estimate(run_queue.Job("a", 100.0)) == pytest.approx(100.0 * scale)
     assert sched._estimate(run_queue.Job("b", 100.0, exclusive=True)) == pytest.approx(100.0)
     assert sched._estimate(run_queue.Job("c", 1000.0 / scale + 1.0)) is None  # does not fit the deadline
+
+
+def test_agent_overrides_reach_every_run_and_retrain_ppo(tmp_path):
+    floor = "actor.distribution_cfg.std_range=[0.3,2.0]"
+    args = run_queue.parse_args(["--list", "--state", str(tmp_path), "--agent", floor])
+    names = _names(args, tmp_path)
+    assert "ppo_mdp" in names and names.index("ppo_mdp") < names.index("ft_ppo_flicker_0.3")
+    for name in ("ppo_mdp", "ft_ppo_noise_0.2", "rpo_mdp"):
+        cmd = _cmd(args, tmp_path, name)
+        agent = cmd[cmd.index("--agent") + 1:]
+        assert agent[:2] == ["algorithm.gamma=0.99", floor]
+    cmd = _cmd(args, tmp_path, "ft_ppo_noise_0.2")
+    assert cmd[cmd.index("--init_from") + 1] == str(tmp_path / "logs" / "ppo_mdp" / "policy_small.pt")

@@ -31,8 +31,8 @@ The plan (in order):
    every ``rpo_full`` fine-tuning run, and its gamma the gamma of every later run (fair ablations).
 4. ``ft_rpo_full_<scenario>`` for each scenario: fine-tune for ``--ft_iterations`` (default 500, the
    reference recipe).
-5. ``ppo_mdp`` (retrained only if the selected gamma differs from the committed checkpoint's 0.99), then
-   ``ft_ppo_<scenario>``.
+5. ``ppo_mdp`` (retrained only if the selected gamma differs from the committed checkpoint's 0.99 or
+   ``--agent`` overrides are given), then ``ft_ppo_<scenario>``.
 6. ablations ``rpo``, ``rpo_critic``, ``rpo_lstm``: MDP training, then fine-tuning on the three ablation
    scenarios (from the committed ``checkpoints/<algo>_mdp.pt`` where the MDP job is left out by ``--skip`` or
    ``--only`` and that file exists).
@@ -96,7 +96,7 @@ def _train(args, algo: str, scenario: str, iterations: int, log_dir: Path, gamma
            init_from: str | None) -> list[str]:
     cmd = [sys.executable, "tools/train.py", "--num_envs", str(args.num_envs), "--algo", algo, "--scenario", scenario,
            "--max_iterations", str(iterations), "--seed", "0", "--log_dir", str(log_dir),
-           "--agent", f"algorithm.gamma={gamma}"]
+           "--agent", f"algorithm.gamma={gamma}", *args.agent]
     if init_from:
         cmd += ["--init_from", init_from]
     return cmd
@@ -158,7 +158,7 @@ def plan(args, state: Path) -> list[Job]:
         return str(log / "policy_small.pt")
 
     fine_tune("rpo_full", best, TABLE_SCENARIOS, "select")
-    if gamma == COMMITTED_GAMMA:
+    if gamma == COMMITTED_GAMMA and not args.agent:
         fine_tune("ppo", "checkpoints/ppo_mdp.pt", TABLE_SCENARIOS, "select")
     else:
         fine_tune("ppo", mdp("ppo"), TABLE_SCENARIOS, "ppo_mdp")
@@ -207,6 +207,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--parallel_slowdown", type=float, default=None,
                    help="factor on each job's estimate (>= 1; default 2.5 when --parallel > 1, else 1; measured 2.4 "
                         "at 3). Give it at --parallel 1 when another process shares the GPU")
+    p.add_argument("--agent", nargs="*", default=[], metavar="KEY=VALUE",
+                   help="agent overrides passed to every train.py run (its --agent); with any, ppo_mdp is retrained "
+                        "instead of fine-tuning the committed checkpoint, e.g. "
+                        "'actor.distribution_cfg.std_range=[0.3,2.0]'")
     p.add_argument("--skip", nargs="*", default=[], metavar="PATTERN",
                    help="job names (shell patterns) to treat as done, e.g. rows whose results are committed")
     p.add_argument("--only", nargs="*", default=[], metavar="PATTERN",
