@@ -410,13 +410,13 @@ def markdown_table(result: dict[str, Any]) -> str:
 
 
 def failure_table(result: dict[str, Any]) -> str:
-    """How the trials that did not land ended (:data:`FAILURE_MODES`), one row per scenario, in Markdown."""
-    lines = ["| scenario | failed | " + " | ".join(m.replace("_", " ") for m in FAILURE_MODES) + " |",
+    """How the trials that did not land ended (:data:`FAILURE_MODES`), one row per scenario, in Markdown, under
+    its heading line."""
+    lines = ["Failed trials by how they ended:", "", "| scenario | failed | " + " | ".join(m.replace("_", " ") for m in FAILURE_MODES) + " |",
              "|" + "|".join("---" for _ in range(len(FAILURE_MODES) + 2)) + "|"]
     for name, m in result["scenarios"].items():
-        f = m.get("failures") or {}
         lines.append(f"| {name} | {m['trials'] - m['successes']} | "
-                     + " | ".join(str(f.get(k, "-")) for k in FAILURE_MODES) + " |")
+                     + " | ".join(str(m["failures"][k]) for k in FAILURE_MODES) + " |")
     return "\n".join(lines)
 
 
@@ -437,7 +437,7 @@ def write_outputs(result: dict[str, Any], out_dir: str,
         json.dump(result, f, indent=2)
         f.write("\n")
     with open(paths["md"], "w", encoding="utf-8") as f:
-        f.write(markdown_table(result) + "\n\nFailed trials by how they ended:\n\n" + failure_table(result) + "\n")
+        f.write(markdown_table(result) + "\n\n" + failure_table(result) + "\n")
     keys = sorted({k for m in result["scenarios"].values() for k in m})
     with open(paths["csv"], "w", encoding="utf-8", newline="") as f:
         w = csv.writer(f)
@@ -528,7 +528,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                       plot_dir=args.plot, per_trial=(per_trial := {}))
     paths = write_outputs(result, args.out, per_trial)
     print(markdown_table(result))
-    print("\nFailed trials by how they ended:\n" + failure_table(result))
+    print("\n" + failure_table(result))
     print(f"\n[play] wrote {paths['json']}")
     return result
 
