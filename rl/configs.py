@@ -13,7 +13,9 @@ name            algorithm  actor               critic                           
 ==============  =========  ==================  ================================  ====================
 
 Everything else (rollout length, PPO hyper-parameters, network sizes, std initialisation, the tanh-bounded
-mean) is shared, so a difference in results is attributable to the ablated component.
+mean) is shared, so a difference in results is attributable to the ablated component. One exception:
+``ppo`` clamps its action std at 0.3 instead of 1e-3 (:data:`PPO_STD_RANGE`), without which its std
+collapses and the baseline hovers; RPO's mean shift keeps the std well above either floor.
 
 Environment observation groups (``tasks.make_env``): ``policy`` (13, possibly corrupted by the scenario) and
 ``critic`` (23, always the true state plus privileged extras). ``obs_groups`` maps rsl_rl's observation sets
@@ -265,6 +267,13 @@ def _as_dict(obj) -> dict[str, Any]:
 RPO_DIST = "rl.rpo:RPOGaussianDistribution"
 PPO_DIST = "rl.distributions:BoundedGaussianDistribution"
 
+PPO_STD_RANGE = (0.3, 2.0)
+"""Action-std clamp of the ``ppo`` config. With the shared 1e-3 floor and ``entropy_coef = 0``, PPO's std
+collapses (mean std 0.50 -> 0.10 over 500 MDP iterations) and the deterministic policy hovers short of the
+deck: 44/100 landings (CPU 1024x500), 12/100 for the H100 4096x500 policy. A floor of 0.3 lands 88/100 and
+93/100 (held-out seeds 1 and 2, CPU 1024x500; ``docs/results.md`` section 1). The RPO configs keep the
+1e-3 floor: their shifted update holds the std at 0.5-1.1 on its own (it never comes near the floor)."""
+
 
 def agent_cfg(algo: str = DEFAULT_ALGO) -> AgentCfg:
     """The :class:`AgentCfg` dataclass of ``algo`` (see the module table)."""
@@ -277,7 +286,7 @@ def agent_cfg(algo: str = DEFAULT_ALGO) -> AgentCfg:
         return AgentCfg(
             algo=algo,
             obs_groups=symmetric,
-            actor=ModelCfg(distribution_cfg=DistributionCfg(class_name=PPO_DIST)),
+            actor=ModelCfg(distribution_cfg=DistributionCfg(class_name=PPO_DIST, std_range=PPO_STD_RANGE)),
             algorithm=AlgorithmCfg(class_name="PPO"),
         )
     if algo == "rpo":

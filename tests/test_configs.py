@@ -88,3 +88,17 @@ def test_each_algo_builds_a_runner_and_learns_one_iteration(env, algo):
     after = alg.actor.state_dict()
     assert any(not torch.equal(before[k], after[k]) for k in before), "one update must change the actor"
     assert all(torch.isfinite(v).all() for v in after.values())
+
+
+def test_ppo_std_floor_holds_and_rpo_keeps_the_shared_one():
+    """ppo's action std cannot fall below 0.3 (its exploration-collapse fix); the RPO configs keep 1e-3."""
+    for algo, floor in (("ppo", 0.3), ("rpo", 1e-3), ("rpo_full", 1e-3)):
+        dist_cfg = dict(make_agent_cfg(algo)["actor"]["distribution_cfg"])
+        assert dist_cfg["std_range"] == pytest.approx([floor, 2.0])
+        dist_class = BoundedGaussianDistribution if algo == "ppo" else RPOGaussianDistribution
+        dist_cfg.pop("class_name")
+        dist = dist_class(4, **dist_cfg)
+        with torch.no_grad():
+            dist.log_std_param.fill_(-20.0)  # an std of 2e-9 before the clamp
+        dist.update(torch.zeros(3, 4))
+        assert torch.allclose(dist.std, torch.full((3, 4), floor))

@@ -178,3 +178,15 @@ def test_agent_overrides_reach_every_run_and_retrain_ppo(tmp_path):
         assert agent[:2] == ["algorithm.gamma=0.99", floor]
     cmd = _cmd(args, tmp_path, "ft_ppo_noise_0.2")
     assert cmd[cmd.index("--init_from") + 1] == str(tmp_path / "logs" / "ppo_mdp" / "policy_small.pt")
+
+
+def test_naming_ppo_mdp_retrains_it_for_the_ppo_fine_tunings(tmp_path):
+    """After a ppo config change, ``--only ppo_mdp 'ft_ppo_*'`` trains a new MDP policy and fine-tunes from it."""
+    args = run_queue.parse_args(["--list", "--state", str(tmp_path), "--only", "ppo_mdp", "ft_ppo_*"])
+    names = _names(args, tmp_path)
+    assert names.index("ppo_mdp") < names.index("ft_ppo_flicker_0.3")
+    cmd = _cmd(args, tmp_path, "ft_ppo_flicker_0.3")
+    assert cmd[cmd.index("--init_from") + 1] == str(tmp_path / "logs" / "ppo_mdp" / "policy_small.pt")
+    args = run_queue.parse_args(["--list", "--state", str(tmp_path), "--only", "ft_ppo_*"])
+    cmd = _cmd(args, tmp_path, "ft_ppo_flicker_0.3")
+    assert cmd[cmd.index("--init_from") + 1] == "checkpoints/ppo_mdp.pt"

@@ -31,8 +31,9 @@ The plan (in order):
    every ``rpo_full`` fine-tuning run, and its gamma the gamma of every later run (fair ablations).
 4. ``ft_rpo_full_<scenario>`` for each scenario: fine-tune for ``--ft_iterations`` (default 500, the
    reference recipe).
-5. ``ppo_mdp`` (retrained only if the selected gamma differs from the committed checkpoint's 0.99 or
-   ``--agent`` overrides are given), then ``ft_ppo_<scenario>``.
+5. ``ppo_mdp`` (retrained only if the selected gamma differs from the committed checkpoint's 0.99, if
+   ``--agent`` overrides are given, or if ``--only`` names it: after a change to the ``ppo`` config), then
+   ``ft_ppo_<scenario>``.
 6. ablations ``rpo``, ``rpo_critic``, ``rpo_lstm``: MDP training, then fine-tuning on the three ablation
    scenarios (from the committed ``checkpoints/<algo>_mdp.pt`` where the MDP job is left out by ``--skip`` or
    ``--only`` and that file exists).
@@ -158,7 +159,7 @@ def plan(args, state: Path) -> list[Job]:
         return str(log / "policy_small.pt")
 
     fine_tune("rpo_full", best, TABLE_SCENARIOS, "select")
-    if gamma == COMMITTED_GAMMA and not args.agent:
+    if gamma == COMMITTED_GAMMA and not args.agent and not _named_by_only(args, "ppo_mdp"):
         fine_tune("ppo", "checkpoints/ppo_mdp.pt", TABLE_SCENARIOS, "select")
     else:
         fine_tune("ppo", mdp("ppo"), TABLE_SCENARIOS, "ppo_mdp")
@@ -209,12 +210,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         "at 3). Give it at --parallel 1 when another process shares the GPU")
     p.add_argument("--agent", nargs="*", default=[], metavar="KEY=VALUE",
                    help="agent overrides passed to every train.py run (its --agent); with any, ppo_mdp is retrained "
-                        "instead of fine-tuning the committed checkpoint, e.g. "
-                        "'actor.distribution_cfg.std_range=[0.3,2.0]'")
+                        "instead of fine-tuning the committed checkpoint, e.g. algorithm.desired_kl=0.005")
     p.add_argument("--skip", nargs="*", default=[], metavar="PATTERN",
                    help="job names (shell patterns) to treat as done, e.g. rows whose results are committed")
     p.add_argument("--only", nargs="*", default=[], metavar="PATTERN",
-                   help="run only the jobs matching these shell patterns (and the selection they need)")
+                   help="run only the jobs matching these shell patterns (and the selection they need); naming "
+                        "ppo_mdp retrains it and fine-tunes ppo from the new policy")
     p.add_argument("--list", action="store_true", help="print the plan and exit")
     args = p.parse_args(argv)
     if min(args.deadline, args.ft_iterations, args.mdp_iterations, args.select_trials, args.num_envs) <= 0:
@@ -252,11 +253,15 @@ def _run_job(job: Job, stop_at: float, log_dir: Path) -> tuple[bool, str]:
     return True, "\n".join(lines)
 
 
+def _named_by_only(args, name: str) -> bool:
+    return any(fnmatch.fnmatchcase(name, pat) for pat in args.only)
+
+
 def _skipped(args, name: str) -> bool:
     """Left out by ``--skip``, or not named by ``--only`` (``select`` always runs: the plan depends on it)."""
     if any(fnmatch.fnmatchcase(name, pat) for pat in args.skip):
         return True
-    return bool(args.only) and name != "select" and not any(fnmatch.fnmatchcase(name, pat) for pat in args.only)
+    return bool(args.only) and name != "select" and not _named_by_only(args, name)
 
 
 class Scheduler:
