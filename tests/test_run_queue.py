@@ -190,3 +190,20 @@ def test_naming_ppo_mdp_retrains_it_for_the_ppo_fine_tunings(tmp_path):
     args = run_queue.parse_args(["--list", "--state", str(tmp_path), "--only", "ft_ppo_*"])
     cmd = _cmd(args, tmp_path, "ft_ppo_flicker_0.3")
     assert cmd[cmd.index("--init_from") + 1] == "checkpoints/ppo_mdp.pt"
+
+
+def test_validation_pick_replaces_the_last_checkpoint(tmp_path):
+    """--validate_trials N: each fine-tuning also runs pick_checkpoint on seed --select_seed, and its pick is the row."""
+    args = run_queue.parse_args(["--list", "--state", str(tmp_path), "--validate_trials", "100"])
+    (job,) = [j for j in run_queue.plan(args, tmp_path) if j.name == "ft_rpo_full_flicker_0.3"]
+    log = tmp_path / "logs" / "rpo_full_flicker_0.3"
+    assert job.commands[1][1:] == ["tools/pick_checkpoint.py", "--log_dir", str(log), "--scenario", "flicker_0.3",
+                                   "--trials", "100", "--seed", "11", "--every", "100"]
+    assert job.outputs["rpo_full_flicker_0.3.pt"] == str(log / "policy_best.pt")
+    assert job.outputs["rpo_full_flicker_0.3_pick.json"] == str(log / "pick.json")
+    plain = run_queue.parse_args(["--list", "--state", str(tmp_path)])
+    (base,) = [j for j in run_queue.plan(plain, tmp_path) if j.name == "ft_rpo_full_flicker_0.3"]
+    assert len(base.commands) == 1 and base.outputs["rpo_full_flicker_0.3.pt"] == str(log / "policy_small.pt")
+    assert job.est_s > base.est_s
+    with pytest.raises(SystemExit):
+        run_queue.parse_args(["--list", "--validate_trials", "-1"])

@@ -15,6 +15,7 @@ import csv
 import json
 import math
 import os
+import shutil
 from dataclasses import asdict, dataclass
 
 import pytest
@@ -28,7 +29,7 @@ from rsl_rl.env import VecEnv
 import tasks
 from rl.checkpoint import SMALL_FORMAT, build_actor, load_checkpoint
 from rl.episode_stats import LandingStatsEnv
-from tools import play, train
+from tools import pick_checkpoint, play, train
 
 EPISODE_S = "2.0"
 
@@ -333,3 +334,37 @@ def test_play_writes_valid_json(trained, tmp_path, capsys):
     full = play.evaluate(summary["checkpoint"], ["mdp"], trials=16, seed=1, device="cpu",
                          env_overrides={"episode_length_s": float(EPISODE_S)})
     assert full["scenarios"]["mdp"] == result["scenarios"]["mdp"]
+
+
+def test_pick_checkpoint_keeps_the_best_validated_iteration(trained, tmp_path):
+    """pick_checkpoint evaluates iterations 5, 10 and the last (11), keeps the most successful (later on ties)
+    as a small checkpoint holding exactly that iteration's actor, and its recorded count reproduces."""
+    summary, runner, log_dir = trained
+    work = tmp_path / "run"
+    shutil.copytree(log_dir, work)
+    info = pick_checkpoint.main(["--log_dir", str(work), "--scenario", "mdp", "--trials", "8", "--seed", "11",
+                                 "--every", "5", "--min_iteration", "5", "--device", "cpu",
+                                 "--episode_length_s", EPISODE_S])
+    scores = {int(k): v for k, v in info["successes"].items()}
+    assert sorted(scores) == [5, 10, 11] and info["last_iteration"] == 11
+    assert info["iteration"] == max(scores, key=lambda it: (scores[it], it))
+    assert json.load(open(work / "pick.json")) == info
+    best = load_checkpoint(str(work / "policy_best.pt"))
+    chosen = load_checkpoint(str(work / f"model_{info['iteration']}.pt"))
+    assert best["kind"] == "small" and best["iter"] == chosen["iter"]
+    assert all(torch.equal(best["actor_state_dict"][k], v) for k, v in chosen["actor_state_dict"].items())
+    again = play.evaluate(str(work / "policy_best.pt"), ["mdp"], trials=8, seed=11, device="cpu",
+                          env_overrides={"episode_length_s": float(EPISODE_S)})
+    assert again["scenarios"]["mdp"]["successes"] == scores[info["iteration"]]
+
+
+def test_pick_checkpoint_candidates_and_ties(tmp_path):
+    for it in (0, 50, 100, 150, 200, 250, 499):
+        (tmp_path / f"model_{it}.pt").touch()
+    (tmp_path / "policy_small.pt").touch()
+    its = [it for it, _ in pick_checkpoint.candidates(tmp_path, every=100, min_iteration=100)]
+    assert its == [100, 200, 499]
+    assert pick_checkpoint.pick({100: 7, 200: 9, 499: 9}) == 499 and pick_checkpoint.pick({100: 9, 499: 8}) == 100
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(FileNotFoundError, match="--log_dir"):
+        pick_checkpoint.candidates(tmp_path / "empty", 100, 100)

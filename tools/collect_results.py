@@ -10,6 +10,7 @@ the train.py ``<stem>_summary.json`` and the tensorboard ``<stem>.tfevents``. Th
 * ``<stem>.pt`` -> ``checkpoints/`` (an existing file of that name is replaced: a queue run is the newer result);
 * ``<stem>_summary.json`` -> ``docs/runs/`` for MDP trainings, ``docs/runs/finetune/`` for fine-tunings, with the
   queue machine's log root replaced by ``<log_root>`` (the paths do not exist anywhere else);
+* ``<stem>_pick.json`` (``--validate_trials``: the validation successes per checkpoint) -> beside the summary;
 * ``<stem>.tfevents`` -> ``--events`` (not committed: ~0.76 MB each, and every GPU call carries the tree);
 * anything else (``select.json``, gamma-variant evaluations, the benchmark) -> ``--other``.
 
@@ -34,7 +35,7 @@ from rl.configs import ALGOS  # noqa: E402
 
 LOG_ROOT = "<log_root>"
 _PATH_KEYS = ("checkpoint", "small_checkpoint", "log_dir")
-_TRAINING = re.compile(rf"^(?P<stem>({'|'.join(ALGOS)})_.+?)(?P<kind>\.pt|_summary\.json|\.tfevents)$")
+_TRAINING = re.compile(rf"^(?P<stem>({'|'.join(ALGOS)})_.+?)(?P<kind>\.pt|_summary\.json|_pick\.json|\.tfevents)$")
 
 
 def _anonymise_summary(src: Path, dst: Path) -> None:

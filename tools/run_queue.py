@@ -30,7 +30,9 @@ The plan (in order):
 3. ``select``: the MDP policy with the most successes (ties: the committed one) becomes the initial policy of
    every ``rpo_full`` fine-tuning run, and its gamma the gamma of every later run (fair ablations).
 4. ``ft_rpo_full_<scenario>`` for each scenario: fine-tune for ``--ft_iterations`` (default 500, the
-   reference recipe).
+   reference recipe). With ``--validate_trials N`` every fine-tuning job then runs ``tools/pick_checkpoint.py``
+   on its saved checkpoints (N trials of ``--select_seed`` each) and returns the best one instead of the last,
+   with ``<stem>_pick.json`` (successes per iteration).
 5. ``ppo_mdp`` (retrained only if the selected gamma differs from the committed checkpoint's 0.99, if
    ``--agent`` overrides are given, or if ``--only`` names it: after a change to the ``ppo`` config), then
    ``ft_ppo_<scenario>``.
@@ -76,6 +78,11 @@ STARTUP_S = 20.0
 """Process start, imports and cached-kernel load per tools/*.py call (estimate)."""
 COMPILE_S = 120.0
 """Extra first-call time on a fresh machine: CUDA kernel compilation (estimate)."""
+PICK_EVAL_S = 15.0
+"""One validation evaluation of ``tools/pick_checkpoint.py`` (100 trials, 2000 control steps) on the GPU
+(estimate)."""
+PICK_EVERY = 100
+"""``pick_checkpoint.py --every``: iterations 100, 200, ... and the last one are candidates."""
 COMMITTED_GAMMA = 0.99
 COMMITTED_MDP = "checkpoints/rpo_full_mdp.pt"
 
@@ -106,6 +113,11 @@ def _train(args, algo: str, scenario: str, iterations: int, log_dir: Path, gamma
 def _play(ckpt: str, trials: int, seed: int, out: Path) -> list[str]:
     return [sys.executable, "tools/play.py", "--checkpoint", ckpt, "--scenarios", "mdp", "--trials", str(trials),
             "--seed", str(seed), "--out", str(out)]
+
+
+def _pick(log_dir: Path, scenario: str, trials: int, seed: int) -> list[str]:
+    return [sys.executable, "tools/pick_checkpoint.py", "--log_dir", str(log_dir), "--scenario", scenario,
+            "--trials", str(trials), "--seed", str(seed), "--every", str(PICK_EVERY)]
 
 
 def _gamma_stem(gamma: float) -> str:
@@ -143,9 +155,14 @@ def plan(args, state: Path) -> list[Job]:
             stem = f"{algo}_{scen}"
             log = logs / stem
             rate = FT_SECONDS_PER_ITERATION.get(algo, SECONDS_PER_ITERATION[algo])
-            jobs.append(Job(f"ft_{stem}", STARTUP_S + args.ft_iterations * rate,
-                            [_train(args, algo, scen, args.ft_iterations, log, gamma, init)],
-                            _training_outputs(stem, log), after=(after,)))
+            est = STARTUP_S + args.ft_iterations * rate
+            commands = [_train(args, algo, scen, args.ft_iterations, log, gamma, init)]
+            outputs = _training_outputs(stem, log)
+            if args.validate_trials:
+                est += STARTUP_S + (args.ft_iterations // PICK_EVERY + 1) * PICK_EVAL_S
+                commands.append(_pick(log, scen, args.validate_trials, args.select_seed))
+                outputs.update({f"{stem}.pt": str(log / "policy_best.pt"), f"{stem}_pick.json": str(log / "pick.json")})
+            jobs.append(Job(f"ft_{stem}", est, commands, outputs, after=(after,)))
 
     def mdp(algo: str) -> str:
         """Plan ``<algo>_mdp``; returns the policy its fine-tunings start from (the committed one if skipped)."""
@@ -204,10 +221,16 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--ft_iterations", type=int, default=500, help="fine-tuning iterations (default 500)")
     p.add_argument("--select_trials", type=int, default=500, help="trials of the MDP selection (default 500)")
     p.add_argument("--select_seed", type=int, default=11, help="held-out seed of the MDP selection (default 11)")
+    p.add_argument("--validate_trials", type=int, default=0,
+                   help="after each fine-tuning, pick its best saved checkpoint (iterations 100, 200, ... and the "
+                        "last) on this many held-out trials of --select_seed with tools/pick_checkpoint.py; the "
+                        "pick becomes the row's checkpoint (default 0: the last iteration)")
     p.add_argument("--parallel", type=int, default=1, help="jobs run at once on the one GPU (1..8, default 1)")
     p.add_argument("--parallel_slowdown", type=float, default=None,
-                   help="factor on each job's estimate (>= 1; default 2.5 when --parallel > 1, else 1; measured 2.4 "
-                        "at 3). Give it at --parallel 1 when another process shares the GPU")
+                   help="factor on each job's estimate (>= 1; default 2.5 when --parallel > 1, else 1; measured on "
+                        "an H100: 2.4 at 3 with rpo_full jobs; ppo-family fine-tunings 197 s each at 4 and 292 s "
+                        "at 7, against an estimate of 135 s alone). Give it at --parallel 1 when another process "
+                        "shares the GPU")
     p.add_argument("--agent", nargs="*", default=[], metavar="KEY=VALUE",
                    help="agent overrides passed to every train.py run (its --agent); with any, ppo_mdp is retrained "
                         "instead of fine-tuning the committed checkpoint, e.g. algorithm.desired_kl=0.005")
@@ -220,6 +243,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     args = p.parse_args(argv)
     if min(args.deadline, args.ft_iterations, args.mdp_iterations, args.select_trials, args.num_envs) <= 0:
         p.error("--deadline, --num_envs, --mdp_iterations, --ft_iterations and --select_trials must be positive")
+    if args.validate_trials < 0:
+        p.error(f"--validate_trials must be >= 0 (0: no checkpoint pick), got {args.validate_trials}")
     if not 1 <= args.parallel <= 8:
         p.error(f"--parallel must be in [1, 8], got {args.parallel}")
     if args.parallel_slowdown is None:
