@@ -207,3 +207,12 @@ def test_validation_pick_replaces_the_last_checkpoint(tmp_path):
     assert job.est_s > base.est_s
     with pytest.raises(SystemExit):
         run_queue.parse_args(["--list", "--validate_trials", "-1"])
+
+
+def test_all_rows_fine_tunes_an_ablation_on_every_table_row(tmp_path):
+    args = run_queue.parse_args(["--list", "--state", str(tmp_path), "--all_rows", "rpo_critic"])
+    names = _names(args, tmp_path)
+    assert [n for n in names if n.startswith("ft_rpo_critic_")] == [f"ft_rpo_critic_{s}" for s in run_queue.TABLE_SCENARIOS]
+    assert sum(n.startswith("ft_rpo_lstm_") for n in names) == len(run_queue.ABLATION_SCENARIOS)
+    with pytest.raises(SystemExit):
+        run_queue.parse_args(["--list", "--all_rows", "ppo"])

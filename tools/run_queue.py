@@ -37,7 +37,7 @@ The plan (in order):
    ``--agent`` overrides are given, or if ``--only`` names it: after a change to the ``ppo`` config), then
    ``ft_ppo_<scenario>``.
 6. ablations ``rpo``, ``rpo_critic``, ``rpo_lstm``: MDP training, then fine-tuning on the three ablation
-   scenarios (from the committed ``checkpoints/<algo>_mdp.pt`` where the MDP job is left out by ``--skip`` or
+   scenarios (on all nine Table-2 rows for those named by ``--all_rows``) (from the committed ``checkpoints/<algo>_mdp.pt`` where the MDP job is left out by ``--skip`` or
    ``--only`` and that file exists).
 7. ``benchmark``: ``tools/benchmark.py`` at 1024 ... 65536 envs on the current step.
 
@@ -181,7 +181,7 @@ def plan(args, state: Path) -> list[Job]:
     else:
         fine_tune("ppo", mdp("ppo"), TABLE_SCENARIOS, "ppo_mdp")
     for algo in ("rpo", "rpo_critic", "rpo_lstm"):
-        fine_tune(algo, mdp(algo), ABLATION_SCENARIOS, f"{algo}_mdp")
+        fine_tune(algo, mdp(algo), TABLE_SCENARIOS if algo in args.all_rows else ABLATION_SCENARIOS, f"{algo}_mdp")
     bench = logs / "benchmark.json"
     jobs.append(Job("benchmark", STARTUP_S + 90, [[sys.executable, "tools/benchmark.py", "--num_envs",
                                                     "1024,4096,16384,65536", "--out", str(bench)]],
@@ -225,6 +225,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help="after each fine-tuning, pick its best saved checkpoint (iterations 100, 200, ... and the "
                         "last) on this many held-out trials of --select_seed with tools/pick_checkpoint.py; the "
                         "pick becomes the row's checkpoint (default 0: the last iteration)")
+    p.add_argument("--all_rows", nargs="*", default=[], choices=("rpo", "rpo_critic", "rpo_lstm"),
+                   help="ablation algos to fine-tune on all nine POMDP rows of Table 2 instead of the three "
+                        "ablation rows, e.g. rpo_critic")
     p.add_argument("--parallel", type=int, default=1, help="jobs run at once on the one GPU (1..8, default 1)")
     p.add_argument("--parallel_slowdown", type=float, default=None,
                    help="factor on each job's estimate (>= 1; default 2.5 when --parallel > 1, else 1; measured on "
