@@ -8,7 +8,8 @@
 # Environment knobs: OUT (default results/reproduce), NUM_ENVS, ITERS (MDP iterations), FT_ITERS
 # (fine-tuning iterations), TRIALS, SEED (training seed), EVAL_SEED (held-out trial seed), SCENARIOS
 # (POMDP rows; default the nine non-mdp rows of the reference table), ABLATION (1: also the ablation
-# algorithms on the three ablation scenarios), DEVICE (default auto).
+# algorithms on the three ablation scenarios), DEVICE (default auto), PICK (N > 0: each fine-tuning's row is
+# its best saved checkpoint on N validation trials of seed 11, tools/pick_checkpoint.py; default 0: the last).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-results/reproduce}
@@ -19,6 +20,7 @@ TRIALS=${TRIALS:-100}
 SEED=${SEED:-0}
 EVAL_SEED=${EVAL_SEED:-1}
 DEVICE=${DEVICE:-auto}
+PICK=${PICK:-0}
 ABLATION=${ABLATION:-1}
 SCENARIOS=${SCENARIOS:-"flicker_0.3 flicker_0.4 flicker_0.5 noise_0.15 noise_0.2 noise_0.25 flicker_0.1_noise_0.15 flicker_0.1_noise_0.2 flicker_0.1_noise_0.25"}
 ABLATION_SCENARIOS="flicker_0.3 noise_0.25 flicker_0.1_noise_0.25"
@@ -29,7 +31,13 @@ train() {  # algo scenario [--init_from CKPT]
   local iters=$ITERS; [ "$scen" = mdp ] || iters=$FT_ITERS
   python tools/train.py --num_envs "$NUM_ENVS" --algo "$algo" --scenario "$scen" --max_iterations "$iters" \
     --seed "$SEED" --device "$DEVICE" --log_dir "$OUT/logs/${algo}_${scen}" "$@"
-  cp "$OUT/logs/${algo}_${scen}/policy_small.pt" "$OUT/checkpoints/${algo}_${scen}.pt"
+  local best=policy_small.pt
+  if [ "$scen" != mdp ] && [ "$PICK" -gt 0 ]; then
+    python tools/pick_checkpoint.py --log_dir "$OUT/logs/${algo}_${scen}" --scenario "$scen" --trials "$PICK" \
+      --seed 11 --device "$DEVICE"
+    best=policy_best.pt
+  fi
+  cp "$OUT/logs/${algo}_${scen}/$best" "$OUT/checkpoints/${algo}_${scen}.pt"
 }
 evaluate() {  # algo scenario
   python tools/play.py --checkpoint "$OUT/checkpoints/$1_$2.pt" --scenarios "$2" --trials "$TRIALS" \
