@@ -37,8 +37,8 @@ The plan (in order):
    ``--agent`` overrides are given, or if ``--only`` names it: after a change to the ``ppo`` config), then
    ``ft_ppo_<scenario>``.
 6. ablations ``rpo``, ``rpo_critic``, ``rpo_lstm``: MDP training, then fine-tuning on the three ablation
-   scenarios (on all nine Table-2 rows for those named by ``--all_rows``) (from the committed ``checkpoints/<algo>_mdp.pt`` where the MDP job is left out by ``--skip`` or
-   ``--only`` and that file exists).
+   scenarios, or on all nine Table-2 rows for those named by ``--all_rows`` (from the committed
+   ``checkpoints/<algo>_mdp.pt`` where the MDP job is left out by ``--skip`` or ``--only`` and that file exists).
 7. ``benchmark``: ``tools/benchmark.py`` at 1024 ... 65536 envs on the current step.
 
 Training and evaluation go through ``tools/train.py`` and ``tools/play.py`` exactly as documented; this
