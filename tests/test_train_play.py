@@ -368,3 +368,14 @@ def test_pick_checkpoint_candidates_and_ties(tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(FileNotFoundError, match="--log_dir"):
         pick_checkpoint.candidates(tmp_path / "empty", 100, 100)
+
+
+@pytest.mark.parametrize("argv, option", [
+    (["--scenario", "flicker_x"], "--scenario"),
+    (["--scenario", "mdp", "--trials", "0"], "--trials"),
+    (["--scenario", "mdp", "--device", "nodevice"], "--device"),
+])
+def test_pick_checkpoint_rejects_invalid_options(capsys, tmp_path, argv, option):
+    with pytest.raises(SystemExit):
+        pick_checkpoint.main(["--log_dir", str(tmp_path), *argv])
+    assert option in capsys.readouterr().err

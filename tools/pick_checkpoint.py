@@ -27,6 +27,7 @@ sys.path.insert(0, str(ROOT))
 
 from rl.checkpoint import load_checkpoint, small_copy  # noqa: E402
 from tools.play import evaluate  # noqa: E402
+from tools.train import check_scenario, resolve_device  # noqa: E402
 
 _MODEL = re.compile(r"^model_(\d+)\.pt$")
 
@@ -66,22 +67,18 @@ def main(argv: list[str] | None = None) -> dict:
         p.error(f"--episode_length_s must be > 0, got {args.episode_length_s}")
     if args.min_iteration < 0:
         p.error(f"--min_iteration must be >= 0, got {args.min_iteration}")
+    check_scenario(args.scenario, p)
     log_dir = Path(args.log_dir)
     if not log_dir.is_dir():
         p.error(f"--log_dir: no such directory {log_dir}")
-    device = args.device
-    if device == "auto":
-        import torch
-
-        device = "cuda:0" if torch.cuda.is_available() else "cpu"
+    device = resolve_device(args.device, p)
     overrides = {} if args.episode_length_s is None else {"episode_length_s": args.episode_length_s}
+    paths = dict(candidates(log_dir, args.every, args.min_iteration))
     scores: dict[int, int] = {}
-    paths: dict[int, Path] = {}
-    for it, path in candidates(log_dir, args.every, args.min_iteration):
+    for it, path in paths.items():
         row = evaluate(str(path), [args.scenario], trials=args.trials, seed=args.seed, device=device,
                        env_overrides=overrides)
         scores[it] = row["scenarios"][args.scenario]["successes"]
-        paths[it] = path
         print(f"[pick] iteration {it}: {scores[it]}/{args.trials} on {args.scenario} (seed {args.seed})", flush=True)
     best = pick(scores)
     info = {"scenario": args.scenario, "trials": args.trials, "seed": args.seed, "device": device,
