@@ -57,6 +57,28 @@ def test_select_picks_most_successes_and_propagates_gamma(tmp_path):
     assert ppo[ppo.index("--init_from") + 1].endswith("ppo_mdp/policy_small.pt")
 
 
+def test_seed_variants_pick_their_best_checkpoint_and_compete_in_the_selection(tmp_path):
+    args = run_queue.parse_args(["--list", "--state", str(tmp_path), "--mdp_seeds", "1", "2"])
+    assert _names(args, tmp_path)[:4] == ["eval_base", "rpo_full_mdp_s1", "rpo_full_mdp_s2", "select"]
+    train, pick = next(j for j in run_queue.plan(args, tmp_path) if j.name == "rpo_full_mdp_s2").commands
+    assert train[train.index("--seed") + 1] == "2" and "algorithm.gamma=0.99" in train
+    assert pick[pick.index("--min_iteration") + 1] == "300" and pick[pick.index("--every") + 1] == "50"
+    assert pick[pick.index("--trials") + 1] == "500" and pick[pick.index("--seed") + 1] == "11"
+    res = tmp_path / "results"
+    res.mkdir()
+    _play(res / "rpo_full_mdp_base_play.json", 460)
+    for seed, scores in ((1, {"300": 470, "499": 455}), (2, {"350": 488, "499": 481})):
+        best = max(scores, key=scores.get)
+        (res / f"rpo_full_mdp_s{seed}_pick.json").write_text(json.dumps({"successes": scores, "iteration": int(best)}))
+    run_queue.select(args, tmp_path)
+    sel = json.loads((tmp_path / "select.json").read_text())
+    assert sel["successes"] == 488 and sel["checkpoint"].endswith("rpo_full_mdp_s2.pt") and sel["gamma"] == 0.99
+    names = _names(args, tmp_path)
+    assert "ppo_mdp" not in names  # the discount is unchanged: the committed ppo policy stays the baseline
+    ft = _cmd(args, tmp_path, "ft_rpo_full_flicker_0.5")
+    assert ft[ft.index("--init_from") + 1] == sel["checkpoint"] and ft[ft.index("--seed") + 1] == "0"
+
+
 def test_select_tie_keeps_committed_checkpoint(tmp_path):
     args = run_queue.parse_args(["--list", "--state", str(tmp_path), "--gammas", "0.995"])
     (tmp_path / "results").mkdir()
@@ -198,7 +220,7 @@ def test_validation_pick_replaces_the_last_checkpoint(tmp_path):
     (job,) = [j for j in run_queue.plan(args, tmp_path) if j.name == "ft_rpo_full_flicker_0.3"]
     log = tmp_path / "logs" / "rpo_full_flicker_0.3"
     assert job.commands[1][1:] == ["tools/pick_checkpoint.py", "--log_dir", str(log), "--scenario", "flicker_0.3",
-                                   "--trials", "100", "--seed", "11", "--every", "100"]
+                                   "--trials", "100", "--seed", "11", "--every", "100", "--min_iteration", "100"]
     assert job.outputs["rpo_full_flicker_0.3.pt"] == str(log / "policy_best.pt")
     assert job.outputs["rpo_full_flicker_0.3_pick.json"] == str(log / "pick.json")
     plain = run_queue.parse_args(["--list", "--state", str(tmp_path)])

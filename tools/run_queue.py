@@ -24,9 +24,13 @@ compiles the CUDA kernels once before parallel jobs start.
 The plan (in order):
 
 1. ``eval_base``: the committed ``checkpoints/rpo_full_mdp.pt`` on ``--select_trials`` held-out trials of
-   ``--select_seed`` (a set used for this selection only); planned only when ``--gammas`` names variants.
+   ``--select_seed`` (a set used for this selection only); planned only when ``--gammas`` or ``--mdp_seeds``
+   name variants.
 2. ``rpo_full_mdp_g<gamma>`` for each ``--gammas``: ``rpo_full`` on ``mdp`` from scratch (4096 envs, 500
-   iterations) with that discount, evaluated on the same trials.
+   iterations) with that discount, evaluated on the same trials. ``rpo_full_mdp_s<seed>`` for each
+   ``--mdp_seeds``: the same recipe (gamma 0.99) with that training seed, then ``tools/pick_checkpoint.py``
+   over its checkpoints from iteration ``MDP_PICK_FROM`` on (every ``save_interval``) on the same trials; the
+   variant's candidate is its best checkpoint.
 3. ``select``: the MDP policy with the most successes (ties: the committed one) becomes the initial policy of
    every ``rpo_full`` fine-tuning run, and its gamma the gamma of every later run (fair ablations).
 4. ``ft_rpo_full_<scenario>`` for each scenario: fine-tune for ``--ft_iterations`` (default 500, the
@@ -80,9 +84,12 @@ COMPILE_S = 120.0
 """Extra first-call time on a fresh machine: CUDA kernel compilation (estimate)."""
 PICK_EVAL_S = 15.0
 """One validation evaluation of ``tools/pick_checkpoint.py`` (100 trials, 2000 control steps) on the GPU
-(estimate)."""
+(estimate; the trials run as parallel envs, so 500 take about as long)."""
 PICK_EVERY = 100
 """``pick_checkpoint.py --every``: iterations 100, 200, ... and the last one are candidates."""
+MDP_PICK_FROM, MDP_PICK_EVERY = 300, 50
+"""Candidates of a seed variant's MDP pick: iterations 300, 350, ... and the last (the committed run's training
+success reached 0.9 by iteration 300 and wandered between 0.86 and 0.93 after it)."""
 COMMITTED_GAMMA = 0.99
 COMMITTED_MDP = "checkpoints/rpo_full_mdp.pt"
 
@@ -115,14 +122,20 @@ def _play(ckpt: str, trials: int, seed: int, out: Path) -> list[str]:
             "--seed", str(seed), "--out", str(out)]
 
 
-def _pick(log_dir: Path, scenario: str, trials: int, seed: int) -> list[str]:
+def _pick(log_dir: Path, scenario: str, trials: int, seed: int, every: int = PICK_EVERY,
+          min_iteration: int = PICK_EVERY) -> list[str]:
     return [sys.executable, "tools/pick_checkpoint.py", "--log_dir", str(log_dir), "--scenario", scenario,
-            "--trials", str(trials), "--seed", str(seed), "--every", str(PICK_EVERY)]
+            "--trials", str(trials), "--seed", str(seed), "--every", str(every), "--min_iteration", str(min_iteration)]
 
 
 def _gamma_stem(gamma: float) -> str:
     """``rpo_full_mdp_g995`` for gamma 0.995."""
     return f"rpo_full_mdp_g{str(gamma).replace('0.', '')}"
+
+
+def _seed_stem(seed: int) -> str:
+    """``rpo_full_mdp_s3`` for training seed 3."""
+    return f"rpo_full_mdp_s{seed}"
 
 
 def _training_outputs(stem: str, log_dir: Path) -> dict[str, str]:
@@ -137,7 +150,7 @@ def plan(args, state: Path) -> list[Job]:
     gamma = sel.get("gamma", COMMITTED_GAMMA)
     best = sel.get("checkpoint", COMMITTED_MDP)
     jobs = []
-    if args.gammas:
+    if args.gammas or args.mdp_seeds:
         jobs.append(Job("eval_base", STARTUP_S + 10, [_play(COMMITTED_MDP, args.select_trials,
                                                            args.select_seed, logs / "eval_base")],
                         {"rpo_full_mdp_base_play.json": str(logs / "eval_base" / "play.json")}))
@@ -148,6 +161,17 @@ def plan(args, state: Path) -> list[Job]:
                         [_train(args, "rpo_full", "mdp", args.mdp_iterations, log, g, None),
                          _play(str(log / "policy_small.pt"), args.select_trials, args.select_seed, log / "play")],
                         {**_training_outputs(stem, log), f"{stem}_play.json": str(log / "play" / "play.json")}))
+    for seed in args.mdp_seeds:
+        stem = _seed_stem(seed)
+        log = logs / stem
+        n_cands = (args.mdp_iterations - MDP_PICK_FROM) // MDP_PICK_EVERY + 1
+        train = _train(args, "rpo_full", "mdp", args.mdp_iterations, log, COMMITTED_GAMMA, None)
+        train[train.index("--seed") + 1] = str(seed)
+        jobs.append(Job(stem, 2 * STARTUP_S + args.mdp_iterations * SECONDS_PER_ITERATION["rpo_full"]
+                        + n_cands * PICK_EVAL_S,
+                        [train, _pick(log, "mdp", args.select_trials, args.select_seed, MDP_PICK_EVERY, MDP_PICK_FROM)],
+                        {**_training_outputs(stem, log), f"{stem}.pt": str(log / "policy_best.pt"),
+                         f"{stem}_pick.json": str(log / "pick.json")}))
     jobs.append(Job("select", 1.0, after=tuple(j.name for j in jobs)))
 
     def fine_tune(algo: str, init: str, scenarios, after: str) -> None:
@@ -196,11 +220,15 @@ def select(args, state: Path) -> None:
     for g in args.gammas:
         stem = _gamma_stem(g)
         cands.append((str(res / f"{stem}.pt"), g, res / f"{stem}_play.json"))
+    for seed in args.mdp_seeds:
+        stem = _seed_stem(seed)
+        cands.append((str(res / f"{stem}.pt"), COMMITTED_GAMMA, res / f"{stem}_pick.json"))
     scored = []
-    for ckpt, g, play in cands:
-        if play.exists():
-            row = json.loads(play.read_text())["scenarios"]["mdp"]
-            scored.append((row["successes"], -len(scored), ckpt, g))
+    for ckpt, g, result in cands:
+        if result.exists():
+            info = json.loads(result.read_text())
+            succ = info["successes"][str(info["iteration"])] if "iteration" in info else info["scenarios"]["mdp"]["successes"]
+            scored.append((succ, -len(scored), ckpt, g))
     if not scored:  # no variants planned: the committed policy, unevaluated here
         scored.append((None, 0, COMMITTED_MDP, COMMITTED_GAMMA))
     succ, _, ckpt, g = max(scored)
@@ -216,6 +244,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--gammas", type=float, nargs="*", default=[],
                    help="MDP gamma variants to train and select from, e.g. 0.995 0.998 (default none: fine-tune the "
                         "committed MDP policy; gamma 0.995 landed 19/500 vs 460/500 for 0.99)")
+    p.add_argument("--mdp_seeds", type=int, nargs="*", default=[],
+                   help="training seeds of rpo_full MDP variants (the committed recipe, gamma 0.99), each reduced to "
+                        "its best checkpoint from iteration 300 on by the selection trials, e.g. 1 2 3 (default none)")
     p.add_argument("--num_envs", type=int, default=4096, help="training envs (default 4096)")
     p.add_argument("--mdp_iterations", type=int, default=500, help="MDP training iterations (default 500)")
     p.add_argument("--ft_iterations", type=int, default=500, help="fine-tuning iterations (default 500)")
