@@ -32,13 +32,15 @@ def test_members_go_to_the_repository_layout(tmp_path):
                                          "select.json": "{}"})
     second = _archive(tmp_path, "call2", {"rpo_lstm_mdp.pt": "new", "rpo_flicker_0.3.tfevents": "ev",
                                           "rpo_flicker_0.3_summary.json": _summary("rpo_flicker_0.3"),
-                                          "rpo_full_mdp_g995.pt": "variant", "rpo_flicker_0.3_pick.json": "{}"})
+                                          "rpo_full_mdp_g995.pt": "variant", "rpo_flicker_0.3_pick.json": "{}",
+                                          "rpo_full_mdp_s2_pick.json": "{}"})
     placed = dict(collect_results.collect([first, second], root, events, other))
     assert (root / "checkpoints" / "rpo_lstm_mdp.pt").read_text() == "new"  # the later archive wins
     assert placed["rpo_flicker_0.3.tfevents"] == events / "rpo_flicker_0.3.tfevents"
     assert placed["select.json"] == other / "select.json"
     assert placed["rpo_flicker_0.3_pick.json"] == root / "docs" / "runs" / "finetune" / "rpo_flicker_0.3_pick.json"
     assert placed["rpo_full_mdp_g995.pt"] == other / "rpo_full_mdp_g995.pt"  # a candidate, not a table row
+    assert placed["rpo_full_mdp_s2_pick.json"] == other / "rpo_full_mdp_s2_pick.json"
     mdp = json.loads((root / "docs" / "runs" / "rpo_lstm_mdp_summary.json").read_text())
     assert mdp["log_dir"] == "<log_root>/rpo_lstm_mdp" and mdp["checkpoint"] == "<log_root>/rpo_lstm_mdp/model_499.pt"
     ft = json.loads((root / "docs" / "runs" / "finetune" / "rpo_flicker_0.3_summary.json").read_text())

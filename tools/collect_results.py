@@ -12,7 +12,7 @@ the train.py ``<stem>_summary.json`` and the tensorboard ``<stem>.tfevents``. Th
   queue machine's log root replaced by ``<log_root>`` (the paths do not exist anywhere else);
 * ``<stem>_pick.json`` (``--validate_trials``: the validation successes per checkpoint) -> beside the summary;
 * ``<stem>.tfevents`` -> ``--events`` (not committed: ~0.76 MB each, and every GPU call carries the tree);
-* anything else (``select.json``, gamma-variant evaluations, the benchmark) -> ``--other``.
+* anything else (``select.json``, the gamma and seed variants of the MDP selection, the benchmark) -> ``--other``.
 
 Prints one line per file. Files are never merged: the newest archive named last wins.
 """
@@ -54,7 +54,7 @@ def _anonymise_summary(src: Path, dst: Path) -> None:
 def destination(name: str, root: Path, events: Path, other: Path) -> Path:
     """Where the archive member ``name`` goes (see the module docstring)."""
     m = _TRAINING.match(name)
-    if m is None or name.startswith("rpo_full_mdp_g"):  # gamma variants are candidates, not rows
+    if m is None or name.startswith(("rpo_full_mdp_g", "rpo_full_mdp_s")):  # MDP variants: candidates, not rows
         return other / name
     stem, kind = m["stem"], m["kind"]
     if kind == ".pt":
