@@ -40,6 +40,7 @@ from . import landing_kernels as K
 
 CRITIC_DIM = 23
 YAW_TERMS = ("yaw_rate", "yaw_angle")
+OBS_FRAMES = ("world", "heading")
 TILT_TERMS = ("tilt", "pitch")
 
 
@@ -85,6 +86,16 @@ class LandingEnvCfg:
     """Reward tilt term: ``"tilt"`` (default; 1 - up_z, penalises roll and pitch alike, as suits a
     symmetric X airframe) or ``"pitch"`` (the pitch angle only, as in the reference's choice)."""
 
+    obs_frame: str = "heading"
+    """Frame of the observation's world-frame entries (d, v, q and the critic's deck velocity): ``"heading"``
+    (default): the world frame yawed about z so that the UAV's spawn heading is 0, fixed for the episode
+    (inertial, z up; the physics and the reward are unchanged), or ``"world"``: the simulation frame. The
+    attitude quaternion has no sign convention without a jump somewhere: with w >= 0 it jumps at 180 deg of
+    rotation, which a level UAV meets at yaw +-180 deg. In ``"world"``, with uniform spawn yaw, a quarter of
+    the episodes start next to that jump, and the policies trained there fail mostly in those (the
+    rpo_full MDP policy: 16 of 300 trials, all 16 at |yaw| > 90 deg); ``"heading"`` starts every episode at
+    observed yaw 0 (docs/results.md section 1)."""
+
     obs_scale_pos: float = 0.2
     """Scale of d in the observation [1/m] (5 m -> 1)."""
     obs_scale_vel: float = 0.5
@@ -101,6 +112,8 @@ class LandingEnvCfg:
             raise ValueError(f"episode_length_s must be in (0, 600] s (got {self.episode_length_s})")
         if self.yaw_term not in YAW_TERMS:
             raise ValueError(f"yaw_term must be one of {YAW_TERMS} (got {self.yaw_term!r})")
+        if self.obs_frame not in OBS_FRAMES:
+            raise ValueError(f"obs_frame must be one of {OBS_FRAMES} (got {self.obs_frame!r})")
         if self.tilt_term not in TILT_TERMS:
             raise ValueError(f"tilt_term must be one of {TILT_TERMS} (got {self.tilt_term!r})")
         if self.trajectory_set not in ("train", "heldout"):
@@ -178,6 +191,7 @@ class LandingEnv(VecEnv):
         p.scale_pos = c.obs_scale_pos
         p.scale_vel = c.obs_scale_vel
         p.scale_ang_vel = c.obs_scale_ang_vel
+        p.heading_frame = OBS_FRAMES.index(c.obs_frame)
         return p
 
     def _alloc(self) -> None:
@@ -193,6 +207,7 @@ class LandingEnv(VecEnv):
         self._time_out = z(n, dtype=wp.bool)
         self._done = z(n, dtype=wp.bool)
         self._reset_mask = z(n, dtype=wp.bool)
+        self._frame_yaw = z(n)
         self._record = wp.full((n, len(K.REC_COLUMNS)), wp.nan, dtype=float, device=dev)
         self._log_step = z(K.LOG_SUMS)
         self._log_ema = z(K.LOG_SUMS)
@@ -231,7 +246,7 @@ class LandingEnv(VecEnv):
         wp.launch(K.reset_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
             self._params, self._reset_mask, self._rng_reset, tr,
             w.drone_body, w.drone_q, w.drone_qd, w.traj_id, w.t0, w.theta, w.env_time, w.thrust, self._ep_len, self._latch,
-            s.body_q, s.body_qd, s.joint_q, s.joint_qd, w.world_mask])
+            s.body_q, s.body_qd, s.joint_q, s.joint_qd, w.world_mask, self._frame_yaw])
         w.write_platform(advance=False, mask=self._reset_mask)  # the others are in place since simulate()
         wp.launch(sensor_reset_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
             self._sensor_params, self._reset_mask, self._rng_sensor, self._sensor_rate, self._sensor_phase,
@@ -239,12 +254,13 @@ class LandingEnv(VecEnv):
         w.reset_solver()
         self._events()
         wp.launch(K.clean_obs_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
-            self._params, self._geo, self._deck, s.body_q, s.body_qd, w.drone_body, self._clean])
+            self._params, self._geo, self._deck, s.body_q, s.body_qd, w.drone_body, self._frame_yaw, self._clean])
         wp.launch(corrupt_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
             self._sensor_params, self._clean, self._step_count, self._rng_sensor, self._sensor_rate,
             self._sensor_phase, self._sensor_held, self._policy, self._time_since_valid])
         wp.launch(K.critic_obs_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
-            self._params, self._clean, self._flags, self._deck, w.thrust, self._time_since_valid, self._critic])
+            self._params, self._clean, self._flags, self._deck, w.thrust, self._time_since_valid, self._frame_yaw,
+            self._critic])
 
     def _events(self) -> None:
         w, tr = self.world, self._traj

@@ -73,6 +73,7 @@ class TaskParams:
     scale_pos: float
     scale_vel: float
     scale_ang_vel: float
+    heading_frame: int
 
 
 @wp.func
@@ -234,6 +235,7 @@ def reset_kernel(
     joint_q: wp.array[float],
     joint_qd: wp.array[float],
     world_mask: wp.array[wp.bool],
+    frame_yaw: wp.array[float],
 ):
     """Re-initialise the envs flagged in ``reset_mask`` (SPEC reset distribution, see LandingEnvCfg) and
     flag their worlds in ``world_mask`` for ``solver.reset``. The platform starts at the env origin
@@ -258,6 +260,7 @@ def reset_kernel(
     pitch = wp.randf(s, -p.spawn_tilt, p.spawn_tilt)
     yaw = wp.randf(s, -math.pi, math.pi)
     q = wp.quat_rpy(roll, pitch, yaw)
+    frame_yaw[e] = wp.where(p.heading_frame != 0, yaw, 0.0)
     lv = wp.vec3(wp.randf(s, -1.0, 1.0), wp.randf(s, -1.0, 1.0), wp.randf(s, -1.0, 1.0)) * p.spawn_lin_vel
     av = wp.vec3(wp.randf(s, -1.0, 1.0), wp.randf(s, -1.0, 1.0), wp.randf(s, -1.0, 1.0)) * p.spawn_ang_vel
     write_free_body(body_q, body_qd, joint_q, joint_qd, drone_body[e], drone_q[e], drone_qd[e],
@@ -277,21 +280,27 @@ def clean_obs_kernel(
     body_q: wp.array[wp.transform],
     body_qd: wp.array[wp.spatial_vector],
     drone_body: wp.array[wp.int32],
+    frame_yaw: wp.array[float],
     clean: wp.array2d[float],
 ):
-    """The clean, scaled 13-vector: [d * scale_pos (3, world), v * scale_vel (3, world),
-    omega_b * scale_ang_vel (3, body), q (4, x y z w, sign chosen so that w >= 0)]."""
+    """The clean, scaled 13-vector: [d * scale_pos (3, obs frame), v * scale_vel (3, obs frame),
+    omega_b * scale_ang_vel (3, body), q (4, x y z w, body to obs frame, sign chosen so that w >= 0)].
+
+    The observation frame is the world frame yawed by ``frame_yaw[e]`` about z (0 for ``obs_frame="world"``,
+    the spawn heading for ``"heading"``): inertial, z up, fixed for the episode."""
     e = wp.tid()
     b = drone_body[e]
     x = body_q[b]
     v = body_qd[b]
     pos = wp.transform_get_translation(x)
-    q = wp.transform_get_rotation(x)
+    to_obs = wp.quat_from_axis_angle(wp.vec3(0.0, 0.0, 1.0), -frame_yaw[e])  # world -> observation frame
+    q_world = wp.transform_get_rotation(x)
+    q = wp.mul(to_obs, q_world)
     if q[3] < 0.0:
         q = wp.quat(-q[0], -q[1], -q[2], -q[3])
-    d = wp.vec3(deck[e, 0], deck[e, 1], geo.target_height) - pos
-    w_b = wp.quat_rotate_inv(q, wp.spatial_bottom(v))
-    lin = wp.spatial_top(v)
+    d = wp.quat_rotate(to_obs, wp.vec3(deck[e, 0], deck[e, 1], geo.target_height) - pos)
+    w_b = wp.quat_rotate_inv(q_world, wp.spatial_bottom(v))
+    lin = wp.quat_rotate(to_obs, wp.spatial_top(v))
     for i in range(3):
         clean[e, i] = d[i] * p.scale_pos
         clean[e, 3 + i] = lin[i] * p.scale_vel
@@ -308,16 +317,19 @@ def critic_obs_kernel(
     deck: wp.array2d[float],
     thrust: wp.array2d[float],
     time_since_valid: wp.array[float],
+    frame_yaw: wp.array[float],
     critic: wp.array2d[float],
 ):
-    """Privileged critic observation (23): [clean (13), deck velocity vx, vy * scale_vel and yaw rate *
-    scale_ang_vel (3), rotor thrusts / T_max (4), on-deck and ground flags (2), time since the last valid
-    policy observation [s] (1)]."""
+    """Privileged critic observation (23): [clean (13), deck velocity vx, vy * scale_vel (observation frame)
+    and yaw rate * scale_ang_vel (3), rotor thrusts / T_max (4), on-deck and ground flags (2), time since the
+    last valid policy observation [s] (1)]."""
     e = wp.tid()
     for i in range(13):
         critic[e, i] = clean[e, i]
-    critic[e, 13] = deck[e, 2] * p.scale_vel
-    critic[e, 14] = deck[e, 3] * p.scale_vel
+    c = wp.cos(frame_yaw[e])
+    sn = wp.sin(frame_yaw[e])
+    critic[e, 13] = (c * deck[e, 2] + sn * deck[e, 3]) * p.scale_vel
+    critic[e, 14] = (-sn * deck[e, 2] + c * deck[e, 3]) * p.scale_vel
     critic[e, 15] = deck[e, 5] * p.scale_ang_vel
     for i in range(4):
         critic[e, 16 + i] = thrust[e, i] / p.thrust_max

@@ -20,7 +20,8 @@ def rollout(env, steps):
 
 
 def clean_from_state(env):
-    """The 13-vector computed independently from the simulator state (torch, world/body frames)."""
+    """The 13-vector computed independently from the simulator state (torch, world/body frames), for an env
+    with ``obs_frame="world"`` (tests/test_task.py relates the heading frame to it)."""
     st = env.drone_state()
     pose, twist = st["pose"], st["twist"]
     deck = env.platform_state()
@@ -49,7 +50,7 @@ def test_scenario_names():
 
 
 def test_flicker_fraction_matches_p_and_critic_stays_clean():
-    env = make_env("flicker_0.3", num_envs=64, device="cpu", seed=0)
+    env = make_env("flicker_0.3", num_envs=64, device="cpu", seed=0, obs_frame="world")
     pol, cri = rollout(env, 100)
     zeroed = (pol == 0).all(-1).float()  # (T, N)
     assert abs(zeroed.mean().item() - 0.3) < 0.02

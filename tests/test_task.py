@@ -218,3 +218,36 @@ def test_graph_captured_step_equals_the_eager_step():
         (o0, r0, d0, _), (o1, r1, d1, _) = (e.step(a) for e in envs)
         assert torch.equal(o0["policy"], o1["policy"]) and torch.equal(r0, r1) and torch.equal(d0, d1)
     assert torch.equal(envs[0].drone_state()["pose"], envs[1].drone_state()["pose"])
+
+
+def _yaw(q: torch.Tensor) -> torch.Tensor:
+    """ZYX yaw of (x, y, z, w) quaternions [rad]."""
+    return torch.atan2(2 * (q[:, 3] * q[:, 2] + q[:, 0] * q[:, 1]), 1 - 2 * (q[:, 1] ** 2 + q[:, 2] ** 2))
+
+
+def test_heading_frame_is_the_world_frame_yawed_to_the_spawn_heading():
+    """obs_frame="heading": same physics; d, v, q and the critic's deck velocity are the world-frame values
+    rotated by minus the spawn yaw, so every episode starts at observed yaw 0; omega (body) is unchanged."""
+    envs = {f: make_env("mdp", num_envs=64, device="cpu", seed=7, obs_frame=f) for f in ("world", "heading")}
+    start = {f: e.get_observations()["critic"].clone() for f, e in envs.items()}
+    psi = _yaw(start["world"][:, 9:13])  # spawn heading
+    assert _yaw(start["heading"][:, 9:13]).abs().max() < 1e-4  # every episode starts at observed heading 0
+    for _ in range(30):  # a few steps, so that the UAVs move and yaw
+        obs = {f: e.step(hover(e))[0] for f, e in envs.items()}
+    w, h = obs["world"]["critic"], obs["heading"]["critic"]
+    torch.testing.assert_close(h[:, 6:9], w[:, 6:9])  # body rates
+    torch.testing.assert_close(h[:, 15:], w[:, 15:])  # deck yaw rate, thrusts, flags, timer
+    pose = [e.world.state_0.body_q.numpy() for e in envs.values()]
+    np.testing.assert_array_equal(pose[0], pose[1])  # the frame is an observation choice only
+    q_w = w[:, 9:13]
+    c, s = torch.cos(psi), torch.sin(psi)
+    for k in (0, 3, 13):  # d, v (3-vectors: x, y rotate, z stays) and the deck velocity (x, y)
+        torch.testing.assert_close(h[:, k], c * w[:, k] + s * w[:, k + 1], atol=1e-5, rtol=1e-4)
+        torch.testing.assert_close(h[:, k + 1], -s * w[:, k] + c * w[:, k + 1], atol=1e-5, rtol=1e-4)
+    torch.testing.assert_close(h[:, 2], w[:, 2])
+    torch.testing.assert_close(h[:, 5], w[:, 5])
+    yaw_err = torch.remainder(_yaw(h[:, 9:13]) - (_yaw(q_w) - psi) + math.pi, 2 * math.pi) - math.pi
+    assert yaw_err.abs().max() < 1e-4
+    assert (h[:, 12] >= 0).all() and torch.allclose(h[:, 9:13].norm(dim=1), torch.ones(64), atol=1e-5)
+    with pytest.raises(ValueError, match="obs_frame must be one of"):
+        make_env("mdp", num_envs=2, device="cpu", obs_frame="body")

@@ -67,7 +67,8 @@ def test_train_rejects_unknown_env_option(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv, option", [(["--trials", "0"], "--trials"), (["--scenarios", "rain"], "--scenarios"),
-                                          ([], "--checkpoint")])
+                                          ([], "--checkpoint"), (["--env", "obs_frame=body"], "--env"),
+                                          (["--env", "spawn_radiuss=1"], "--env")])
 def test_play_rejects_invalid_options(capsys, tmp_path, argv, option):
     ckpt = tmp_path / "x.pt"
     ckpt.write_bytes(b"")

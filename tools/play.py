@@ -352,6 +352,7 @@ def evaluate(
         "trials": trials,
         "device": str(device),
         "trajectory_set": "heldout",
+        "env_overrides": dict(env_overrides or {}),
     }
     check_usd(usd, usd_envs)
     for scenario in scenarios:
@@ -458,6 +459,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device", default="auto", help="torch device; auto = cuda:0 if available else cpu")
     p.add_argument("--out", default=None, help="output dir (default <checkpoint dir>/play)")
     p.add_argument("--episode_length_s", type=float, default=None, help="episode limit in s (env default)")
+    p.add_argument("--env", nargs="+", default=[], metavar="KEY=VALUE",
+                   help="LandingEnvCfg overrides of the evaluation envs, e.g. --env obs_frame=world (the frame the policies before session 8 were trained in)")
     p.add_argument("--usd", default=None, help="record the first trials to this USD stage (.usdc, or .usda)")
     p.add_argument("--usd_envs", type=int, default=16, help="trials recorded with --usd (default 16)")
     p.add_argument("--plot", default=None, metavar="DIR", help="write landing-path and success-rate PNGs here")
@@ -488,7 +491,8 @@ def expand_scenarios(text: str) -> list[str]:
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    from tools.train import check_scenario, resolve_device
+    from tasks import LandingEnvCfg
+    from tools.train import check_scenario, parse_overrides, resolve_device
 
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -508,6 +512,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         check_scenario(name, parser, "--scenarios")
     if args.episode_length_s is not None and not args.episode_length_s > 0:
         parser.error(f"--episode_length_s must be > 0 (got {args.episode_length_s})")
+    args.env_overrides = parse_overrides(args.env, "--env", parser)
+    if args.episode_length_s is not None:
+        args.env_overrides["episode_length_s"] = args.episode_length_s
+    try:
+        LandingEnvCfg(**args.env_overrides).validate()
+    except (TypeError, ValueError) as e:
+        parser.error(f"--env: {e}")
     try:
         check_usd(args.usd, args.usd_envs)
     except ValueError as e:
@@ -522,9 +533,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     """CLI entry point: evaluate, print the Markdown table, write the outputs; returns play.json's dict."""
     args = parse_args(argv)
-    overrides = {} if args.episode_length_s is None else {"episode_length_s": args.episode_length_s}
     result = evaluate(args.checkpoint, args.scenarios, trials=args.trials, seed=args.seed, device=args.device,
-                      controller=args.controller, env_overrides=overrides, usd=args.usd, usd_envs=args.usd_envs,
+                      controller=args.controller, env_overrides=args.env_overrides, usd=args.usd, usd_envs=args.usd_envs,
                       plot_dir=args.plot, per_trial=(per_trial := {}))
     paths = write_outputs(result, args.out, per_trial)
     print(markdown_table(result))
