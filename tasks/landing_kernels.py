@@ -272,6 +272,13 @@ def reset_kernel(
     rng[e] = s
 
 
+@wp.func
+def world_to_obs_frame(frame_yaw: float) -> wp.quat:
+    """Rotation from the world frame to the observation frame: the world frame yawed by ``frame_yaw`` [rad]
+    about z (``LandingEnvCfg.obs_frame``)."""
+    return wp.quat_from_axis_angle(wp.vec3(0.0, 0.0, 1.0), -frame_yaw)
+
+
 @wp.kernel
 def clean_obs_kernel(
     p: TaskParams,
@@ -293,7 +300,7 @@ def clean_obs_kernel(
     x = body_q[b]
     v = body_qd[b]
     pos = wp.transform_get_translation(x)
-    to_obs = wp.quat_from_axis_angle(wp.vec3(0.0, 0.0, 1.0), -frame_yaw[e])  # world -> observation frame
+    to_obs = world_to_obs_frame(frame_yaw[e])
     q_world = wp.transform_get_rotation(x)
     q = wp.mul(to_obs, q_world)
     if q[3] < 0.0:
@@ -326,10 +333,9 @@ def critic_obs_kernel(
     e = wp.tid()
     for i in range(13):
         critic[e, i] = clean[e, i]
-    c = wp.cos(frame_yaw[e])
-    sn = wp.sin(frame_yaw[e])
-    critic[e, 13] = (c * deck[e, 2] + sn * deck[e, 3]) * p.scale_vel
-    critic[e, 14] = (-sn * deck[e, 2] + c * deck[e, 3]) * p.scale_vel
+    v_deck = wp.quat_rotate(world_to_obs_frame(frame_yaw[e]), wp.vec3(deck[e, 2], deck[e, 3], 0.0))
+    critic[e, 13] = v_deck[0] * p.scale_vel
+    critic[e, 14] = v_deck[1] * p.scale_vel
     critic[e, 15] = deck[e, 5] * p.scale_ang_vel
     for i in range(4):
         critic[e, 16 + i] = thrust[e, i] / p.thrust_max

@@ -108,9 +108,9 @@ class Job:
 
 
 def _train(args, algo: str, scenario: str, iterations: int, log_dir: Path, gamma: float,
-           init_from: str | None) -> list[str]:
+           init_from: str | None, seed: int = 0) -> list[str]:
     cmd = [sys.executable, "tools/train.py", "--num_envs", str(args.num_envs), "--algo", algo, "--scenario", scenario,
-           "--max_iterations", str(iterations), "--seed", "0", "--log_dir", str(log_dir),
+           "--max_iterations", str(iterations), "--seed", str(seed), "--log_dir", str(log_dir),
            "--agent", f"algorithm.gamma={gamma}", *args.agent]
     if init_from:
         cmd += ["--init_from", init_from]
@@ -165,8 +165,7 @@ def plan(args, state: Path) -> list[Job]:
         stem = _seed_stem(seed)
         log = logs / stem
         n_cands = (args.mdp_iterations - MDP_PICK_FROM) // MDP_PICK_EVERY + 1
-        train = _train(args, "rpo_full", "mdp", args.mdp_iterations, log, COMMITTED_GAMMA, None)
-        train[train.index("--seed") + 1] = str(seed)
+        train = _train(args, "rpo_full", "mdp", args.mdp_iterations, log, COMMITTED_GAMMA, None, seed)
         jobs.append(Job(stem, 2 * STARTUP_S + args.mdp_iterations * SECONDS_PER_ITERATION["rpo_full"]
                         + n_cands * PICK_EVAL_S,
                         [train, _pick(log, "mdp", args.select_trials, args.select_seed, MDP_PICK_EVERY, MDP_PICK_FROM)],

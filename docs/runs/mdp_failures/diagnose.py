@@ -56,14 +56,11 @@ class _AllTrials(_FirstTrials):
 def rollout(ckpt: str, seed: int, trials: int, frame: str = "world"):
     torch.manual_seed(seed)
     env = make_env(scenario="mdp", num_envs=trials, device="cpu", seed=seed, trajectory_set="heldout",
-                   heldout_seed=seed)
+                   heldout_seed=seed, obs_frame="heading" if frame == "heading" else "world")
     obs = _AllTrials(trials)
     ctrl = PolicyController(ckpt, env, "cpu")
-    if frame != "world":
-        q0 = env.get_observations()["policy"][:, 9:13]  # canonical x, y, z, w
-        yaw0 = torch.atan2(2 * (q0[:, 3] * q0[:, 2] + q0[:, 0] * q0[:, 1]), 1 - 2 * (q0[:, 1] ** 2 + q0[:, 2] ** 2))
-        alpha = torch.full_like(yaw0, torch.pi) if frame == "yaw180" else -yaw0
-        ctrl = RotatedFrame(ctrl, alpha)
+    if frame == "yaw180":
+        ctrl = RotatedFrame(ctrl, torch.full((trials,), torch.pi))
     rec = run_trials(env, ctrl, observers=(obs,))
     uav = np.stack(obs.uav)  # (T, N, 7): position, quaternion (x, y, z, w)
     alive = np.stack(obs.alive)
@@ -88,8 +85,8 @@ def main() -> None:
     p.add_argument("--trials", type=int, default=100)
     p.add_argument("--out", required=True)
     p.add_argument("--frame", choices=("world", "yaw180", "heading"), default="world",
-                   help="the policy's observation frame: the env's world frame, that frame yawed by 180 deg, or "
-                        "yawed per trial so that the UAV's initial heading is 0 (yaw of the world-frame start)")
+                   help="the policy's observation frame: the world frame (obs_frame='world'), that frame yawed by "
+                        "180 deg, or the env's heading frame (obs_frame='heading': yawed per trial to the spawn heading)")
     a = p.parse_args()
     full = rollout("checkpoints/rpo_full_mdp.pt", a.seed, a.trials, a.frame)
     critic = rollout("checkpoints/rpo_critic_mdp.pt", a.seed, a.trials, a.frame)
