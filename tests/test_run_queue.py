@@ -231,6 +231,23 @@ def test_validation_pick_replaces_the_last_checkpoint(tmp_path):
         run_queue.parse_args(["--list", "--validate_trials", "-1"])
 
 
+def test_incumbents_compete_in_the_pick_and_ft_seed_reaches_training(tmp_path):
+    """--incumbents: each row's committed checkpoint is a candidate of its pick; --ft_seed sets the fine-tunings'
+    training seed; --incumbents without --validate_trials is refused."""
+    args = run_queue.parse_args(["--list", "--state", str(tmp_path), "--validate_trials", "500", "--incumbents",
+                                 "--ft_seed", "3"])
+    (job,) = [j for j in run_queue.plan(args, tmp_path) if j.name == "ft_rpo_full_flicker_0.3"]
+    train_cmd, pick_cmd = job.commands
+    assert train_cmd[train_cmd.index("--seed") + 1] == "3"
+    assert pick_cmd[-2:] == ["--incumbent", "checkpoints/rpo_full_flicker_0.3.pt"]
+    assert pick_cmd[pick_cmd.index("--trials") + 1] == "500"
+    plain = run_queue.parse_args(["--list", "--state", str(tmp_path), "--validate_trials", "500"])
+    (base,) = [j for j in run_queue.plan(plain, tmp_path) if j.name == "ft_rpo_full_flicker_0.3"]
+    assert "--incumbent" not in base.commands[1] and base.commands[0][base.commands[0].index("--seed") + 1] == "0"
+    with pytest.raises(SystemExit):
+        run_queue.parse_args(["--list", "--incumbents"])
+
+
 def test_all_rows_fine_tunes_an_ablation_on_every_table_row(tmp_path):
     args = run_queue.parse_args(["--list", "--state", str(tmp_path), "--all_rows", "rpo_critic"])
     names = _names(args, tmp_path)

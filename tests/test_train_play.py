@@ -359,6 +359,34 @@ def test_pick_checkpoint_keeps_the_best_validated_iteration(trained, tmp_path):
     assert again["scenarios"]["mdp"]["successes"] == scores[info["iteration"]]
 
 
+@pytest.mark.parametrize("held, chosen", [(5, "incumbent"), (3, "run")])
+def test_pick_checkpoint_keeps_an_incumbent_that_validates_strictly_better(trained, tmp_path, monkeypatch, held,
+                                                                           chosen):
+    """--incumbent C competes on the same trials: kept (as policy_best.pt) only when it lands strictly more than
+    the run's best iteration; a tie keeps the run's pick."""
+    _, _, log_dir = trained
+    work = tmp_path / "run"
+    shutil.copytree(log_dir, work)
+    incumbent = os.path.join(ROOT, "checkpoints", "rpo_mdp.pt")
+    calls = []
+
+    def fake_evaluate(path, scenarios, trials, seed, device, env_overrides):
+        calls.append((os.path.basename(path), tuple(scenarios), trials, seed))
+        return {"scenarios": {scenarios[0]: {"successes": held if path == incumbent else 3}}}
+
+    monkeypatch.setattr(pick_checkpoint, "evaluate", fake_evaluate)
+    info = pick_checkpoint.main(["--log_dir", str(work), "--scenario", "flicker_0.3", "--trials", "8", "--seed", "11",
+                                 "--every", "5", "--min_iteration", "5", "--device", "cpu", "--incumbent", incumbent])
+    assert {c[1:] for c in calls} == {(("flicker_0.3",), 8, 11)} and calls[-1][0] == "rpo_mdp.pt"
+    assert info["incumbent"] == {"checkpoint": incumbent, "successes": held} and info["chosen"] == chosen
+    assert info["iteration"] == 11  # the run's own pick is still recorded (all tied at 3: the last)
+    best = load_checkpoint(str(work / "policy_best.pt"))
+    source = load_checkpoint(incumbent if chosen == "incumbent" else str(work / "model_11.pt"))
+    assert all(torch.equal(best["actor_state_dict"][k], v) for k, v in source["actor_state_dict"].items())
+    with pytest.raises(SystemExit):
+        pick_checkpoint.main(["--log_dir", str(work), "--scenario", "mdp", "--incumbent", str(tmp_path / "none.pt")])
+
+
 def test_pick_checkpoint_candidates_and_ties(tmp_path):
     for it in (0, 50, 100, 150, 200, 250, 499):
         (tmp_path / f"model_{it}.pt").touch()

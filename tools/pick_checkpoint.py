@@ -11,6 +11,10 @@ default here is 11), and keeps the one with the most successes; ties go to the l
 
 Writes ``L/pick.json`` (successes per evaluated iteration, the choice) and ``L/policy_best.pt`` (the choice
 as a small checkpoint, the format ``play.py`` and ``train.py --init_from`` take).
+
+``--incumbent C`` (e.g. the committed ``checkpoints/<algo>_<scenario>.pt``) is evaluated on the same trials and
+kept instead when it lands strictly more than the run's best, so that a new run never replaces a policy that
+validates better; ``pick.json`` then names it under ``incumbent`` with ``"chosen": "incumbent"``.
 """
 
 from __future__ import annotations
@@ -59,6 +63,8 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--device", default="auto", help="cpu, cuda[:i] or auto (default)")
     p.add_argument("--episode_length_s", type=float, default=None,
                    help="episode limit of the validation trials [s] (default: the env's 20 s)")
+    p.add_argument("--incumbent", default=None, metavar="CHECKPOINT",
+                   help="a policy the run must beat on the same trials (kept when it lands strictly more)")
     args = p.parse_args(argv)
     for name in ("trials", "every"):
         if getattr(args, name) < 1:
@@ -71,6 +77,8 @@ def main(argv: list[str] | None = None) -> dict:
     log_dir = Path(args.log_dir)
     if not log_dir.is_dir():
         p.error(f"--log_dir: no such directory {log_dir}")
+    if args.incumbent is not None and not Path(args.incumbent).is_file():
+        p.error(f"--incumbent: no such checkpoint {args.incumbent}")
     device = resolve_device(args.device, p)
     overrides = {} if args.episode_length_s is None else {"episode_length_s": args.episode_length_s}
     paths = dict(candidates(log_dir, args.every, args.min_iteration))
@@ -84,9 +92,20 @@ def main(argv: list[str] | None = None) -> dict:
     info = {"scenario": args.scenario, "trials": args.trials, "seed": args.seed, "device": device,
             "successes": {str(it): n for it, n in scores.items()}, "iteration": best,
             "last_iteration": max(scores), "checkpoint": paths[best].name}
-    small_copy(load_checkpoint(str(paths[best])), str(log_dir / "policy_best.pt"), infos={"pick": info})
+    chosen_path = paths[best]
+    if args.incumbent is not None:
+        row = evaluate(args.incumbent, [args.scenario], trials=args.trials, seed=args.seed, device=device,
+                       env_overrides=overrides)
+        held = row["scenarios"][args.scenario]["successes"]
+        print(f"[pick] incumbent {args.incumbent}: {held}/{args.trials}", flush=True)
+        info["incumbent"] = {"checkpoint": args.incumbent, "successes": held}
+        info["chosen"] = "incumbent" if held > scores[best] else "run"
+        if info["chosen"] == "incumbent":
+            chosen_path = Path(args.incumbent)
+    small_copy(load_checkpoint(str(chosen_path)), str(log_dir / "policy_best.pt"), infos={"pick": info})
     (log_dir / "pick.json").write_text(json.dumps(info, indent=1) + "\n")
-    print(f"[pick] chose iteration {best} ({scores[best]}/{args.trials}; last {scores[max(scores)]}) -> "
+    kept = "the incumbent" if info.get("chosen") == "incumbent" else f"iteration {best}"
+    print(f"[pick] chose {kept} (run's best {scores[best]}/{args.trials}; last {scores[max(scores)]}) -> "
           f"{log_dir / 'policy_best.pt'}", flush=True)
     return info
 

@@ -36,7 +36,8 @@ The plan (in order):
 4. ``ft_rpo_full_<scenario>`` for each scenario: fine-tune for ``--ft_iterations`` (default 500, the
    reference recipe). With ``--validate_trials N`` every fine-tuning job then runs ``tools/pick_checkpoint.py``
    on its saved checkpoints (N trials of ``--select_seed`` each) and returns the best one instead of the last,
-   with ``<stem>_pick.json`` (successes per iteration).
+   with ``<stem>_pick.json`` (successes per iteration). With ``--incumbents`` the row's committed checkpoint
+   competes on the same trials and stays unless the run lands strictly more (``--ft_seed`` gives new runs).
 5. ``ppo_mdp`` (retrained only if the selected gamma differs from the committed checkpoint's 0.99, if
    ``--agent`` overrides are given, or if ``--only`` names it: after a change to the ``ppo`` config), then
    ``ft_ppo_<scenario>``.
@@ -179,11 +180,15 @@ def plan(args, state: Path) -> list[Job]:
             log = logs / stem
             rate = FT_SECONDS_PER_ITERATION.get(algo, SECONDS_PER_ITERATION[algo])
             est = STARTUP_S + args.ft_iterations * rate
-            commands = [_train(args, algo, scen, args.ft_iterations, log, gamma, init)]
+            commands = [_train(args, algo, scen, args.ft_iterations, log, gamma, init, args.ft_seed)]
             outputs = _training_outputs(stem, log)
             if args.validate_trials:
                 est += STARTUP_S + (args.ft_iterations // PICK_EVERY + 1) * PICK_EVAL_S
                 commands.append(_pick(log, scen, args.validate_trials, args.select_seed))
+                incumbent = f"checkpoints/{stem}.pt"
+                if args.incumbents and (ROOT / incumbent).exists():
+                    est += PICK_EVAL_S
+                    commands[-1] += ["--incumbent", incumbent]
                 outputs.update({f"{stem}.pt": str(log / "policy_best.pt"), f"{stem}_pick.json": str(log / "pick.json")})
             jobs.append(Job(f"ft_{stem}", est, commands, outputs, after=(after,)))
 
@@ -255,6 +260,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help="after each fine-tuning, pick its best saved checkpoint (iterations 100, 200, ... and the "
                         "last) on this many held-out trials of --select_seed with tools/pick_checkpoint.py; the "
                         "pick becomes the row's checkpoint (default 0: the last iteration)")
+    p.add_argument("--incumbents", action="store_true",
+                   help="with --validate_trials: the committed checkpoints/<algo>_<scenario>.pt of each row competes "
+                        "in its pick on the same trials and stays the row's checkpoint unless the run beats it")
+    p.add_argument("--ft_seed", type=int, default=0,
+                   help="training seed of the fine-tunings (default 0, the committed runs'); another seed gives new "
+                        "candidates for --incumbents")
     p.add_argument("--all_rows", nargs="*", default=[], choices=("rpo", "rpo_critic", "rpo_lstm"),
                    help="ablation algos to fine-tune on all nine POMDP rows of Table 2 instead of the three "
                         "ablation rows, e.g. rpo_critic")
@@ -278,6 +289,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error("--deadline, --num_envs, --mdp_iterations, --ft_iterations and --select_trials must be positive")
     if args.validate_trials < 0:
         p.error(f"--validate_trials must be >= 0 (0: no checkpoint pick), got {args.validate_trials}")
+    if args.incumbents and not args.validate_trials:
+        p.error("--incumbents needs --validate_trials N (the trials the incumbent and the run compete on)")
     if not 1 <= args.parallel <= 8:
         p.error(f"--parallel must be in [1, 8], got {args.parallel}")
     if args.parallel_slowdown is None:
