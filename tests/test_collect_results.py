@@ -47,6 +47,25 @@ def test_members_go_to_the_repository_layout(tmp_path):
     assert ft["small_checkpoint"] == "<log_root>/rpo_flicker_0.3/policy_small.pt" and ft["iterations"] == 500
 
 
+def test_a_run_that_lost_to_its_incumbent_leaves_the_row_as_committed(tmp_path):
+    """run_queue --incumbents: a pick that kept the committed checkpoint sends the whole run to --other."""
+    root, events, other = tmp_path / "repo", tmp_path / "events", tmp_path / "other"
+    (root / "checkpoints").mkdir(parents=True)
+    (root / "checkpoints" / "rpo_full_noise_0.2.pt").write_text("committed")
+    lost = {"chosen": "incumbent", "incumbent": {"checkpoint": "checkpoints/rpo_full_noise_0.2.pt", "successes": 9}}
+    won = {"chosen": "run", "incumbent": {"checkpoint": "checkpoints/rpo_full_flicker_0.5.pt", "successes": 7}}
+    archive = _archive(tmp_path, "call", {
+        "rpo_full_noise_0.2.pt": "copy", "rpo_full_noise_0.2_pick.json": json.dumps(lost),
+        "rpo_full_noise_0.2_summary.json": _summary("rpo_full_noise_0.2"), "rpo_full_noise_0.2.tfevents": "ev",
+        "rpo_full_flicker_0.5.pt": "new", "rpo_full_flicker_0.5_pick.json": json.dumps(won)})
+    placed = dict(collect_results.collect([archive], root, events, other))
+    assert (root / "checkpoints" / "rpo_full_noise_0.2.pt").read_text() == "committed"
+    assert all(placed[f"rpo_full_noise_0.2{k}"] == other / f"rpo_full_noise_0.2{k}"
+               for k in (".pt", "_pick.json", "_summary.json", ".tfevents"))
+    assert (root / "checkpoints" / "rpo_full_flicker_0.5.pt").read_text() == "new"
+    assert placed["rpo_full_flicker_0.5_pick.json"] == root / "docs" / "runs" / "finetune" / "rpo_full_flicker_0.5_pick.json"
+
+
 def test_rejects_a_missing_archive(tmp_path, capsys):
     with pytest.raises(SystemExit):
         collect_results.main([str(tmp_path / "nope.tar.gz")])

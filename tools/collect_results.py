@@ -12,7 +12,10 @@ the train.py ``<stem>_summary.json`` and the tensorboard ``<stem>.tfevents``. Th
   queue machine's log root replaced by ``<log_root>`` (the paths do not exist anywhere else);
 * ``<stem>_pick.json`` (``--validate_trials``: the validation successes per checkpoint) -> beside the summary;
 * ``<stem>.tfevents`` -> ``--events`` (not committed: ~0.76 MB each, and every GPU call carries the tree);
-* anything else (``select.json``, the gamma and seed variants of the MDP selection, the benchmark) -> ``--other``.
+* anything else (``select.json``, the gamma and seed variants of the MDP selection, the benchmark) -> ``--other``;
+* every file of a run whose ``<stem>_pick.json`` says ``"chosen": "incumbent"`` (``run_queue.py --incumbents``:
+  the row's committed checkpoint validated better than the run) -> ``--other`` as well, so that the row's
+  checkpoint, summary and pick stay as committed.
 
 Prints one line per file. Files are never merged: the newest archive named last wins.
 """
@@ -51,10 +54,13 @@ def _anonymise_summary(src: Path, dst: Path) -> None:
     dst.write_text(json.dumps(summary, indent=2) + "\n")
 
 
-def destination(name: str, root: Path, events: Path, other: Path) -> Path:
-    """Where the archive member ``name`` goes (see the module docstring)."""
+def destination(name: str, root: Path, events: Path, other: Path, not_kept: frozenset[str] = frozenset()) -> Path:
+    """Where the archive member ``name`` goes (see the module docstring); ``not_kept``: the stems whose
+    incumbent stayed."""
     m = _TRAINING.match(name)
     if m is None or name.startswith(("rpo_full_mdp_g", "rpo_full_mdp_s")):  # MDP variants: candidates, not rows
+        return other / name
+    if m["stem"] in not_kept:
         return other / name
     stem, kind = m["stem"], m["kind"]
     if kind == ".pt":
@@ -64,14 +70,21 @@ def destination(name: str, root: Path, events: Path, other: Path) -> Path:
     return root / "docs" / "runs" / ("" if stem.endswith("_mdp") else "finetune") / name
 
 
+def incumbent_kept(folder: Path) -> frozenset[str]:
+    """Stems in ``folder`` whose ``<stem>_pick.json`` kept the incumbent (the row's committed checkpoint)."""
+    return frozenset(f.name[: -len("_pick.json")] for f in folder.glob("*_pick.json")
+                     if json.loads(f.read_text()).get("chosen") == "incumbent")
+
+
 def collect(archives: list[str], root: Path, events: Path, other: Path) -> list[tuple[str, Path]]:
     """Unpack ``archives`` in order; returns ``(member, destination)`` pairs."""
     placed = []
     for archive in archives:
         with tempfile.TemporaryDirectory() as tmp, tarfile.open(archive) as tar:
             tar.extractall(tmp, filter="data")
+            not_kept = incumbent_kept(Path(tmp))
             for src in sorted(Path(tmp).iterdir()):
-                dst = destination(src.name, root, events, other)
+                dst = destination(src.name, root, events, other, not_kept)
                 dst.parent.mkdir(parents=True, exist_ok=True)
                 if src.name.endswith("_summary.json") and root / "docs" in dst.parents:  # a row's summary
                     _anonymise_summary(src, dst)

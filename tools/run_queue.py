@@ -37,7 +37,8 @@ The plan (in order):
    reference recipe). With ``--validate_trials N`` every fine-tuning job then runs ``tools/pick_checkpoint.py``
    on its saved checkpoints (N trials of ``--select_seed`` each) and returns the best one instead of the last,
    with ``<stem>_pick.json`` (successes per iteration). With ``--incumbents`` the row's committed checkpoint
-   competes on the same trials and stays unless the run lands strictly more (``--ft_seed`` gives new runs).
+   competes on the same trials and stays unless the run lands strictly more (``--ft_seed`` gives new runs;
+   ``tools/collect_results.py`` then leaves that row as committed).
 5. ``ppo_mdp`` (retrained only if the selected gamma differs from the committed checkpoint's 0.99, if
    ``--agent`` overrides are given, or if ``--only`` names it: after a change to the ``ppo`` config), then
    ``ft_ppo_<scenario>``.
