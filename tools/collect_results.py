@@ -58,10 +58,8 @@ def destination(name: str, root: Path, events: Path, other: Path, not_kept: froz
     """Where the archive member ``name`` goes (see the module docstring); ``not_kept``: the stems whose
     incumbent stayed."""
     m = _TRAINING.match(name)
-    if m is None or name.startswith(("rpo_full_mdp_g", "rpo_full_mdp_s")):  # MDP variants: candidates, not rows
-        return other / name
-    if m["stem"] in not_kept:
-        return other / name
+    if m is None or name.startswith(("rpo_full_mdp_g", "rpo_full_mdp_s")) or m["stem"] in not_kept:
+        return other / name  # MDP variants and runs that lost to their incumbent: candidates, not rows
     stem, kind = m["stem"], m["kind"]
     if kind == ".pt":
         return root / "checkpoints" / name

@@ -82,22 +82,23 @@ def main(argv: list[str] | None = None) -> dict:
     device = resolve_device(args.device, p)
     overrides = {} if args.episode_length_s is None else {"episode_length_s": args.episode_length_s}
     paths = dict(candidates(log_dir, args.every, args.min_iteration))
-    scores: dict[int, int] = {}
-    for it, path in paths.items():
-        row = evaluate(str(path), [args.scenario], trials=args.trials, seed=args.seed, device=device,
+
+    def successes(path: str, label: str) -> int:
+        """Successes of the policy at ``path`` on the validation trials (the same trials for every candidate)."""
+        row = evaluate(path, [args.scenario], trials=args.trials, seed=args.seed, device=device,
                        env_overrides=overrides)
-        scores[it] = row["scenarios"][args.scenario]["successes"]
-        print(f"[pick] iteration {it}: {scores[it]}/{args.trials} on {args.scenario} (seed {args.seed})", flush=True)
+        n = row["scenarios"][args.scenario]["successes"]
+        print(f"[pick] {label}: {n}/{args.trials} on {args.scenario} (seed {args.seed})", flush=True)
+        return n
+
+    scores = {it: successes(str(path), f"iteration {it}") for it, path in paths.items()}
     best = pick(scores)
     info = {"scenario": args.scenario, "trials": args.trials, "seed": args.seed, "device": device,
             "successes": {str(it): n for it, n in scores.items()}, "iteration": best,
             "last_iteration": max(scores), "checkpoint": paths[best].name}
     chosen_path = paths[best]
     if args.incumbent is not None:
-        row = evaluate(args.incumbent, [args.scenario], trials=args.trials, seed=args.seed, device=device,
-                       env_overrides=overrides)
-        held = row["scenarios"][args.scenario]["successes"]
-        print(f"[pick] incumbent {args.incumbent}: {held}/{args.trials}", flush=True)
+        held = successes(args.incumbent, f"incumbent {args.incumbent}")
         info["incumbent"] = {"checkpoint": args.incumbent, "successes": held}
         info["chosen"] = "incumbent" if held > scores[best] else "run"
         if info["chosen"] == "incumbent":
