@@ -111,10 +111,7 @@ def test_parallel_jobs_overlap_and_wait_for_what_they_need(tmp_path, monkeypatch
     stamps.mkdir()
 
     def job(name, after=(), exclusive=False):
-        code = (f"import pathlib, time; p = pathlib.Path({str(stamps)!r}); "
-                f"(p / '{name}.start').write_text(repr(time.time())); time.sleep(0.5); "
-                f"(p / '{name}.end').write_text(repr(time.time()))")
-        return run_queue.Job(name, 1.0, [[sys.executable, "-c", code]], after=after, exclusive=exclusive)
+        return _stamped_job(stamps, name, after=after, exclusive=exclusive)
 
     jobs = [job("a"), job("b"), job("c", after=("a",)), job("bench", after=("a",), exclusive=True),
             job("d", after=("c",))]
@@ -134,6 +131,37 @@ def test_parallel_jobs_overlap_and_wait_for_what_they_need(tmp_path, monkeypatch
     assert t("d", "start") >= t("bench", "end") or t("d", "end") <= t("bench", "start")  # and nothing beside it
     assert sorted(f.name for f in (tmp_path / "s" / "done").iterdir()) == ["a", "b", "bench", "c", "d"]
     assert "queue empty" in (tmp_path / "out" / "queue.log").read_text()
+
+
+def _stamped_job(stamps, name, est_s=1.0, after=(), exclusive=False):
+    code = (f"import pathlib, time; p = pathlib.Path({str(stamps)!r}); "
+            f"(p / '{name}.start').write_text(repr(time.time())); time.sleep(0.5); "
+            f"(p / '{name}.end').write_text(repr(time.time()))")
+    return run_queue.Job(name, est_s, [[sys.executable, "-c", code]], after=after, exclusive=exclusive)
+
+
+@pytest.mark.parametrize("parallel", ["2", "1"])
+def test_a_job_that_fits_only_unshared_runs_alone(tmp_path, monkeypatch, parallel):
+    """--parallel 2 --parallel_slowdown 3: a 50-s job needs 150 s shared; with 100 s left it runs alone, one at a
+    time. At --parallel 1 the slowdown stands for another queue on the GPU, so it does not start."""
+    stamps = tmp_path / "stamps"
+    stamps.mkdir()
+    jobs = [_stamped_job(stamps, "a", 50.0), _stamped_job(stamps, "b", 50.0)]
+    monkeypatch.setattr(run_queue, "plan", lambda args, state: jobs)
+    monkeypatch.setattr(run_queue, "WARMUP", None)
+    (tmp_path / "s").mkdir()
+    (tmp_path / "s" / "warm").touch()
+    run_queue.main(["--out", str(tmp_path / "out"), "--state", str(tmp_path / "s"), "--parallel", parallel,
+                    "--parallel_slowdown", "3", "--deadline", "100"])
+    log = (tmp_path / "out" / "queue.log").read_text()
+    assert "skip: a needs ~150 s" in log
+    if parallel == "1":
+        assert not list(stamps.iterdir()) and "stop: nothing else fits" in log
+        return
+    t = {f.name: float(f.read_text()) for f in stamps.iterdir()}
+    assert "a fits only alone" in log and "start a (est 50 s)" in log
+    assert t["b.start"] >= t["a.end"] or t["a.start"] >= t["b.end"]  # never side by side
+    assert sorted(f.name for f in (tmp_path / "s" / "done").iterdir()) == ["a", "b"]
 
 
 def test_skip_patterns_count_as_done(tmp_path, monkeypatch, capsys):

@@ -19,7 +19,9 @@ Measured on one H100 at 4096 envs (500 iterations each): three ``rpo_full`` fine
 small; it is worth having where the start-up and compile time of many short jobs dominate.
 A job starts only once the jobs it needs are done (a fine-tuning run needs ``select``, an ablation's
 fine-tuning its MDP training); the benchmark runs alone. On a fresh machine a one-iteration warm-up
-compiles the CUDA kernels once before parallel jobs start.
+compiles the CUDA kernels once before parallel jobs start. With ``--parallel`` > 1, a job that does not fit the
+time left at the shared estimate but would alone (unscaled estimate) starts when nothing else of the queue runs,
+and runs alone: after a fresh machine's warm-up (145-183 s) one run still fits the call.
 
 The plan (in order):
 
@@ -63,7 +65,7 @@ import sys
 import tarfile
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -270,7 +272,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--all_rows", nargs="*", default=[], choices=("rpo", "rpo_critic", "rpo_lstm"),
                    help="ablation algos to fine-tune on all nine POMDP rows of Table 2 instead of the three "
                         "ablation rows, e.g. rpo_critic")
-    p.add_argument("--parallel", type=int, default=1, help="jobs run at once on the one GPU (1..8, default 1)")
+    p.add_argument("--parallel", type=int, default=1, help="jobs run at once on the one GPU (1..8, default 1); above 1, a job that fits the time left only unshared runs alone")
     p.add_argument("--parallel_slowdown", type=float, default=None,
                    help="factor on each job's estimate (>= 1; default 2.5 when --parallel > 1, else 1; measured on "
                         "an H100: 2.4 at 3 with rpo_full jobs; ppo-family fine-tunings 197 s each at 4 and 292 s "
@@ -394,43 +396,61 @@ class Scheduler:
             self.fresh = False
             self.log(f"done {name}")
 
-    def _estimate(self, job: Job) -> float | None:
-        """The job's expected run time [s] now (scaled for sharing, plus compiling), or None if it does not fit."""
-        scale = 1.0 if job.exclusive else self.args.parallel_slowdown
-        est = job.est_s * scale + (COMPILE_S if self.fresh else 0.0)
-        left = self.stop_at - time.monotonic()
-        if est <= left:
-            return est
-        if job.name not in self.announced:
-            self.log(f"skip: {job.name} needs ~{est:.0f} s, {left:.0f} s left")
-            self.announced.add(job.name)
-        return None
+    def _needed(self, job: Job, alone: bool = False) -> float:
+        """The job's expected run time [s] now: scaled for sharing unless it runs alone, plus compiling."""
+        scale = 1.0 if job.exclusive or alone else self.args.parallel_slowdown
+        return job.est_s * scale + (COMPILE_S if self.fresh else 0.0)
+
+    def _estimate(self, job: Job, alone: bool = False) -> float | None:
+        """``_needed``, or None if that does not fit the time left."""
+        est = self._needed(job, alone)
+        return est if est <= self.stop_at - time.monotonic() else None
+
+    def _ready(self, job: Job) -> bool:
+        return all(self.is_done(a) for a in job.after) and not (job.exclusive and self.running)
 
     def start_ready(self, pending: list[Job]) -> bool:
-        """Start what is ready and fits; returns whether anything started (or the selection was made)."""
+        """Start what is ready and fits; returns whether anything started (or the selection was made).
+
+        With ``--parallel`` > 1, when nothing of this queue runs and nothing fits at the shared estimate, the
+        first ready job that fits at its unshared one (e.g. after a fresh machine's warm-up) starts alone."""
         started = False
         for job in pending:
             if self.stopped or any(j.exclusive for j, _, _ in self.running.values()) \
                     or len(self.running) >= self.args.parallel:
                 break
-            if not all(self.is_done(a) for a in job.after) or (job.exclusive and self.running):
+            if not self._ready(job):
                 continue
             est = self._estimate(job)
             if est is None:
+                if job.name not in self.announced:
+                    self.log(f"skip: {job.name} needs ~{self._needed(job):.0f} s, "
+                             f"{self.stop_at - time.monotonic():.0f} s left")
+                    self.announced.add(job.name)
                 continue
             if job.name == "select":
                 select(self.args, self.state)
                 (self.state / "done" / "select").touch()
                 self.log(f"select: {(self.state / 'select.json').read_text()}")
                 return True  # the plan changes with the selection
-            self.log(f"start {job.name} (est {est:.0f} s)")
-            result: list = []
-            thread = threading.Thread(target=lambda j=job, r=result: r.extend(_run_job(j, self.stop_at,
-                                                                                      self.state / "joblogs")))
-            thread.start()
-            self.running[job.name] = (job, thread, result)
+            self._start(job, est)
             started = True
+        if not started and not self.running and not self.stopped and self.args.parallel > 1:
+            for job in pending:
+                est = self._estimate(job, alone=True) if self._ready(job) and job.name != "select" else None
+                if est is not None:
+                    self.log(f"{job.name} fits only alone: nothing starts beside it")
+                    self._start(replace(job, exclusive=True), est)
+                    return True
         return started
+
+    def _start(self, job: Job, est: float) -> None:
+        self.log(f"start {job.name} (est {est:.0f} s)")
+        result: list = []
+        thread = threading.Thread(target=lambda j=job, r=result: r.extend(_run_job(j, self.stop_at,
+                                                                                  self.state / "joblogs")))
+        thread.start()
+        self.running[job.name] = (job, thread, result)
 
     def run(self) -> None:
         self.warm_up()
