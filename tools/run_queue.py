@@ -272,7 +272,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--all_rows", nargs="*", default=[], choices=("rpo", "rpo_critic", "rpo_lstm"),
                    help="ablation algos to fine-tune on all nine POMDP rows of Table 2 instead of the three "
                         "ablation rows, e.g. rpo_critic")
-    p.add_argument("--parallel", type=int, default=1, help="jobs run at once on the one GPU (1..8, default 1); above 1, a job that fits the time left only unshared runs alone")
+    p.add_argument("--parallel", type=int, default=1,
+                   help="jobs run at once on the one GPU (1..8, default 1); above 1, a job that fits the time left "
+                        "only at its unshared estimate runs alone")
     p.add_argument("--parallel_slowdown", type=float, default=None,
                    help="factor on each job's estimate (>= 1; default 2.5 when --parallel > 1, else 1; measured on "
                         "an H100: 2.4 at 3 with rpo_full jobs; ppo-family fine-tunings 197 s each at 4 and 292 s "
