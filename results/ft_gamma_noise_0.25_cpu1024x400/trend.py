@@ -1,4 +1,4 @@
-"""Training trend of tensorboard runs: mean per 50 iterations (Loss/*: median).
+"""Training trend of tensorboard runs: mean per 50 iterations (Loss/*: median), from the first logged iteration on.
 
     python results/ft_gamma_noise_0.25_cpu1024x400/trend.py <log_dir> [<log_dir> ...]
 """
@@ -20,5 +20,5 @@ for log_dir in sys.argv[1:]:
         steps = np.array([e.step for e in ea.Scalars(tag)])
         vals = np.array([e.value for e in ea.Scalars(tag)])
         agg = np.median if tag.startswith("Loss") else np.mean
-        cells = [agg(vals[(steps >= a) & (steps < a + 50)]) for a in range(0, int(steps.max()) + 1, 50)]
+        cells = [agg(vals[(steps >= a) & (steps < a + 50)]) for a in range(int(steps.min()) // 50 * 50, int(steps.max()) + 1, 50)]
         print("  ", tag.ljust(30), " ".join(f"{c:.3g}" for c in cells))
