@@ -5,20 +5,22 @@
 
 import glob
 import sys
+from pathlib import Path
 
 import numpy as np
-from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+from tools.tables import read_scalars  # noqa: E402
 
 TAGS = ("Episode/success_rate", "Episode/crash_rate", "Episode/touchdown_speed", "Episode/stayed_on_deck_rate",
         "Loss/learning_rate", "Loss/value")
 
 for log_dir in sys.argv[1:]:
-    ea = EventAccumulator(glob.glob(f"{log_dir}/events.out.tfevents*")[0], size_guidance={"scalars": 0})
-    ea.Reload()
+    scalars = read_scalars(glob.glob(f"{log_dir}/events.out.tfevents*")[0], TAGS)
     print(log_dir)
     for tag in TAGS:
-        steps = np.array([e.step for e in ea.Scalars(tag)])
-        vals = np.array([e.value for e in ea.Scalars(tag)])
+        steps, vals = (np.array(x) for x in scalars[tag])
         agg = np.median if tag.startswith("Loss") else np.mean
-        cells = [agg(vals[(steps >= a) & (steps < a + 50)]) for a in range(int(steps.min()) // 50 * 50, int(steps.max()) + 1, 50)]
+        starts = range(int(steps.min()) // 50 * 50, int(steps.max()) + 1, 50)
+        cells = [agg(vals[(steps >= a) & (steps < a + 50)]) for a in starts]
         print("  ", tag.ljust(30), " ".join(f"{c:.3g}" for c in cells))
