@@ -276,6 +276,22 @@ def test_incumbents_compete_in_the_pick_and_ft_seed_reaches_training(tmp_path):
         run_queue.parse_args(["--list", "--incumbents"])
 
 
+def test_ft_init_starts_the_rpo_full_fine_tunings_from_the_given_policy(tmp_path):
+    """--ft_init C: every rpo_full fine-tuning starts from C (a curriculum), the other algos keep their MDP policy;
+    a missing file is refused."""
+    args = run_queue.parse_args(["--list", "--state", str(tmp_path), "--ft_init", "checkpoints/rpo_full_flicker_0.4.pt"])
+    jobs = {j.name: j for j in run_queue.plan(args, tmp_path)}
+    train = jobs["ft_rpo_full_flicker_0.5"].commands[0]
+    assert train[train.index("--init_from") + 1] == "checkpoints/rpo_full_flicker_0.4.pt"
+    ppo = jobs["ft_ppo_flicker_0.5"].commands[0]
+    assert ppo[ppo.index("--init_from") + 1] == "checkpoints/ppo_mdp.pt"
+    plain = run_queue.parse_args(["--list", "--state", str(tmp_path)])
+    (base,) = [j for j in run_queue.plan(plain, tmp_path) if j.name == "ft_rpo_full_flicker_0.5"]
+    assert base.commands[0][base.commands[0].index("--init_from") + 1] == run_queue.COMMITTED_MDP
+    with pytest.raises(SystemExit):
+        run_queue.parse_args(["--list", "--ft_init", "checkpoints/no_such_policy.pt"])
+
+
 def test_all_rows_fine_tunes_an_ablation_on_every_table_row(tmp_path):
     args = run_queue.parse_args(["--list", "--state", str(tmp_path), "--all_rows", "rpo_critic"])
     names = _names(args, tmp_path)

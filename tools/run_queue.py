@@ -40,7 +40,8 @@ The plan (in order):
    on its saved checkpoints (N trials of ``--select_seed`` each) and returns the best one instead of the last,
    with ``<stem>_pick.json`` (successes per iteration). With ``--incumbents`` the row's committed checkpoint
    competes on the same trials and stays unless the run lands strictly more (``--ft_seed`` gives new runs;
-   ``tools/collect_results.py`` then leaves that row as committed).
+   ``tools/collect_results.py`` then leaves that row as committed). ``--ft_init C`` starts them from the
+   policy ``C`` instead (a curriculum: flicker 0.5 from the flicker-0.4 policy).
 5. ``ppo_mdp`` (retrained only if the selected gamma differs from the committed checkpoint's 0.99, if
    ``--agent`` overrides are given, or if ``--only`` names it: after a change to the ``ppo`` config), then
    ``ft_ppo_<scenario>``.
@@ -206,7 +207,7 @@ def plan(args, state: Path) -> list[Job]:
                         _training_outputs(f"{algo}_mdp", log), after=("select",)))
         return str(log / "policy_small.pt")
 
-    fine_tune("rpo_full", best, TABLE_SCENARIOS, "select")
+    fine_tune("rpo_full", args.ft_init or best, TABLE_SCENARIOS, "select")
     if gamma == COMMITTED_GAMMA and not args.agent and not _named_by_only(args, "ppo_mdp"):
         fine_tune("ppo", "checkpoints/ppo_mdp.pt", TABLE_SCENARIOS, "select")
     else:
@@ -269,6 +270,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--ft_seed", type=int, default=0,
                    help="training seed of the fine-tunings (default 0, the committed runs'); another seed gives new "
                         "candidates for --incumbents")
+    p.add_argument("--ft_init", default=None, metavar="CHECKPOINT",
+                   help="start the rpo_full fine-tunings from this policy instead of the selected MDP policy (a "
+                        "curriculum, e.g. flicker_0.5 from checkpoints/rpo_full_flicker_0.4.pt; default none)")
     p.add_argument("--all_rows", nargs="*", default=[], choices=("rpo", "rpo_critic", "rpo_lstm"),
                    help="ablation algos to fine-tune on all nine POMDP rows of Table 2 instead of the three "
                         "ablation rows, e.g. rpo_critic")
@@ -298,6 +302,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error("--incumbents needs --validate_trials N (the trials the incumbent and the run compete on)")
     if not 1 <= args.parallel <= 8:
         p.error(f"--parallel must be in [1, 8], got {args.parallel}")
+    if args.ft_init is not None and not (ROOT / args.ft_init).is_file():
+        p.error(f"--ft_init must name an existing rpo_full checkpoint file, got {args.ft_init!r}")
     if args.parallel_slowdown is None:
         args.parallel_slowdown = 2.5 if args.parallel > 1 else 1.0
     if args.parallel_slowdown < 1.0:
