@@ -191,6 +191,8 @@ def test_training_artefacts(trained):
     on_disk = json.load(open(os.path.join(log_dir, "summary.json")))
     assert on_disk == json.loads(json.dumps(summary))
     assert summary["iterations"] == 12 and summary["env_steps"] == 256 * 16 * 12 and not summary["interrupted"]
+    assert summary["agent_overrides"] == {"save_interval": 5} and summary["init_from"] is None
+    assert summary["obs_frame"] == env_cfg["obs_frame"] == "heading"
     assert summary["steps_per_s"] > 0 and summary["final_window"]["episodes"] > 0
     for key in ("success_rate", "crash_rate", "out_of_range_rate", "time_out_rate"):
         assert 0.0 <= summary[key] <= 1.0
@@ -260,6 +262,7 @@ def test_init_from_small_and_full_checkpoints(trained, tmp_path):
         loaded = r2.alg.actor.state_dict()
         assert all(torch.equal(source[k], loaded[k]) for k in source)
         assert r2.current_learning_iteration == 0  # fine-tuning restarts the iteration counter
+        assert out["init_from"] == ckpt and out["resume"] is None  # the summary says where it started
 
 
 def test_fine_tuning_on_the_real_env_learns(tmp_path):

@@ -16,7 +16,8 @@ Outputs in ``--log_dir`` (default ``logs/<algo>/<scenario>/<timestamp>[_<run_nam
 - TensorBoard (or W&B) scalars: rsl_rl's losses, rewards and ``Episode/*`` env logs, plus
   ``Landing/success_rate``, ``Landing/crash_rate``, ... exact per-iteration outcome rates,
 - ``policy_small.pt``: actor + critic weights (with normalisers), agent and env config; no optimizer,
-- ``summary.json``: iterations, env steps, wall time, steps/s, final success / crash rates.
+- ``summary.json``: what started it (``--init_from`` / ``--resume``, ``--agent`` overrides, observation frame),
+  iterations, env steps, wall time, steps/s, final success / crash rates.
 
 Ctrl-C stops training after saving a checkpoint, the small checkpoint and the summary (exit status 130).
 The logic lives in :func:`train` / :func:`main` so tests and scripts can call it in-process.
@@ -361,6 +362,10 @@ def train(args: argparse.Namespace):
         "world_size": dist["world_size"],
         "device": args.device,
         "seed": args.seed,
+        "init_from": args.init_from,
+        "resume": args.resume,
+        "agent_overrides": getattr(args, "agent_overrides", {}),
+        "obs_frame": env_cfg.get("obs_frame"),
         "iterations": updates["n"],
         "last_iteration": runner.current_learning_iteration,
         "env_steps": env_steps,
