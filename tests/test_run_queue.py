@@ -279,7 +279,8 @@ def test_incumbents_compete_in_the_pick_and_ft_seed_reaches_training(tmp_path):
 def test_ft_init_starts_the_rpo_full_fine_tunings_from_the_given_policy(tmp_path):
     """--ft_init C: every rpo_full fine-tuning starts from C (a curriculum), the other algos keep their MDP policy;
     a missing file is refused."""
-    args = run_queue.parse_args(["--list", "--state", str(tmp_path), "--ft_init", "checkpoints/rpo_full_flicker_0.4.pt"])
+    args = run_queue.parse_args(["--list", "--state", str(tmp_path),
+                                 "--ft_init", "checkpoints/rpo_full_flicker_0.4.pt"])
     jobs = {j.name: j for j in run_queue.plan(args, tmp_path)}
     train = jobs["ft_rpo_full_flicker_0.5"].commands[0]
     assert train[train.index("--init_from") + 1] == "checkpoints/rpo_full_flicker_0.4.pt"

@@ -272,7 +272,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         "candidates for --incumbents")
     p.add_argument("--ft_init", default=None, metavar="CHECKPOINT",
                    help="start the rpo_full fine-tunings from this policy instead of the selected MDP policy (a "
-                        "curriculum, e.g. flicker_0.5 from checkpoints/rpo_full_flicker_0.4.pt; default none)")
+                        "curriculum, e.g. flicker_0.5 from checkpoints/rpo_full_flicker_0.4.pt; default none). Job "
+                        "names do not change: give such a queue its own --state")
     p.add_argument("--all_rows", nargs="*", default=[], choices=("rpo", "rpo_critic", "rpo_lstm"),
                    help="ablation algos to fine-tune on all nine POMDP rows of Table 2 instead of the three "
                         "ablation rows, e.g. rpo_critic")
