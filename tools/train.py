@@ -285,11 +285,12 @@ def train(args: argparse.Namespace):
     logger_cfg: Any = "tensorboard"
     if args.logger == "wandb":
         logger_cfg = {"class_name": "WandbLogWriter", "project_name": WANDB_PROJECT}
-    agent_cfg = make_agent_cfg(args.algo, **getattr(args, "agent_overrides", {}))
+    overrides = getattr(args, "agent_overrides", {})
+    agent_cfg = make_agent_cfg(args.algo, **overrides)
     agent_cfg.update(max_iterations=args.max_iterations, seed=args.seed, run_name=args.run_name, logger=logger_cfg)
 
     env = make_training_env(args)
-    dist_over = getattr(args, "agent_overrides", {}).get("actor", {}).get("distribution_cfg", {})
+    dist_over = overrides.get("actor", {}).get("distribution_cfg", {})
     q = getattr(env.cfg, "quadrotor", None)
     if q is not None and "init_mean" not in dist_over and "init_mean" in agent_cfg["actor"].get("distribution_cfg", {}):
         agent_cfg["actor"]["distribution_cfg"]["init_mean"] = q.hover_action
@@ -364,7 +365,7 @@ def train(args: argparse.Namespace):
         "seed": args.seed,
         "init_from": args.init_from,
         "resume": args.resume,
-        "agent_overrides": getattr(args, "agent_overrides", {}),
+        "agent_overrides": overrides,
         "obs_frame": env_cfg.get("obs_frame"),
         "iterations": updates["n"],
         "last_iteration": runner.current_learning_iteration,
