@@ -33,17 +33,24 @@ def test_table2_and_ablation_from_fixture_files(tmp_path):
 def test_summaries_tag_each_learned_cell_with_its_budget(tmp_path):
     runs = tmp_path / "runs"
     runs.mkdir()
-    for scen, device, envs, its in (("mdp", "cuda:0", 4096, 500), ("flicker_0.3", "cpu", 1024, 150)):
+    for scen, device, envs, its, init in (("mdp", "cuda:0", 4096, 500, None),
+                                          ("flicker_0.3", "cpu", 1024, 150, "checkpoints/rpo_full_mdp.pt"),
+                                          ("flicker_0.5", "cpu", 4096, 500, "checkpoints/rpo_full_flicker_0.4.pt"),
+                                          ("noise_0.25", "cuda:0", 4096, 500, "/tmp/q/rpo_full_mdp/model_499.pt")):
         (runs / f"rpo_full_{scen}_summary.json").write_text(json.dumps(
-            {"algo": "rpo_full", "scenario": scen, "device": device, "num_envs": envs, "iterations": its}))
-    a = _play(tmp_path / "a.json", {"mdp": 99, "flicker_0.3": 92, "noise_0.2": 90})
+            {"algo": "rpo_full", "scenario": scen, "device": device, "num_envs": envs, "iterations": its,
+             "init_from": init}))
+    a = _play(tmp_path / "a.json", {"mdp": 99, "flicker_0.3": 92, "noise_0.2": 90, "flicker_0.5": 98,
+                                    "noise_0.25": 97})
     lee = _play(tmp_path / "lee.json", {"mdp": 100})
     out = main(["--rpo_full", a, "--lee_ekf", lee, "--summaries", str(runs), "--out", str(tmp_path / "t")])
     rows = {r["scenario"]: r for r in out["table2"]["rows"]}
     assert rows["mdp"]["rpo_full"] == "99/100 [GPU 4096x500]"
     assert rows["flicker_0.3"]["rpo_full"] == "92/100 [CPU 1024x150]"
     assert rows["noise_0.2"]["rpo_full"] == "90/100"  # no summary: no tag
-    assert rows["mdp"]["lee_ekf"] == "100/100" and rows["flicker_0.5"]["rpo_full"] == "-"
+    assert rows["flicker_0.5"]["rpo_full"] == "98/100 [CPU 4096x500, from flicker_0.4]"  # a curriculum
+    assert rows["noise_0.25"]["rpo_full"] == "97/100 [GPU 4096x500]"  # a log-dir start is not a row's policy
+    assert rows["mdp"]["lee_ekf"] == "100/100" and rows["flicker_0.4"]["rpo_full"] == "-"
     (runs / "bad_summary.json").write_text("{}")
     with pytest.raises(ValueError, match="summary"):
         main(["--rpo_full", a, "--summaries", str(runs), "--out", str(tmp_path / "t")])

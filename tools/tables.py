@@ -10,7 +10,9 @@ reference numbers, and draw training-reward curves from TensorBoard event files.
 Each ``--<column>`` takes one or more play.json files (their scenarios are merged; a later file wins).
 ``--summaries DIR ...`` (folders of train.py's ``<algo>_<scenario>_summary.json``) tags every learned cell
 with the budget that trained it, e.g. ``94/100 [GPU 4096x500]`` (device, envs x iterations), for tables
-whose rows come from different machines.
+whose rows come from different machines; a fine-tuning that started from another row's committed policy (a
+curriculum: the summary's ``init_from`` is ``checkpoints/<algo>_<scenario>.pt`` of another POMDP scenario)
+adds it, e.g. ``98/100 [CPU 4096x500, from flicker_0.4]``.
 Outputs in ``--out``: ``table2.md``/``.csv``, ``ablation.md``/``.csv``, ``tables.json``, ``training_curves.png``
 (``--curves``: reward and success rate of each run), ``scenario_curves.png`` (``--scenario_curves``: one panel
 per scenario, one line per algorithm; the runs are named ``<algo>_<scenario>.tfevents``) with ``curves.json``,
@@ -65,8 +67,22 @@ def _cell(entry: dict | None) -> str:
     return f"{entry['successes']}/{entry['trials']}"
 
 
+def curriculum_start(summary: dict) -> str | None:
+    """The scenario whose committed policy a fine-tuning started from, when that is not the MDP policy.
+
+    ``init_from`` names ``<dir>/<algo>_<scenario>.pt`` for a committed row's policy; any other start (the
+    MDP policy, a log-dir checkpoint, no ``init_from`` at all) gives None."""
+    name = os.path.basename(str(summary.get("init_from") or ""))
+    prefix = f"{summary['algo']}_"
+    if not (name.startswith(prefix) and name.endswith(".pt")):
+        return None
+    start = name[len(prefix):-len(".pt")]
+    return None if start in ("mdp", summary["scenario"]) else start
+
+
 def load_budgets(dirs: list[str]) -> dict[tuple[str, str], str]:
-    """``{(algo, scenario): "GPU 4096x500"}`` from the train.py summaries in ``dirs`` (a later dir wins)."""
+    """``{(algo, scenario): "GPU 4096x500"}`` from the train.py summaries in ``dirs`` (a later dir wins);
+    ``"CPU 4096x500, from flicker_0.4"`` for a curriculum (``curriculum_start``)."""
     budgets = {}
     for d in dirs:
         for path in sorted(glob.glob(os.path.join(d, "*_summary.json"))):
@@ -75,7 +91,9 @@ def load_budgets(dirs: list[str]) -> dict[tuple[str, str], str]:
             if not {"algo", "scenario", "device", "num_envs", "iterations"} <= s.keys():
                 raise ValueError(f"{path}: not a train.py summary.json")
             dev = "GPU" if str(s["device"]).startswith("cuda") else "CPU"
-            budgets[(s["algo"], s["scenario"])] = f"{dev} {s['num_envs']}x{s['iterations']}"
+            start = curriculum_start(s)
+            budgets[(s["algo"], s["scenario"])] = f"{dev} {s['num_envs']}x{s['iterations']}" + (
+                f", from {start}" if start else "")
     return budgets
 
 
