@@ -56,6 +56,19 @@ def test_summaries_tag_each_learned_cell_with_its_budget(tmp_path):
         main(["--rpo_full", a, "--summaries", str(runs), "--out", str(tmp_path / "t")])
 
 
+def test_only_another_row_of_the_same_algo_counts_as_a_curriculum_start():
+    from tools.tables import curriculum_start
+
+    def start(algo, init, scen="flicker_0.5"):
+        return curriculum_start({"algo": algo, "scenario": scen, "init_from": init})
+
+    assert start("rpo_full", "checkpoints/rpo_full_flicker_0.1_noise_0.25.pt") == "flicker_0.1_noise_0.25"
+    assert start("rpo", "checkpoints/rpo_full_flicker_0.4.pt") is None  # prefix "rpo_", not an rpo row
+    assert start("rpo_full", "checkpoints/rpo_full_mdp.pt") is None
+    assert start("rpo_full", "checkpoints/rpo_full_flicker_0.5.pt") is None  # its own row: a resumed fine-tuning
+    assert start("rpo_full", None) is None and start("ppo", "logs/ppo_flicker_0.4/model_10.pt") is None
+
+
 def _events(log_dir, values):
     from torch.utils.tensorboard import SummaryWriter
 

@@ -70,14 +70,15 @@ def _cell(entry: dict | None) -> str:
 def curriculum_start(summary: dict) -> str | None:
     """The scenario whose committed policy a fine-tuning started from, when that is not the MDP policy.
 
-    ``init_from`` names ``<dir>/<algo>_<scenario>.pt`` for a committed row's policy; any other start (the
-    MDP policy, a log-dir checkpoint, no ``init_from`` at all) gives None."""
+    ``init_from`` names ``<dir>/<algo>_<scenario>.pt`` for a committed row's policy (``<scenario>`` one of
+    ``TABLE2_ROWS``); any other start (the MDP policy, a log-dir checkpoint, another algo's policy, no
+    ``init_from`` at all) gives None."""
     name = os.path.basename(str(summary.get("init_from") or ""))
     prefix = f"{summary['algo']}_"
     if not (name.startswith(prefix) and name.endswith(".pt")):
         return None
     start = name[len(prefix):-len(".pt")]
-    return None if start in ("mdp", summary["scenario"]) else start
+    return start if start in TABLE2_ROWS and start not in ("mdp", summary["scenario"]) else None
 
 
 def load_budgets(dirs: list[str]) -> dict[tuple[str, str], str]:
