@@ -120,7 +120,8 @@ class LandingEnvCfg:
             raise ValueError(f"trajectory_set must be 'train' or 'heldout' (got {self.trajectory_set!r})")
         lo, hi = self.spawn_height
         if not (self.husky.deck_height + self.quadrotor.gear_height < lo <= hi):
-            raise ValueError(f"spawn_height must satisfy deck_height + gear_height < min <= max (got {self.spawn_height})")
+            raise ValueError("spawn_height must satisfy deck_height + gear_height < min <= max "
+                             f"(got {self.spawn_height})")
         if not (0.0 <= self.spawn_radius < self.out_of_range):
             raise ValueError(f"spawn_radius must be in [0, out_of_range) (got {self.spawn_radius})")
         if not (0.0 <= self.spawn_tilt < 0.5 * math.pi):
@@ -245,7 +246,8 @@ class LandingEnv(VecEnv):
         s = w.state_0
         wp.launch(K.reset_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
             self._params, self._reset_mask, self._rng_reset, tr,
-            w.drone_body, w.drone_q, w.drone_qd, w.traj_id, w.t0, w.theta, w.env_time, w.thrust, self._ep_len, self._latch,
+            w.drone_body, w.drone_q, w.drone_qd, w.traj_id, w.t0, w.theta, w.env_time, w.thrust,
+            self._ep_len, self._latch,
             s.body_q, s.body_qd, s.joint_q, s.joint_qd, w.world_mask, self._frame_yaw])
         w.write_platform(advance=False, mask=self._reset_mask)  # the others are in place since simulate()
         wp.launch(sensor_reset_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
@@ -316,7 +318,8 @@ class LandingEnv(VecEnv):
 
     def step(self, actions: torch.Tensor):
         if actions.shape != (self.num_envs, self.num_actions):
-            raise ValueError(f"actions must have shape ({self.num_envs}, {self.num_actions}), got {tuple(actions.shape)}")
+            raise ValueError(f"actions must have shape ({self.num_envs}, {self.num_actions}), "
+                             f"got {tuple(actions.shape)}")
         self._actions_t.copy_(actions)
         if self._graph is not None:
             wp.capture_launch(self._graph)

@@ -9,7 +9,8 @@ import math
 
 import warp as wp
 
-from uav_warp.events import EVENT_GROUND, EVENT_LANDED, EVENT_NONFINITE, EVENT_ON_DECK, EventGeometry, deck_point_velocity
+from uav_warp.events import (EVENT_GROUND, EVENT_LANDED, EVENT_NONFINITE, EVENT_ON_DECK, EventGeometry,
+                             deck_point_velocity)
 from uav_warp.trajectories import PHASE_WINDOW, TrajectoryArrays
 from uav_warp.world import write_free_body
 
@@ -94,7 +95,8 @@ def pitch_of(q: wp.quat) -> float:
 
 
 @wp.func
-def landing_reward(d: wp.vec3, omega_b: wp.vec3, q: wp.quat, deck_heading: float, yaw_term: int, tilt_term: int) -> float:
+def landing_reward(d: wp.vec3, omega_b: wp.vec3, q: wp.quat, deck_heading: float, yaw_term: int,
+                   tilt_term: int) -> float:
     """``R = r_dist + r_dist * (1 + r_yaw + r_tilt)`` with ``r_x = 1 / (1 + x^2)`` (SPEC section 2).
 
     ``d``: deck target minus UAV position (world) [m]; ``omega_b``: body angular velocity [rad/s].

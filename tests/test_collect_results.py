@@ -28,8 +28,8 @@ def _summary(stem):
 
 def test_members_go_to_the_repository_layout(tmp_path):
     root, events, other = tmp_path / "repo", tmp_path / "events", tmp_path / "other"
-    first = _archive(tmp_path, "call1", {"rpo_lstm_mdp.pt": "old", "rpo_lstm_mdp_summary.json": _summary("rpo_lstm_mdp"),
-                                         "select.json": "{}"})
+    first = _archive(tmp_path, "call1", {"rpo_lstm_mdp.pt": "old",
+                                         "rpo_lstm_mdp_summary.json": _summary("rpo_lstm_mdp"), "select.json": "{}"})
     second = _archive(tmp_path, "call2", {"rpo_lstm_mdp.pt": "new", "rpo_flicker_0.3.tfevents": "ev",
                                           "rpo_flicker_0.3_summary.json": _summary("rpo_flicker_0.3"),
                                           "rpo_full_mdp_g995.pt": "variant", "rpo_flicker_0.3_pick.json": "{}",
@@ -63,7 +63,8 @@ def test_a_run_that_lost_to_its_incumbent_leaves_the_row_as_committed(tmp_path):
     assert all(placed[f"rpo_full_noise_0.2{k}"] == other / f"rpo_full_noise_0.2{k}"
                for k in (".pt", "_pick.json", "_summary.json", ".tfevents"))
     assert (root / "checkpoints" / "rpo_full_flicker_0.5.pt").read_text() == "new"
-    assert placed["rpo_full_flicker_0.5_pick.json"] == root / "docs" / "runs" / "finetune" / "rpo_full_flicker_0.5_pick.json"
+    finetune = root / "docs" / "runs" / "finetune"
+    assert placed["rpo_full_flicker_0.5_pick.json"] == finetune / "rpo_full_flicker_0.5_pick.json"
 
 
 def test_rejects_a_missing_archive(tmp_path, capsys):

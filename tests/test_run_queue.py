@@ -243,7 +243,8 @@ def test_naming_ppo_mdp_retrains_it_for_the_ppo_fine_tunings(tmp_path):
 
 
 def test_validation_pick_replaces_the_last_checkpoint(tmp_path):
-    """--validate_trials N: each fine-tuning also runs pick_checkpoint on seed --select_seed, and its pick is the row."""
+    """--validate_trials N: each fine-tuning also runs pick_checkpoint on seed --select_seed, and its pick is the
+    row."""
     args = run_queue.parse_args(["--list", "--state", str(tmp_path), "--validate_trials", "100"])
     (job,) = [j for j in run_queue.plan(args, tmp_path) if j.name == "ft_rpo_full_flicker_0.3"]
     log = tmp_path / "logs" / "rpo_full_flicker_0.3"
@@ -296,7 +297,8 @@ def test_ft_init_starts_the_rpo_full_fine_tunings_from_the_given_policy(tmp_path
 def test_all_rows_fine_tunes_an_ablation_on_every_table_row(tmp_path):
     args = run_queue.parse_args(["--list", "--state", str(tmp_path), "--all_rows", "rpo_critic"])
     names = _names(args, tmp_path)
-    assert [n for n in names if n.startswith("ft_rpo_critic_")] == [f"ft_rpo_critic_{s}" for s in run_queue.TABLE_SCENARIOS]
+    expected = [f"ft_rpo_critic_{s}" for s in run_queue.TABLE_SCENARIOS]
+    assert [n for n in names if n.startswith("ft_rpo_critic_")] == expected
     assert sum(n.startswith("ft_rpo_lstm_") for n in names) == len(run_queue.ABLATION_SCENARIOS)
     with pytest.raises(SystemExit):
         run_queue.parse_args(["--list", "--all_rows", "ppo"])

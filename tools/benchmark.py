@@ -206,7 +206,8 @@ def main(argv=None) -> dict:
     }
     print()
     print(f"device: {result['device']}")
-    print("| envs | env step [ms] | env-steps/s | physics [ms] | collide [ms] | raw kernel [ms] | raw steps/s | env/raw |")
+    print("| envs | env step [ms] | env-steps/s | physics [ms] | collide [ms] | raw kernel [ms] | raw steps/s "
+          "| env/raw |")
     print("|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         print(f"| {r['num_envs']} | {r['env_step_ms']:.3f} | {r['env_steps_per_s']:.3g} | {r['physics_ms']:.3f} | "

@@ -96,7 +96,8 @@ def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("archives", nargs="+", help="results.tar.gz files of run_queue.py calls, oldest first")
     p.add_argument("--events", default="/tmp/uav_events", help="where the .tfevents go (default /tmp/uav_events)")
-    p.add_argument("--other", default="/tmp/uav_queue_other", help="where other files go (default /tmp/uav_queue_other)")
+    p.add_argument("--other", default="/tmp/uav_queue_other",
+                   help="where other files go (default /tmp/uav_queue_other)")
     p.add_argument("--root", default=str(ROOT), help="repository root (default this checkout)")
     args = p.parse_args(argv)
     missing = [a for a in args.archives if not Path(a).is_file()]

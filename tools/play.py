@@ -413,7 +413,8 @@ def markdown_table(result: dict[str, Any]) -> str:
 def failure_table(result: dict[str, Any]) -> str:
     """How the trials that did not land ended (:data:`FAILURE_MODES`), one row per scenario, in Markdown, under
     its heading line."""
-    lines = ["Failed trials by how they ended:", "", "| scenario | failed | " + " | ".join(m.replace("_", " ") for m in FAILURE_MODES) + " |",
+    modes = " | ".join(m.replace("_", " ") for m in FAILURE_MODES)
+    lines = ["Failed trials by how they ended:", "", f"| scenario | failed | {modes} |",
              "|" + "|".join("---" for _ in range(len(FAILURE_MODES) + 2)) + "|"]
     for name, m in result["scenarios"].items():
         lines.append(f"| {name} | {m['trials'] - m['successes']} | "
@@ -444,7 +445,8 @@ def write_outputs(result: dict[str, Any], out_dir: str,
         w = csv.writer(f)
         w.writerow(["scenario", *keys])
         for name, m in result["scenarios"].items():
-            w.writerow([name, *[json.dumps(m.get(k)) if isinstance(m.get(k), (list, dict)) else m.get(k) for k in keys]])
+            w.writerow([name, *[json.dumps(m.get(k)) if isinstance(m.get(k), (list, dict)) else m.get(k)
+                                for k in keys]])
     return paths
 
 
@@ -460,7 +462,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="output dir (default <checkpoint dir>/play)")
     p.add_argument("--episode_length_s", type=float, default=None, help="episode limit in s (env default)")
     p.add_argument("--env", nargs="+", default=[], metavar="KEY=VALUE",
-                   help="LandingEnvCfg overrides of the evaluation envs, e.g. --env obs_frame=world (the frame the policies before session 8 were trained in)")
+                   help="LandingEnvCfg overrides of the evaluation envs, e.g. --env obs_frame=world (the frame "
+                        "the policies before session 8 were trained in)")
     p.add_argument("--usd", default=None, help="record the first trials to this USD stage (.usdc, or .usda)")
     p.add_argument("--usd_envs", type=int, default=16, help="trials recorded with --usd (default 16)")
     p.add_argument("--plot", default=None, metavar="DIR", help="write landing-path and success-rate PNGs here")
@@ -534,8 +537,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     """CLI entry point: evaluate, print the Markdown table, write the outputs; returns play.json's dict."""
     args = parse_args(argv)
     result = evaluate(args.checkpoint, args.scenarios, trials=args.trials, seed=args.seed, device=args.device,
-                      controller=args.controller, env_overrides=args.env_overrides, usd=args.usd, usd_envs=args.usd_envs,
-                      plot_dir=args.plot, per_trial=(per_trial := {}))
+                      controller=args.controller, env_overrides=args.env_overrides, usd=args.usd,
+                      usd_envs=args.usd_envs, plot_dir=args.plot, per_trial=(per_trial := {}))
     paths = write_outputs(result, args.out, per_trial)
     print(markdown_table(result))
     print("\n" + failure_table(result))

@@ -235,7 +235,8 @@ def select(args, state: Path) -> None:
     for ckpt, g, result in cands:
         if result.exists():
             info = json.loads(result.read_text())
-            succ = info["successes"][str(info["iteration"])] if "iteration" in info else info["scenarios"]["mdp"]["successes"]
+            succ = (info["successes"][str(info["iteration"])] if "iteration" in info
+                    else info["scenarios"]["mdp"]["successes"])
             scored.append((succ, -len(scored), ckpt, g))
     if not scored:  # no variants planned: the committed policy, unevaluated here
         scored.append((None, 0, COMMITTED_MDP, COMMITTED_GAMMA))

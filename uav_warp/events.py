@@ -82,7 +82,9 @@ def gear_on_deck(geo: EventGeometry, point_w: wp.vec3, deck_pos: wp.vec3, cos_h:
     x = cos_h * d[0] + sin_h * d[1]
     y = -sin_h * d[0] + cos_h * d[1]
     h = d[2] - geo.deck_height
-    inside = wp.abs(x) <= geo.deck_half[0] + geo.footprint_margin and wp.abs(y) <= geo.deck_half[1] + geo.footprint_margin
+    inside_x = wp.abs(x) <= geo.deck_half[0] + geo.footprint_margin
+    inside_y = wp.abs(y) <= geo.deck_half[1] + geo.footprint_margin
+    inside = inside_x and inside_y
     return inside and h <= geo.contact_tol and h >= -0.05
 
 
