@@ -260,6 +260,22 @@ def test_validation_pick_replaces_the_last_checkpoint(tmp_path):
         run_queue.parse_args(["--list", "--validate_trials", "-1"])
 
 
+def test_ppo_picks_take_every_saved_checkpoint(tmp_path):
+    """ppo's validation success peaks between the every-100 checkpoints: its picks take every saved one (the
+    runner's save_interval), rpo_full's every 100th; the estimate counts the extra evaluations."""
+    args = run_queue.parse_args(["--list", "--state", str(tmp_path), "--validate_trials", "500"])
+    jobs = {j.name: j for j in run_queue.plan(args, tmp_path)}
+    ppo, full = jobs["ft_ppo_noise_0.2"], jobs["ft_rpo_full_noise_0.2"]
+    assert ppo.commands[1][ppo.commands[1].index("--every") + 1] == "50"
+    assert ppo.commands[1][ppo.commands[1].index("--min_iteration") + 1] == "100"
+    assert full.commands[1][full.commands[1].index("--every") + 1] == "100"
+    plain = run_queue.parse_args(["--list", "--state", str(tmp_path)])
+    base = {j.name: j for j in run_queue.plan(plain, tmp_path)}
+    ppo_pick_s = ppo.est_s - base["ft_ppo_noise_0.2"].est_s
+    full_pick_s = full.est_s - base["ft_rpo_full_noise_0.2"].est_s
+    assert ppo_pick_s - full_pick_s == pytest.approx(4 * run_queue.PICK_EVAL_S)  # 100, 150, ..., 450 + last
+
+
 def test_incumbents_compete_in_the_pick_and_ft_seed_reaches_training(tmp_path):
     """--incumbents: each row's committed checkpoint is a candidate of its pick; --ft_seed sets the fine-tunings'
     training seed; --incumbents without --validate_trials is refused."""

@@ -72,6 +72,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from rl.configs import AgentCfg  # noqa: E402
 from tools.tables import ABLATION_ROWS as ABLATION_SCENARIOS  # noqa: E402
 from tools.tables import TABLE2_ROWS  # noqa: E402
 
@@ -92,6 +93,10 @@ PICK_EVAL_S = 15.0
 (estimate; the trials run as parallel envs, so 500 take about as long)."""
 PICK_EVERY = 100
 """``pick_checkpoint.py --every``: iterations 100, 200, ... and the last one are candidates."""
+PICK_EVERY_BY_ALGO = {"ppo": AgentCfg.save_interval}
+"""Algorithms whose fine-tuning pick takes every saved checkpoint (iterations 100, 150, ...): ``ppo``'s
+validation success under noise peaks for 50-100 iterations between the every-100 checkpoints (docs/results.md
+section 3, session 16), where ``rpo_full``'s is flat."""
 MDP_PICK_FROM, MDP_PICK_EVERY = 300, 50
 """Candidates of a seed variant's MDP pick: iterations 300, 350, ... and the last (the committed run's training
 success reached 0.9 by iteration 300 and wandered between 0.86 and 0.93 after it)."""
@@ -187,8 +192,9 @@ def plan(args, state: Path) -> list[Job]:
             commands = [_train(args, algo, scen, args.ft_iterations, log, gamma, init, args.ft_seed)]
             outputs = _training_outputs(stem, log)
             if args.validate_trials:
-                est += STARTUP_S + (args.ft_iterations // PICK_EVERY + 1) * PICK_EVAL_S
-                commands.append(_pick(log, scen, args.validate_trials, args.select_seed))
+                every = PICK_EVERY_BY_ALGO.get(algo, PICK_EVERY)
+                est += STARTUP_S + ((args.ft_iterations - PICK_EVERY) // every + 2) * PICK_EVAL_S
+                commands.append(_pick(log, scen, args.validate_trials, args.select_seed, every))
                 incumbent = f"checkpoints/{stem}.pt"
                 if args.incumbents and (ROOT / incumbent).exists():
                     est += PICK_EVAL_S
