@@ -193,6 +193,8 @@ def plan(args, state: Path) -> list[Job]:
             outputs = _training_outputs(stem, log)
             if args.validate_trials:
                 every = PICK_EVERY_BY_ALGO.get(algo, PICK_EVERY)
+                # candidates PICK_EVERY, PICK_EVERY + every, ... and the last; one evaluation of slack on top
+                # (the earlier ft_iterations // PICK_EVERY + 1 had it too)
                 est += STARTUP_S + ((args.ft_iterations - PICK_EVERY) // every + 2) * PICK_EVAL_S
                 commands.append(_pick(log, scen, args.validate_trials, args.select_seed, every))
                 incumbent = f"checkpoints/{stem}.pt"
