@@ -1,10 +1,10 @@
 """Checkpoints: rsl_rl's full ones and our small, self-describing policy files.
 
-Two formats are accepted everywhere (``tools/train.py --init_from``, ``tools/play.py --checkpoint``):
+Two formats are accepted everywhere (``train --init_from``, ``play --checkpoint``):
 
 - **full**: what ``OnPolicyRunner.save`` writes (``model_<it>.pt``): actor/critic/optimizer state dicts and the
   iteration. It holds no configuration; ours is found in ``<log_dir>/params/agent.json`` (and ``env.json``),
-  which ``tools/train.py`` writes next to the checkpoints.
+  which training writes next to the checkpoints.
 - **small** (``policy_small.pt``, :data:`SMALL_FORMAT`): actor and critic state dicts (observation normalisers
   included), the agent and env config dicts and the iteration; no optimizer state. A few hundred kB.
 
@@ -21,6 +21,12 @@ import torch
 from tensordict import TensorDict
 
 from rsl_rl.utils import resolve_class, resolve_obs_groups
+
+class CheckpointError(ValueError):
+    """A file that is not a readable uav-warp or rsl_rl checkpoint (the message names the file)."""
+
+
+EXPECTED = "a uav-warp small checkpoint (policy_small.pt) or an rsl_rl checkpoint (model_<iteration>.pt)"
 
 SMALL_FORMAT = "uav-warp/policy-small/1"
 """Value of the ``format`` key of small checkpoints."""
@@ -75,17 +81,31 @@ def _read_json(path: str) -> dict | None:
     return None
 
 
+def read_checkpoint_file(path: str, map_location: str | torch.device = "cpu") -> dict[str, Any]:
+    """``torch.load`` of a checkpoint file; :class:`CheckpointError` (one line naming the file) if it is missing,
+    unreadable, truncated or not a dict."""
+    if not os.path.isfile(path):
+        raise CheckpointError(f"{path}: no such checkpoint file; expected {EXPECTED}")
+    try:
+        raw = torch.load(path, map_location=map_location, weights_only=False)
+    except Exception as e:  # noqa: BLE001 - torch raises many types for a corrupt file
+        reason = " ".join(str(e).split())[:120] or type(e).__name__
+        raise CheckpointError(f"{path}: not a readable checkpoint ({type(e).__name__}: {reason}); "
+                              f"expected {EXPECTED}") from None
+    if not isinstance(raw, dict):
+        raise CheckpointError(f"{path}: holds a {type(raw).__name__}, not a checkpoint dict; expected {EXPECTED}")
+    return raw
+
+
 def load_checkpoint(path: str, map_location: str | torch.device = "cpu") -> dict[str, Any]:
     """Load a full or small checkpoint into one dict.
 
     Returns keys ``kind`` (``"small"``/``"full"``), ``actor_state_dict``, ``critic_state_dict``, ``agent_cfg``
     and ``env_cfg`` (``None`` if unknown), ``iter``, ``path``, and ``raw`` (the loaded object).
     """
-    if not os.path.isfile(path):
-        raise FileNotFoundError(f"checkpoint not found: {path}")
-    raw = torch.load(path, map_location=map_location, weights_only=False)
-    if not isinstance(raw, dict) or "actor_state_dict" not in raw:
-        raise ValueError(f"{path}: not an rsl_rl or uav-warp checkpoint (no 'actor_state_dict')")
+    raw = read_checkpoint_file(path, map_location)
+    if "actor_state_dict" not in raw:
+        raise CheckpointError(f"{path}: not a policy checkpoint (no 'actor_state_dict'); expected {EXPECTED}")
     if raw.get("format") == SMALL_FORMAT:
         kind, agent_cfg, env_cfg = "small", raw["agent_cfg"], raw.get("env_cfg")
     else:

@@ -1,6 +1,6 @@
 """Agent configurations for the landing task, as rsl_rl 5.5 ``OnPolicyRunner`` config dicts.
 
-Five algorithms (SPEC section 4), differing only in what the ablation is about:
+Five algorithms (the reference paper's ablation), differing only in what the ablation is about:
 
 ==============  =========  ==================  ================================  ====================
 name            algorithm  actor               critic                            role
@@ -24,7 +24,7 @@ Environment observation groups (``tasks.make_env``): ``policy`` (13, possibly co
 The actor's Gaussian mean is ``tanh``-bounded through :class:`rl.distributions.BoundedGaussianDistribution`
 (or its RPO subclass): rsl_rl's models have no output-activation option, but the distribution owns the map from
 head output to action distribution, including the exported deterministic head. Note on the recurrent actor:
-rsl_rl's ``RNNModel`` is ``normaliser -> LSTM -> MLP head -> Gaussian``; the SPEC's "MLP -> LSTM -> Gaussian"
+rsl_rl's ``RNNModel`` is ``normaliser -> LSTM -> MLP head -> Gaussian``; the reference method's "MLP -> LSTM -> Gaussian"
 puts an MLP encoder before the LSTM. We use the stock ``RNNModel`` (the LSTM reads the 13-dim observation
 directly and the MLP head follows it) so that checkpoints, ``get_inference_policy`` and JIT/ONNX export work
 unchanged with plain rsl_rl.
@@ -72,7 +72,7 @@ class DistributionCfg:
     ceiling stops the std from growing past the whole action range."""
 
     mean_activation: str | None = "tanh"
-    """``tanh`` bounds the mean to the action range (SPEC: "Gaussian mean (tanh-bounded)")."""
+    """``tanh`` bounds the mean to the action range (the reference method's "Gaussian mean (tanh-bounded)")."""
 
     init_output_gain: float | None = 0.01
     """Orthogonal gain of the actor head's last layer (Andrychowicz et al. 2021, "What matters in on-policy RL":
@@ -271,7 +271,7 @@ PPO_STD_RANGE = (0.3, 2.0)
 """Action-std clamp of the ``ppo`` config. With the shared 1e-3 floor and ``entropy_coef = 0``, PPO's std
 collapses (mean std 0.50 -> 0.10 over 500 MDP iterations) and the deterministic policy hovers short of the
 deck: 44/100 landings (CPU 1024x500), 12/100 for the H100 4096x500 policy. A floor of 0.3 lands 88/100 and
-93/100 (held-out seeds 1 and 2, CPU 1024x500; ``docs/results.md`` section 1). The RPO configs keep the
+93/100 (held-out seeds 1 and 2, CPU 1024x500). The RPO configs keep the
 1e-3 floor: their shifted update holds the std at 0.5-1.1 on its own (it never comes near the floor)."""
 
 
@@ -298,12 +298,37 @@ def agent_cfg(algo: str = DEFAULT_ALGO) -> AgentCfg:
     return AgentCfg(algo=algo, obs_groups=asymmetric, actor=_recurrent_actor_cfg(RPO_DIST))  # rpo_full
 
 
+def _kind(value) -> str | None:
+    """The JSON kind an override must match: int, number, bool, str, list, dict (None: anything goes)."""
+    if isinstance(value, bool):
+        return "bool"
+    if isinstance(value, int):
+        return "int"
+    if isinstance(value, float):
+        return "number"
+    if isinstance(value, str):
+        return "str"
+    if isinstance(value, (list, tuple)):
+        return "list"
+    if isinstance(value, dict):
+        return "dict"
+    return None
+
+
 def _deep_update(base: dict, update: dict, path: str) -> dict:
+    """Merge ``update`` into ``base``; a value whose kind differs from the default's raises ``ValueError`` naming the
+    dotted key (keys new to ``base`` and defaults of None are left to the class-argument check)."""
     for key, value in update.items():
         if isinstance(value, dict) and isinstance(base.get(key), dict) and key != "obs_groups":
             _deep_update(base[key], value, f"{path}{key}.")
-        else:
-            base[key] = copy.deepcopy(value)
+            continue
+        want = _kind(base.get(key))
+        got = _kind(value)
+        ok = got == want or (want == "number" and got == "int") or (want == "str" and value is None)
+        if want is not None and key != "logger" and not ok:
+            raise ValueError(f"{path}{key}: expected {'a ' if want in ('list', 'dict') else ''}{want}, got "
+                             f"{value!r} ({type(value).__name__})")
+        base[key] = copy.deepcopy(value)
     return base
 
 

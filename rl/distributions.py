@@ -11,7 +11,7 @@ output the same way). Putting the ``tanh`` here therefore bounds the mean in all
 - TorchScript / ONNX export (``as_deterministic_output_module`` -> ``nn.Tanh``).
 
 Only the *mean* is squashed; samples are plain Gaussian samples around it (the environment clips actions to
-[-1, 1]). This is the "Gaussian mean (tanh-bounded)" of SPEC section 4, not a tanh-squashed Gaussian (SAC), so
+[-1, 1]). This is the "Gaussian mean (tanh-bounded)" of the reference method, not a tanh-squashed Gaussian (SAC), so
 log-probabilities need no change-of-variables term and the PPO ratio stays exact.
 
 The module adds no parameters or buffers: its state dict has exactly the keys of rsl_rl's

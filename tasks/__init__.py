@@ -1,6 +1,10 @@
-"""The vectorised landing task (rsl_rl ``VecEnv``) and its named scenarios."""
+"""The vectorised landing task (rsl_rl ``VecEnv``), its observation layouts and its named scenarios."""
 
-from .landing import CRITIC_DIM, LandingEnv, LandingEnvCfg
-from .scenarios import SCENARIOS, make_env, scenario_sensor_cfg
+from .landing import LandingEnv, LandingEnvCfg
+from .observations import CRITIC_DIM, OBS_DIM, critic_layout, policy_layout
+from .scenarios import (ABLATION_SCENARIOS, SCENARIO_GROUPS, SCENARIOS, expand_scenarios, make_env,
+                        scenario_sensor_cfg)
 
-__all__ = ["CRITIC_DIM", "LandingEnv", "LandingEnvCfg", "SCENARIOS", "make_env", "scenario_sensor_cfg"]
+__all__ = ["ABLATION_SCENARIOS", "CRITIC_DIM", "LandingEnv", "LandingEnvCfg", "OBS_DIM", "SCENARIOS",
+           "SCENARIO_GROUPS", "critic_layout", "expand_scenarios", "make_env", "policy_layout",
+           "scenario_sensor_cfg"]

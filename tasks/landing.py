@@ -6,14 +6,14 @@ flags, reward and terminations, masked reset of the ended envs, fresh events, ob
 corruption. ``step()`` only copies the actions in, launches it and clones the outputs: no host syncs,
 no per-env Python.
 
-Observation groups (TensorDict):
+Observation groups (TensorDict), laid out by :mod:`tasks.observations` and published as ``env.obs_layouts``
+(names, slices, frames, units, scales):
 
-* ``policy`` (N, 13): the corrupted (scenario) 13-vector ``[d, v, omega, q]``: d = deck target minus UAV
-  position (world frame) * ``obs_scale_pos``; v = UAV COM velocity (world) * ``obs_scale_vel``;
-  omega = body angular velocity (body frame) * ``obs_scale_ang_vel``; q = attitude quaternion in
-  Newton's order (x, y, z, w), sign chosen so that w >= 0.
-* ``critic`` (N, 23): the clean 13-vector, deck velocity (vx, vy, yaw rate; scaled), rotor thrusts /
-  T_max (4), on-deck and ground-contact flags (2), time since the last valid policy observation [s].
+* ``policy`` (N, 13): the corrupted (scenario) vector ``target_rel_pos, lin_vel, ang_vel, quat``: deck target
+  minus UAV position and UAV COM velocity in the observation frame (``obs_frame``), body angular velocity
+  (body frame), attitude quaternion (x, y, z, w) with w >= 0; scaled by ``obs_scale_*``.
+* ``critic`` (N, 23): the clean 13-vector, then ``deck_lin_vel``, ``deck_yaw_rate``, ``rotor_thrust`` / T_max,
+  ``on_deck``, ``on_ground`` and ``time_since_valid`` [s].
 
 Actions (N, 4) in [-1, 1] (clipped): thrust command ``(a + 1) / 2 * T_max`` per rotor 1..4.
 """
@@ -32,13 +32,13 @@ from tensordict import TensorDict
 
 from uav_warp.events import events_kernel, make_event_geometry
 from uav_warp.params import HuskyParams, QuadrotorParams, default_husky, default_quadrotor
-from uav_warp.sensors import OBS_DIM, SensorCfg, corrupt_kernel, make_sensor_params, sensor_reset_kernel
+from uav_warp.sensors import SensorCfg, corrupt_kernel, make_sensor_params, sensor_reset_kernel
 from uav_warp.trajectories import make_trajectory_set
 from uav_warp.world import SimCfg, World
 
 from . import landing_kernels as K
+from .observations import CRITIC_DIM, OBS_DIM, critic_layout, policy_layout, sensor_groups
 
-CRITIC_DIM = 23
 YAW_TERMS = ("yaw_rate", "yaw_angle")
 OBS_FRAMES = ("world", "heading")
 TILT_TERMS = ("tilt", "pitch")
@@ -106,6 +106,7 @@ class LandingEnvCfg:
     """Per-step decay of the moving averages of episode statistics in ``extras["log"]``."""
 
     def validate(self) -> None:
+        """Raise ``ValueError`` naming the first field outside its valid range."""
         if self.num_envs < 1:
             raise ValueError(f"num_envs must be >= 1 (got {self.num_envs})")
         if not (0.0 < self.episode_length_s <= 600.0):
@@ -161,6 +162,8 @@ class LandingEnv(VecEnv):
         self._geo = make_event_geometry(q, h, landing_radius=cfg.landing_radius)
         self._params = self._make_params()
         self._sensor_params = make_sensor_params(cfg.sensors, cfg.sim.dt, cfg.seed)
+        self.obs_layouts = {"policy": policy_layout(cfg), "critic": critic_layout(cfg)}
+        """Named layouts of the observation groups (:class:`uav_warp.obs_layout.ObsLayout`)."""
         self._alloc()
         self._graph = None
 
@@ -218,8 +221,16 @@ class LandingEnv(VecEnv):
         self._policy = z(n, OBS_DIM)
         self._critic = z(n, CRITIC_DIM)
         self._time_since_valid = z(n)
-        self._sensor_rate = z(n, 4)
-        self._sensor_phase = z(n, 4)
+        groups = sensor_groups(self.obs_layouts["policy"])
+        self._sensor_group = wp.array(np.asarray(groups, dtype=np.int32), dtype=wp.int32, device=dev)
+        self._sensor_rate = z(n, max(groups) + 1)
+        self._sensor_phase = z(n, max(groups) + 1)
+        self._spawn_pose = z(n, dtype=wp.transform)
+        self._spawn_lin_vel = z(n, dtype=wp.vec3)
+        self._spawn_ang_vel = z(n, dtype=wp.vec3)
+        self._spawn_traj = z(n, dtype=wp.int32)
+        self._spawn_t0 = z(n)
+        self._spawn_theta = z(n)
         self._sensor_held = z(n, OBS_DIM)
         self._step_count = z(1, dtype=wp.int64)
         seeds = np.arange(n, dtype=np.uint64)
@@ -242,33 +253,29 @@ class LandingEnv(VecEnv):
     # -- device program -----------------------------------------------------------------------------
 
     def _reset_and_observe(self) -> None:
-        w, tr = self.world, self._traj
-        s = w.state_0
+        w = self.world
         wp.launch(K.reset_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
-            self._params, self._reset_mask, self._rng_reset, tr,
-            w.drone_body, w.drone_q, w.drone_qd, w.traj_id, w.t0, w.theta, w.env_time, w.thrust,
-            self._ep_len, self._latch,
-            s.body_q, s.body_qd, s.joint_q, s.joint_qd, w.world_mask, self._frame_yaw])
-        w.write_platform(advance=False, mask=self._reset_mask)  # the others are in place since simulate()
+            self._params, self._reset_mask, self._rng_reset, self._traj.count, self._spawn_pose,
+            self._spawn_lin_vel, self._spawn_ang_vel, self._spawn_traj, self._spawn_t0, self._spawn_theta,
+            self._ep_len, self._latch, self._frame_yaw])
+        w.reset_envs(self._reset_mask, self._spawn_pose, self._spawn_lin_vel, self._spawn_ang_vel, self._spawn_traj,
+                     self._spawn_t0, self._spawn_theta)
         wp.launch(sensor_reset_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
             self._sensor_params, self._reset_mask, self._rng_sensor, self._sensor_rate, self._sensor_phase,
             self._time_since_valid])
-        w.reset_solver()
         self._events()
+        s = w.state_0
         wp.launch(K.clean_obs_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
             self._params, self._geo, self._deck, s.body_q, s.body_qd, w.drone_body, self._frame_yaw, self._clean])
         wp.launch(corrupt_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
-            self._sensor_params, self._clean, self._step_count, self._rng_sensor, self._sensor_rate,
+            self._sensor_params, self._clean, self._sensor_group, self._step_count, self._rng_sensor, self._sensor_rate,
             self._sensor_phase, self._sensor_held, self._policy, self._time_since_valid])
         wp.launch(K.critic_obs_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
             self._params, self._clean, self._flags, self._deck, w.thrust, self._time_since_valid, self._frame_yaw,
             self._critic])
 
     def _events(self) -> None:
-        w, tr = self.world, self._traj
-        wp.launch(events_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
-            self._geo, tr, w.traj_id, w.t0, w.theta, w.env_time,
-            w.state_0.body_q, w.state_0.body_qd, w.drone_body, self._flags, self._deck])
+        self.world.eval_events(self._geo, self._flags, self._deck)
 
     def _step_device(self) -> None:
         w = self.world
@@ -353,12 +360,10 @@ class LandingEnv(VecEnv):
         return self._terminated_t
 
     def drone_state(self) -> dict[str, torch.Tensor]:
-        """Current UAV state (views into Newton's state): ``pose`` (N, 7) position + quaternion xyzw,
-        ``twist`` (N, 6) COM linear + angular velocity, world frame."""
-        s = self.world.state_0
-        q = wp.to_torch(s.body_q).view(self.num_envs, 2, 7)
-        qd = wp.to_torch(s.body_qd).view(self.num_envs, 2, 6)
-        return {"pose": q[:, 0], "twist": qd[:, 0]}
+        """Current UAV state (copies): ``pose`` (N, 7) position [m] + quaternion xyzw, ``twist`` (N, 6) COM linear
+        [m/s] + angular [rad/s] velocity, world frame."""
+        pose, twist = self.world.drone_state()
+        return {"pose": pose, "twist": twist}
 
     def platform_state(self) -> torch.Tensor:
         """(N, 6) platform state (x, y, vx, vy, heading, yaw_rate) at the current env time."""

@@ -10,9 +10,13 @@ import math
 import warp as wp
 
 from uav_warp.events import (EVENT_GROUND, EVENT_LANDED, EVENT_NONFINITE, EVENT_ON_DECK, EventGeometry,
-                             deck_point_velocity)
+                             deck_heading, deck_point_velocity, deck_position, deck_velocity, deck_yaw_rate)
 from uav_warp.trajectories import PHASE_WINDOW, TrajectoryArrays
-from uav_warp.world import write_free_body
+
+from .observations import (OFS_ANG_VEL, OFS_DECK_VEL, OFS_DECK_YAW_RATE, OFS_ON_DECK, OFS_ON_GROUND, OFS_POS,
+                           OFS_QUAT, OFS_THRUST, OFS_TIME_SINCE_VALID, OFS_VEL, STATE_SPECS)
+
+STATE_DIM = wp.constant(sum(spec[1] for spec in STATE_SPECS))
 
 # yaw / tilt term selectors (LandingEnvCfg.yaw_term / tilt_term)
 YAW_RATE = wp.constant(0)
@@ -97,7 +101,7 @@ def pitch_of(q: wp.quat) -> float:
 @wp.func
 def landing_reward(d: wp.vec3, omega_b: wp.vec3, q: wp.quat, deck_heading: float, yaw_term: int,
                    tilt_term: int) -> float:
-    """``R = r_dist + r_dist * (1 + r_yaw + r_tilt)`` with ``r_x = 1 / (1 + x^2)`` (SPEC section 2).
+    """``R = r_dist + r_dist * (1 + r_yaw + r_tilt)`` with ``r_x = 1 / (1 + x^2)`` (docs/task.md, "Reward").
 
     ``d``: deck target minus UAV position (world) [m]; ``omega_b``: body angular velocity [rad/s].
     yaw term: body yaw rate (YAW_RATE) or heading error to the deck (YAW_ANGLE) [rad(/s)];
@@ -142,7 +146,7 @@ def step_kernel(
     f = flags[e]
     ep = episode_length[e] + 1
     episode_length[e] = ep
-    deck_pos = wp.vec3(deck[e, 0], deck[e, 1], 0.0)
+    deck_pos = deck_position(deck, e)
     target = deck_pos + wp.vec3(0.0, 0.0, geo.target_height)
     b = drone_body[e]
     x = body_q[b]
@@ -157,11 +161,11 @@ def step_kernel(
         d = target - pos
         dist = wp.length(d)
         omega_b = wp.quat_rotate_inv(q, wp.spatial_bottom(v))
-        rew = landing_reward(d, omega_b, q, deck[e, 4], p.yaw_term, p.tilt_term)
+        rew = landing_reward(d, omega_b, q, deck_heading(deck, e), p.yaw_term, p.tilt_term)
         lt = latch[e]
         if (f & EVENT_ON_DECK) != 0 and (lt & LATCH_TOUCHED) == 0:
             lt = lt | LATCH_TOUCHED
-            vd = deck_point_velocity(deck_pos, wp.vec3(deck[e, 2], deck[e, 3], 0.0), deck[e, 5], pos)
+            vd = deck_point_velocity(deck_pos, deck_velocity(deck, e), deck_yaw_rate(deck, e), pos)
             latch_vals[e, 0] = wp.length(wp.spatial_top(v) - vd)
         if (f & EVENT_LANDED) != 0 and (lt & LATCH_LANDED) == 0:
             lt = lt | LATCH_LANDED
@@ -221,39 +225,28 @@ def reset_kernel(
     p: TaskParams,
     reset_mask: wp.array[wp.bool],
     rng: wp.array[wp.uint32],
-    tr: TrajectoryArrays,
-    drone_body: wp.array[wp.int32],
-    drone_q: wp.array[wp.int32],
-    drone_qd: wp.array[wp.int32],
-    traj_id: wp.array[wp.int32],
-    t0: wp.array[float],
-    theta: wp.array[float],
-    env_time: wp.array[float],
-    thrust: wp.array2d[float],
+    trajectory_count: int,
+    spawn_pose: wp.array[wp.transform],
+    spawn_lin_vel: wp.array[wp.vec3],
+    spawn_ang_vel: wp.array[wp.vec3],
+    spawn_traj: wp.array[wp.int32],
+    spawn_t0: wp.array[float],
+    spawn_theta: wp.array[float],
     episode_length: wp.array[wp.int32],
     latch: wp.array[wp.int32],
-    body_q: wp.array[wp.transform],
-    body_qd: wp.array[wp.spatial_vector],
-    joint_q: wp.array[float],
-    joint_qd: wp.array[float],
-    world_mask: wp.array[wp.bool],
     frame_yaw: wp.array[float],
 ):
-    """Re-initialise the envs flagged in ``reset_mask`` (SPEC reset distribution, see LandingEnvCfg) and
-    flag their worlds in ``world_mask`` for ``solver.reset``. The platform starts at the env origin
-    (trajectories are shifted so), and ``World.write_platform`` then places it at env time 0."""
+    """Draw the start of a new episode for the envs flagged in ``reset_mask`` (the reset distribution of
+    ``LandingEnvCfg``): the platform's trajectory, phase and rotation, and the UAV pose and velocity (world frame)
+    relative to the env origin, where the platform starts (trajectories are shifted so). ``World.reset_envs``
+    then writes them into the simulation."""
     e = wp.tid()
-    world_mask[e] = reset_mask[e]
     if not reset_mask[e]:
         return
     s = rng[e]
-    tid = wp.int32(wp.randi(s, 0, tr.count))
-    ph = wp.randf(s, 0.0, PHASE_WINDOW)
-    th = wp.randf(s, -math.pi, math.pi)
-    traj_id[e] = tid
-    t0[e] = ph
-    theta[e] = th
-    env_time[e] = 0.0
+    spawn_traj[e] = wp.int32(wp.randi(s, 0, trajectory_count))
+    spawn_t0[e] = wp.randf(s, 0.0, PHASE_WINDOW)
+    spawn_theta[e] = wp.randf(s, -math.pi, math.pi)
 
     r = p.spawn_radius * wp.sqrt(wp.randf(s))
     a = wp.randf(s, -math.pi, math.pi)
@@ -265,10 +258,9 @@ def reset_kernel(
     frame_yaw[e] = wp.where(p.heading_frame != 0, yaw, 0.0)
     lv = wp.vec3(wp.randf(s, -1.0, 1.0), wp.randf(s, -1.0, 1.0), wp.randf(s, -1.0, 1.0)) * p.spawn_lin_vel
     av = wp.vec3(wp.randf(s, -1.0, 1.0), wp.randf(s, -1.0, 1.0), wp.randf(s, -1.0, 1.0)) * p.spawn_ang_vel
-    write_free_body(body_q, body_qd, joint_q, joint_qd, drone_body[e], drone_q[e], drone_qd[e],
-                    wp.transform(wp.vec3(r * wp.cos(a), r * wp.sin(a), z), q), lv, av)
-    for i in range(4):
-        thrust[e, i] = p.hover_thrust
+    spawn_pose[e] = wp.transform(wp.vec3(r * wp.cos(a), r * wp.sin(a), z), q)
+    spawn_lin_vel[e] = lv
+    spawn_ang_vel[e] = av
     episode_length[e] = 0
     latch[e] = 0
     rng[e] = s
@@ -292,8 +284,8 @@ def clean_obs_kernel(
     frame_yaw: wp.array[float],
     clean: wp.array2d[float],
 ):
-    """The clean, scaled 13-vector: [d * scale_pos (3, obs frame), v * scale_vel (3, obs frame),
-    omega_b * scale_ang_vel (3, body), q (4, x y z w, body to obs frame, sign chosen so that w >= 0)].
+    """The clean, scaled state vector (``tasks.observations.STATE_SPECS``): d * scale_pos (obs frame),
+    v * scale_vel (obs frame), omega_b * scale_ang_vel (body), q (x y z w, body to obs frame, w >= 0).
 
     The observation frame is the world frame yawed by ``frame_yaw[e]`` about z (0 for ``obs_frame="world"``,
     the spawn heading for ``"heading"``): inertial, z up, fixed for the episode."""
@@ -307,15 +299,15 @@ def clean_obs_kernel(
     q = wp.mul(to_obs, q_world)
     if q[3] < 0.0:
         q = wp.quat(-q[0], -q[1], -q[2], -q[3])
-    d = wp.quat_rotate(to_obs, wp.vec3(deck[e, 0], deck[e, 1], geo.target_height) - pos)
+    d = wp.quat_rotate(to_obs, deck_position(deck, e) + wp.vec3(0.0, 0.0, geo.target_height) - pos)
     w_b = wp.quat_rotate_inv(q_world, wp.spatial_bottom(v))
     lin = wp.quat_rotate(to_obs, wp.spatial_top(v))
     for i in range(3):
-        clean[e, i] = d[i] * p.scale_pos
-        clean[e, 3 + i] = lin[i] * p.scale_vel
-        clean[e, 6 + i] = w_b[i] * p.scale_ang_vel
+        clean[e, OFS_POS + i] = d[i] * p.scale_pos
+        clean[e, OFS_VEL + i] = lin[i] * p.scale_vel
+        clean[e, OFS_ANG_VEL + i] = w_b[i] * p.scale_ang_vel
     for i in range(4):
-        clean[e, 9 + i] = q[i]
+        clean[e, OFS_QUAT + i] = q[i]
 
 
 @wp.kernel
@@ -329,22 +321,22 @@ def critic_obs_kernel(
     frame_yaw: wp.array[float],
     critic: wp.array2d[float],
 ):
-    """Privileged critic observation (23): [clean (13), deck velocity vx, vy * scale_vel (observation frame)
-    and yaw rate * scale_ang_vel (3), rotor thrusts / T_max (4), on-deck and ground flags (2), time since the
-    last valid policy observation [s] (1)]."""
+    """Privileged critic observation (``tasks.observations.critic_layout``): the clean state vector, deck velocity
+    (observation frame) and yaw rate, rotor thrusts / T_max, on-deck and ground flags, time since the last valid
+    policy observation [s]."""
     e = wp.tid()
-    for i in range(13):
+    for i in range(STATE_DIM):
         critic[e, i] = clean[e, i]
-    v_deck = wp.quat_rotate(world_to_obs_frame(frame_yaw[e]), wp.vec3(deck[e, 2], deck[e, 3], 0.0))
-    critic[e, 13] = v_deck[0] * p.scale_vel
-    critic[e, 14] = v_deck[1] * p.scale_vel
-    critic[e, 15] = deck[e, 5] * p.scale_ang_vel
+    v_deck = wp.quat_rotate(world_to_obs_frame(frame_yaw[e]), deck_velocity(deck, e))
+    critic[e, OFS_DECK_VEL] = v_deck[0] * p.scale_vel
+    critic[e, OFS_DECK_VEL + 1] = v_deck[1] * p.scale_vel
+    critic[e, OFS_DECK_YAW_RATE] = deck_yaw_rate(deck, e) * p.scale_ang_vel
     for i in range(4):
-        critic[e, 16 + i] = thrust[e, i] / p.thrust_max
+        critic[e, OFS_THRUST + i] = thrust[e, i] / p.thrust_max
     f = flags[e]
-    critic[e, 20] = wp.where((f & EVENT_ON_DECK) != 0, 1.0, 0.0)
-    critic[e, 21] = wp.where((f & EVENT_GROUND) != 0, 1.0, 0.0)
-    critic[e, 22] = time_since_valid[e]
+    critic[e, OFS_ON_DECK] = wp.where((f & EVENT_ON_DECK) != 0, 1.0, 0.0)
+    critic[e, OFS_ON_GROUND] = wp.where((f & EVENT_GROUND) != 0, 1.0, 0.0)
+    critic[e, OFS_TIME_SINCE_VALID] = time_since_valid[e]
 
 
 @wp.kernel

@@ -1,20 +1,21 @@
 """Named partial-observability scenarios and ``make_env``.
 
 Scenario names: ``mdp`` (clean), ``flicker_<p>`` (p in [0, 1)), ``noise_<s>`` (s >= 0) and
-``flicker_<p>_noise_<s>``, e.g. ``flicker_0.3``, ``noise_0.25``, ``flicker_0.1_noise_0.2``, each optionally
-followed by modifiers: ``_rates`` (per-episode sensor rates in [10, 60] Hz with sample-and-hold),
+``flicker_<p>_noise_<s>``, e.g. ``flicker_0.3``, ``noise_0.25``, ``flicker_0.1_noise_0.2``, each with
+optional modifiers: ``_rates`` (per-episode sensor rates in [10, 60] Hz with sample-and-hold),
 ``_sync`` (all envs flicker on the same steps) and ``_ramp<N>`` (noise ramped up over N control steps),
 e.g. ``flicker_0.3_rates``, ``noise_0.2_ramp1000000``, ``mdp_rates``.
-``SCENARIOS`` lists the ten rows of the reference results table.
+``SCENARIOS`` lists the ten rows of the reference results table (Table 2), ``ABLATION_SCENARIOS`` the three
+rows of its ablation; :data:`SCENARIO_GROUPS` names both for :func:`expand_scenarios`.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import re
 
 import torch
 
+from uav_warp.config import ConfigError, apply_overrides
 from uav_warp.sensors import SensorCfg
 
 from .landing import LandingEnv, LandingEnvCfg
@@ -31,6 +32,10 @@ SCENARIOS = (
     "flicker_0.1_noise_0.2",
     "flicker_0.1_noise_0.25",
 )
+ABLATION_SCENARIOS = ("flicker_0.3", "noise_0.25", "flicker_0.1_noise_0.25")
+SCENARIO_GROUPS = {"table2": SCENARIOS, "ablation": ABLATION_SCENARIOS}
+"""Names that expand to several scenarios (``--scenarios table2``)."""
+
 _NUM = r"(\d+(?:\.\d*)?|\.\d+)"
 _PATTERN = re.compile(rf"^(?:flicker_{_NUM})?(?:_?noise_{_NUM})?$")
 _MODIFIER = re.compile(r"_(rates|sync|ramp\d+)$")
@@ -71,6 +76,18 @@ def _base_sensor_cfg(name: str, full: str) -> SensorCfg:
     return cfg
 
 
+def expand_scenarios(text: str) -> list[str]:
+    """Comma-separated scenario names, with the :data:`SCENARIO_GROUPS` expanded (duplicates dropped); every name
+    is validated (``ValueError`` listing the valid forms)."""
+    out: list[str] = []
+    for name in (s.strip() for s in text.split(",")):
+        for n in SCENARIO_GROUPS.get(name, (name,) if name else ()):
+            scenario_sensor_cfg(n)
+            if n not in out:
+                out.append(n)
+    return out
+
+
 def default_device() -> str:
     return "cuda:0" if torch.cuda.is_available() else "cpu"
 
@@ -79,14 +96,17 @@ def make_env(scenario: str = "mdp", num_envs: int = 4096, device: str | None = N
              **overrides) -> LandingEnv:
     """Build a :class:`LandingEnv` for a named scenario.
 
-    ``overrides`` are :class:`LandingEnvCfg` field names (e.g. ``episode_length_s=10.0``,
-    ``trajectory_set="heldout"``, ``sim=SimCfg(solver="mujoco")``).
+    ``overrides`` are :class:`LandingEnvCfg` fields (e.g. ``episode_length_s=10.0``, ``trajectory_set="heldout"``);
+    nested configurations take a dict of their own fields or an instance (``sim={"solver": "mujoco"}``,
+    ``quadrotor={"mass": 2.2}``, ``sensors={"sensor_rates": True}`` — merged onto the scenario's sensors).
+    A wrong name or type raises ``ValueError`` naming the option and the expected type; an out-of-range value
+    raises ``ValueError`` naming the field and its range.
     """
-    names = {f.name for f in dataclasses.fields(LandingEnvCfg)}
-    unknown = sorted(set(overrides) - names)
-    if unknown:
-        raise ValueError(f"unknown LandingEnvCfg option(s) {unknown}; valid: {sorted(names)}")
+    if not isinstance(scenario, str):
+        raise ConfigError(f"scenario: expected str, got {scenario!r} ({type(scenario).__name__})")
     sensors = scenario_sensor_cfg(scenario)
+    if isinstance(overrides.get("sensors"), dict):
+        sensors = apply_overrides(sensors, overrides.pop("sensors"), prefix="sensors.")
     overrides.setdefault("sensors", sensors)
-    cfg = LandingEnvCfg(num_envs=num_envs, seed=seed, scenario=scenario, **overrides)
+    cfg = apply_overrides(LandingEnvCfg(), {"num_envs": num_envs, "seed": seed, "scenario": scenario, **overrides})
     return LandingEnv(cfg, device=device or default_device())

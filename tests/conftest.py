@@ -1,15 +1,8 @@
-"""Shared test setup: CPU device, quiet Warp, repo root on sys.path."""
+"""Shared test setup: CPU device, quiet Warp."""
 
-import os
-import sys
-
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-if ROOT not in sys.path:
-    sys.path.insert(0, ROOT)
-
-import pytest  # noqa: E402
-import torch  # noqa: E402
-import warp as wp  # noqa: E402
+import pytest
+import torch
+import warp as wp
 
 wp.config.quiet = True
 wp.init()

@@ -33,21 +33,19 @@ def set_actions(world, value):
 
 
 def drone_pose(world):
-    q = world.state_0.body_q.numpy().reshape(world.num_envs, 2, 7)
-    return q[:, 0]
+    return world.drone_state()[0].numpy()
 
 
 def drone_twist(world):
-    qd = world.state_0.body_qd.numpy().reshape(world.num_envs, 2, 6)
-    return qd[:, 0]
+    return world.drone_state()[1].numpy()
 
 
 def husky_pose(world):
-    return world.state_0.body_q.numpy().reshape(world.num_envs, 2, 7)[:, 1]
+    return world.platform_state()[0].numpy()
 
 
 def husky_twist(world):
-    return world.state_0.body_qd.numpy().reshape(world.num_envs, 2, 6)[:, 1]
+    return world.platform_state()[1].numpy()
 
 
 def run(world, steps):

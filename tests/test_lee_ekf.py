@@ -9,9 +9,11 @@ import warp as wp
 
 from helpers import drone_pose, drone_twist, hover_action, make_world
 from tasks import LandingEnvCfg, make_env, scenario_sensor_cfg
+from tasks.observations import policy_layout
 from uav_warp.control import EkfParams, LeeController, LeeEkfController, LeeGains, RelativeDeckEkf, allocation_matrix
 from uav_warp.control.lee import quat_to_rotmat
 from uav_warp.control.planner import APPROACH, DESCEND, LANDED, WAIT, LandingPlanner, quintic
+from uav_warp.obs_layout import ObsLayout
 from uav_warp.params import default_quadrotor
 
 torch.set_num_threads(1)
@@ -257,7 +259,8 @@ def test_planner_phases_hold_abort_and_touchdown():
 def test_controller_interface_and_dropped_frames():
     env_cfg = LandingEnvCfg(num_envs=4, scenario="flicker_0.3", sensors=scenario_sensor_cfg("flicker_0.3"))
     for mode in ("naive", "gated"):
-        c = LeeEkfController(env_cfg, 4, "cpu", mode=mode)
+        layout = policy_layout(env_cfg)
+        c = LeeEkfController(env_cfg.quadrotor, layout, 4, "cpu", mode=mode, noise_ratio=env_cfg.sensors.noise_s)
         q = env_cfg.quadrotor
         zero = torch.zeros(4, 13)
         a = c.act(zero)  # a dropped first frame: no estimate yet
@@ -267,24 +270,28 @@ def test_controller_interface_and_dropped_frames():
             assert torch.allclose(a, torch.full_like(a, hover), atol=0.05), a
             assert bool(c.waiting.all())
         obs = torch.zeros(4, 13)
-        obs[:, 0:3] = torch.tensor([1.0, -2.0, -1.5]) * env_cfg.obs_scale_pos
-        obs[:, 12] = 1.0
+        obs[:, layout["target_rel_pos"].slice] = torch.tensor([1.0, -2.0, -1.5]) * env_cfg.obs_scale_pos
+        obs[:, layout["quat"].stop - 1] = 1.0  # w
         for _ in range(5):
             a = c(obs)
         assert torch.isfinite(a).all() and bool(c.ekf.initialized.all())
         c.reset(torch.tensor([True, False, False, True]))
         assert c.ekf.initialized.tolist() == [False, True, True, False]
     with pytest.raises(ValueError):
-        LeeEkfController(env_cfg, 4, "cpu", mode="bogus")
-    with pytest.raises(ValueError):
-        LeeEkfController(env_cfg, 4, "cpu", dt=0.02)
+        LeeEkfController(env_cfg.quadrotor, layout, 4, "cpu", mode="bogus")
+    with pytest.raises(ValueError, match="dt"):
+        LeeEkfController(env_cfg.quadrotor, layout, 4, "cpu", dt=0.5)
+    with pytest.raises(ValueError, match="quat"):  # a layout without the terms it reads
+        LeeEkfController(env_cfg.quadrotor, ObsLayout.from_specs("x", [("lin_vel", 3, "obs", "m/s", 1.0, "")]), 4)
 
 
 def _fly(scenario, mode, n=8, seed=0, max_s=15.0, settle_steps=100):
     """Run the Lee-EKF in ``scenario`` until each env has landed or ended its first episode; then keep
     going ``settle_steps`` to see that the landed UAVs stay. Returns (landed, failed, crashed_after)."""
     env = make_env(scenario, num_envs=n, device="cpu", seed=seed, episode_length_s=max_s)
-    ctrl = LeeEkfController(env.cfg, n, env.device, mode=mode)
+    ctrl = LeeEkfController(env.cfg.quadrotor, env.obs_layouts["policy"], n, env.device, mode=mode,
+                            dt=env.cfg.sim.dt, noise_ratio=env.cfg.sensors.noise_s)
+    crit_layout = env.obs_layouts["critic"]
     radius = env.cfg.landing_radius
     obs = env.get_observations()
     ctrl.reset()
@@ -302,7 +309,8 @@ def _fly(scenario, mode, n=8, seed=0, max_s=15.0, settle_steps=100):
         landed |= ep["done"] & ep["landed"] & ~failed
         failed |= ep["done"] & ~landed
         crit = obs["critic"]
-        on_deck_now = (crit[:, 20] > 0.5) & ((crit[:, 0:3] / env.cfg.obs_scale_pos).norm(dim=1) < radius)
+        on_deck_now = ((crit_layout.get(crit, "on_deck")[:, 0] > 0.5)
+                       & (crit_layout.unscale(crit, "target_rel_pos").norm(dim=1) < radius))
         landed |= on_deck_now & ~dones & ~failed  # the env's own landing event: on deck and |d| < radius
         if bool((landed | failed).all()):
             extra += 1

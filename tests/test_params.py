@@ -1,16 +1,20 @@
 """Airframe/platform parameter files and validation; the benchmark tool runs."""
 
 import json
+from pathlib import Path
 
 import pytest
 
-from uav_warp.params import ASSETS_DIR, HuskyParams, QuadrotorParams, default_husky, default_quadrotor
+from uav_warp.params import HuskyParams, QuadrotorParams, default_husky, default_quadrotor
 
 
-def test_defaults_load_from_assets_and_match_the_dataclass():
+ASSETS_DIR = Path(__file__).resolve().parents[1] / "assets"
+
+
+def test_the_asset_files_hold_the_built_in_defaults():
     q = default_quadrotor()
-    assert q == QuadrotorParams()  # the asset file and the documented defaults agree
-    assert default_husky() == HuskyParams()
+    assert QuadrotorParams.from_file(ASSETS_DIR / "x500.toml") == q == QuadrotorParams()
+    assert HuskyParams.from_file(ASSETS_DIR / "husky.toml") == default_husky() == HuskyParams()
     assert 2.5 <= q.thrust_to_weight <= 3.5
     assert q.hover_thrust == pytest.approx(q.mass * 9.81 / 4)
     assert default_husky().deck_height == pytest.approx(0.377)
@@ -38,11 +42,10 @@ def test_invalid_quadrotor_params_name_the_field(field, value, match):
 def test_husky_needs_positive_mass():
     with pytest.raises(ValueError, match="mass"):
         HuskyParams(mass=0.0)
-    assert (ASSETS_DIR / "husky.toml").exists()
 
 
 def test_benchmark_tool_runs_on_cpu(tmp_path):
-    from tools.benchmark import main
+    from rl.cli.benchmark import main
 
     out = tmp_path / "bench.json"
     res = main(["--num_envs", "4", "--steps", "2", "--repeats", "1", "--warmup", "1", "--device", "cpu",

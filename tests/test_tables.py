@@ -5,7 +5,8 @@ import os
 
 import pytest
 
-from tools.tables import REFERENCE_TABLE2, TABLE2_ROWS, main
+from rl.cli.tables import main
+from rl.tables import REFERENCE_TABLE2, TABLE2_ROWS
 
 
 def _play(path, rows):
@@ -30,7 +31,7 @@ def test_table2_and_ablation_from_fixture_files(tmp_path):
     assert (tmp_path / "t" / "ablation.csv").read_text().splitlines()[0].startswith("scenario,ppo,rpo")
 
 
-def test_summaries_tag_each_learned_cell_with_its_budget(tmp_path):
+def test_summaries_tag_each_learned_cell_with_its_budget(tmp_path, capsys):
     runs = tmp_path / "runs"
     runs.mkdir()
     for scen, device, envs, its, init in (("mdp", "cuda:0", 4096, 500, None),
@@ -52,12 +53,13 @@ def test_summaries_tag_each_learned_cell_with_its_budget(tmp_path):
     assert rows["noise_0.25"]["rpo_full"] == "97/100 [GPU 4096x500]"  # a log-dir start is not a row's policy
     assert rows["mdp"]["lee_ekf"] == "100/100" and rows["flicker_0.4"]["rpo_full"] == "-"
     (runs / "bad_summary.json").write_text("{}")
-    with pytest.raises(ValueError, match="summary"):
+    with pytest.raises(SystemExit):
         main(["--rpo_full", a, "--summaries", str(runs), "--out", str(tmp_path / "t")])
+    assert "bad_summary.json: not a train summary.json" in capsys.readouterr().err
 
 
 def test_only_another_row_of_the_same_algo_counts_as_a_curriculum_start():
-    from tools.tables import curriculum_start
+    from rl.tables import curriculum_start
 
     def start(algo, init, scen="flicker_0.5"):
         return curriculum_start({"algo": algo, "scenario": scen, "init_from": init})
@@ -81,7 +83,7 @@ def _events(log_dir, values):
 
 
 def test_scenario_curves_from_event_files_and_from_their_json(tmp_path):
-    from tools.tables import load_curves, split_run_name
+    from rl.tables import load_curves, split_run_name
 
     assert split_run_name("rpo_full_flicker_0.3") == ("rpo_full", "flicker_0.3")
     assert split_run_name("rpo_critic_noise_0.25") == ("rpo_critic", "noise_0.25")

@@ -8,9 +8,8 @@ import torch
 import warp as wp
 
 from helpers import hover
-from tasks import CRITIC_DIM, make_env
+from tasks import CRITIC_DIM, OBS_DIM, make_env
 from tasks.landing_kernels import TILT_PITCH, TILT_UP, YAW_ANGLE, YAW_RATE, landing_reward
-from uav_warp.sensors import OBS_DIM
 
 
 def deck_target(env):
@@ -169,8 +168,7 @@ def test_reset_distribution():
 
 def test_landing_on_the_deck_is_recorded():
     env = make_env("mdp", num_envs=2, device="cpu", seed=4, episode_length_s=0.6)
-    husky = env.world.state_0.body_q.numpy().reshape(2, 2, 7)[:, 1]
-    hv = env.world.state_0.body_qd.numpy().reshape(2, 2, 6)[:, 1]
+    husky, hv = (x.numpy() for x in env.world.platform_state())
     tgt = deck_target(env).numpy()
     # env 0 rests on the deck centre, env 1 hovers 2 m above it
     env.world.set_drone_state([0, 1], [tgt[0] + (0, 0, 0.002), tgt[1] + (0, 0, 2.0)], husky[:, 3:7], hv[:, :3])

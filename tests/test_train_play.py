@@ -1,4 +1,4 @@
-"""tools/train.py and tools/play.py end to end (CPU, in-process).
+"""The train / play / pick programs end to end (CPU, in-process).
 
 - The CLI rejects bad options naming them.
 - The whole train.py pipeline (config -> runner -> RPO -> stats wrapper -> summary) learns a tiny fake task.
@@ -29,12 +29,21 @@ from rsl_rl.env import VecEnv
 import tasks
 from rl.checkpoint import SMALL_FORMAT, build_actor, load_checkpoint
 from rl.episode_stats import LandingStatsEnv
-from tools import pick_checkpoint, play, train
+from rl import evaluate as rl_evaluate
+from rl import selection, training
+from rl.cli import common, pick_checkpoint, play, train
+from tasks.evaluation import failure_table, per_trial_rows, trial_metrics, wilson_interval
 
 EPISODE_S = "2.0"
 
 
 pytestmark = pytest.mark.usefixtures("single_torch_thread")
+
+
+def train_summary(argv: list[str]) -> dict:
+    """Train in-process with the CLI's options; the run's summary."""
+    summary, _ = training.train(train.parse_args(argv))
+    return summary
 
 
 # --------------------------------------------------------------------------------------------- CLI validation
@@ -59,10 +68,9 @@ def test_train_rejects_invalid_options(capsys, argv, option):
 
 
 def test_train_rejects_unknown_env_option(tmp_path, capsys):
-    args = train.parse_args(["--num_envs", "2", "--env", "spawn_radiuss=1", "--log_dir", str(tmp_path), "--device",
-                             "cpu", "--max_iterations", "0"])
     with pytest.raises(SystemExit):
-        train.train(args)
+        train.parse_args(["--num_envs", "2", "--env", "spawn_radiuss=1", "--log_dir", str(tmp_path), "--device",
+                          "cpu", "--max_iterations", "0"])
     assert "--env" in capsys.readouterr().err
 
 
@@ -70,9 +78,7 @@ def test_train_rejects_unknown_env_option(tmp_path, capsys):
                                           ([], "--checkpoint"), (["--env", "obs_frame=body"], "--env"),
                                           (["--env", "spawn_radiuss=1"], "--env")])
 def test_play_rejects_invalid_options(capsys, tmp_path, argv, option):
-    ckpt = tmp_path / "x.pt"
-    ckpt.write_bytes(b"")
-    base = [] if option == "--checkpoint" else ["--checkpoint", str(ckpt)]
+    base = [] if option == "--checkpoint" else ["--checkpoint", os.path.join(ROOT, "checkpoints", "rpo_mdp.pt")]
     with pytest.raises(SystemExit):
         play.parse_args(base + argv)
     assert option in capsys.readouterr().err
@@ -80,17 +86,18 @@ def test_play_rejects_invalid_options(capsys, tmp_path, argv, option):
 
 def test_override_parsing():
     parser = train.build_parser()
-    out = train.parse_overrides(["algorithm.learning_rate=3e-4", "actor.hidden_dims=[64,64]", "run_name=x"],
-                                "--agent", parser, nested=True)
+    out = common.parse_overrides(["algorithm.learning_rate=3e-4", "actor.hidden_dims=[64,64]", "run_name=x"],
+                                 "--agent", parser)
     assert out == {"algorithm": {"learning_rate": 3e-4}, "actor": {"hidden_dims": [64, 64]}, "run_name": "x"}
-    assert train.parse_overrides(["spawn_height=[1.0,2.0]", "yaw_term=yaw_angle"], "--env", parser) == {
-        "spawn_height": (1.0, 2.0), "yaw_term": "yaw_angle"}
+    assert common.parse_overrides(["spawn_height=[1.0,2.0]", "yaw_term=yaw_angle", "sim.solver=mujoco"], "--env",
+                                  parser) == {"spawn_height": [1.0, 2.0], "yaw_term": "yaw_angle",
+                                              "sim": {"solver": "mujoco"}}
 
 
 def test_wilson_interval():
-    lo, hi = play.wilson_interval(99, 100)
+    lo, hi = wilson_interval(99, 100)
     assert lo == pytest.approx(0.9455, abs=1e-3) and hi == pytest.approx(0.9982, abs=1e-3)
-    assert play.wilson_interval(0, 10)[0] == 0.0 and play.wilson_interval(10, 10)[1] == 1.0
+    assert wilson_interval(0, 10)[0] == 0.0 and wilson_interval(10, 10)[1] == 1.0
 
 
 def test_trial_metrics_break_the_failures_down():
@@ -102,16 +109,16 @@ def test_trial_metrics_break_the_failures_down():
            "stayed_on_deck": [1, 0, 0, 0, 0, 0, nan], "touchdown_speed": [0.5, nan, 2.0, nan, 0.8, nan, nan],
            "touchdown_error": [0.1, nan, nan, nan, nan, nan, nan], "time_to_land": [2.0] + [nan] * 6,
            "final_distance": [0.05, 1.0, 1.0, 8.1, 0.4, 0.45, nan], "finished": [1, 1, 1, 1, 1, 1, 0]}
-    m = play.trial_metrics({k: torch.tensor(v, dtype=torch.float32) for k, v in col.items()})
+    m = trial_metrics({k: torch.tensor(v, dtype=torch.float32) for k, v in col.items()})
     assert m["successes"] == 1 and m["unfinished"] == 1
     assert m["failures"] == {"crash_before_deck": 1, "crash_after_deck": 1, "out_of_range": 1,
                              "time_out_touched_deck": 1, "time_out_never_touched": 1, "other": 1}
-    table = play.failure_table({"scenarios": {"mdp": m}})
+    table = failure_table({"scenarios": {"mdp": m}})
     assert table.splitlines()[-1] == "| mdp | 6 | 1 | 1 | 1 | 1 | 1 | 1 |"
     records = {k: torch.tensor(v, dtype=torch.float32) for k, v in col.items()}
     records.update(start_distance_xy=torch.full((7,), 3.0), start_height=torch.full((7,), 2.0),
                    episode_s=torch.tensor([20.0, 1.2, 3.4, 5.0, 20.0, 20.0, nan]))
-    rows = play.per_trial_rows(records)
+    rows = per_trial_rows(records)
     assert [r["outcome"] for r in rows] == ["landed", "crash_before_deck", "crash_after_deck", "out_of_range",
                                             "time_out_touched_deck", "time_out_never_touched", "other"]
     assert rows[1]["episode_s"] == pytest.approx(1.2) and rows[1]["touchdown_speed"] is None
@@ -159,9 +166,9 @@ class _FakeTask(VecEnv):
 
 def test_train_pipeline_learns_fake_task(tmp_path, monkeypatch):
     monkeypatch.setattr(tasks, "make_env", lambda **kw: _FakeTask(**kw))
-    summary = train.main(["--num_envs", "64", "--algo", "rpo", "--max_iterations", "40", "--seed", "1",
-                          "--device", "cpu", "--log_dir", str(tmp_path / "fake"),
-                          "--agent", "actor.hidden_dims=[64,64]", "critic.hidden_dims=[64,64]"])
+    summary, _ = training.train(train.parse_args([
+        "--num_envs", "64", "--algo", "rpo", "--max_iterations", "40", "--seed", "1", "--device", "cpu",
+        "--log_dir", str(tmp_path / "fake"), "--agent", "actor.hidden_dims=[64,64]", "critic.hidden_dims=[64,64]"]))
     assert summary["iterations"] == 40 and summary["env_steps"] == 64 * 16 * 40
     first, last = summary["mean_step_reward_first"], summary["mean_step_reward_last"]
     assert last > first + 0.5, (first, last)
@@ -176,7 +183,7 @@ def trained(tmp_path_factory):
     args = train.parse_args(["--num_envs", "256", "--algo", "rpo", "--max_iterations", "12", "--seed", "0",
                              "--device", "cpu", "--episode_length_s", EPISODE_S, "--log_dir", str(log_dir),
                              "--run_name", "smoke", "--agent", "save_interval=5"])
-    summary, runner = train.train(args)
+    summary, runner = training.train(args)
     return summary, runner, str(log_dir)
 
 
@@ -240,7 +247,7 @@ def test_checkpoints_reload_to_identical_actions(trained):
 
 
 def test_recurrent_checkpoint_roundtrip(tmp_path):
-    summary, runner = train.train(train.parse_args([
+    summary, runner = training.train(train.parse_args([
         "--num_envs", "16", "--algo", "rpo_full", "--max_iterations", "2", "--device", "cpu",
         "--episode_length_s", "0.5", "--log_dir", str(tmp_path / "lstm")]))
     reference = _rollout_actions(runner.get_inference_policy(device="cpu"))
@@ -256,7 +263,7 @@ def test_init_from_small_and_full_checkpoints(trained, tmp_path):
     summary, runner, log_dir = trained
     source = runner.alg.actor.state_dict()
     for name, ckpt in (("small", summary["small_checkpoint"]), ("full", summary["checkpoint"])):
-        out, r2 = train.train(train.parse_args([
+        out, r2 = training.train(train.parse_args([
             "--num_envs", "8", "--algo", "rpo", "--max_iterations", "0", "--device", "cpu", "--scenario",
             "flicker_0.3", "--init_from", ckpt, "--log_dir", str(tmp_path / name)]))
         loaded = r2.alg.actor.state_dict()
@@ -267,13 +274,13 @@ def test_init_from_small_and_full_checkpoints(trained, tmp_path):
 
 def test_fine_tuning_on_the_real_env_learns(tmp_path):
     """Learning on the real landing env (CPU): the committed MDP policy, run with 30 % of its observation
-    frames zeroed, is fine-tuned for two dozen iterations on 256 envs (the issue-4 recipe, scaled down). The
+    frames zeroed, is fine-tuned for two dozen iterations on 256 envs (the fine-tuning recipe, scaled down). The
     per-step reward of the last rollout must clearly beat the same run with a zero learning rate (same seed,
     same envs, same episode phase: the rise every run shows as the UAVs close in on the deck is not learning)."""
     ckpt = os.path.join(ROOT, "checkpoints", "rpo_full_mdp.pt")
 
     def run(name: str, lr: str) -> dict:
-        return train.main(["--num_envs", "256", "--algo", "rpo_full", "--scenario", "flicker_0.3", "--init_from",
+        return train_summary(["--num_envs", "256", "--algo", "rpo_full", "--scenario", "flicker_0.3", "--init_from",
                            ckpt, "--max_iterations", "24", "--seed", "0", "--device", "cpu", "--log_dir",
                            str(tmp_path / name), "--agent", f"algorithm.learning_rate={lr}"])
 
@@ -294,14 +301,15 @@ def test_ctrl_c_saves_checkpoint(tmp_path, monkeypatch):
 
     monkeypatch.setattr(LandingStatsEnv, "step", interrupting_step)
     log_dir = tmp_path / "interrupted"
-    summary = train.main(["--num_envs", "8", "--algo", "rpo", "--max_iterations", "10", "--device", "cpu",
-                          "--episode_length_s", EPISODE_S, "--log_dir", str(log_dir)])
+    assert train.main(["--num_envs", "8", "--algo", "rpo", "--max_iterations", "10", "--device", "cpu",
+                       "--episode_length_s", EPISODE_S, "--log_dir", str(log_dir)]) == 130  # Ctrl-C's status
+    summary = json.load(open(log_dir / "summary.json"))
     assert summary["interrupted"] and summary["iterations"] == 2
     assert os.path.isfile(summary["checkpoint"]) and summary["checkpoint"].endswith("_interrupted.pt")
     assert os.path.isfile(log_dir / "policy_small.pt") and os.path.isfile(log_dir / "summary.json")
     # The interrupted checkpoint resumes.
     monkeypatch.setattr(LandingStatsEnv, "step", original)
-    resumed = train.main(["--num_envs", "8", "--algo", "rpo", "--max_iterations", "1", "--device", "cpu",
+    resumed = train_summary(["--num_envs", "8", "--algo", "rpo", "--max_iterations", "1", "--device", "cpu",
                           "--episode_length_s", EPISODE_S, "--log_dir", str(tmp_path / "resumed"),
                           "--resume", summary["checkpoint"]])
     assert resumed["last_iteration"] >= 1 and not resumed["interrupted"]
@@ -335,7 +343,7 @@ def test_play_writes_valid_json(trained, tmp_path, capsys):
         assert all(outcomes.count(k) == v for k, v in m["failures"].items())
     assert all(0.0 <= float(r["start_distance_xy"]) <= 5.5 and 0.0 < float(r["episode_s"]) for r in rows)
     # A full rsl_rl checkpoint evaluates to the same numbers (same policy, same seed).
-    full = play.evaluate(summary["checkpoint"], ["mdp"], trials=16, seed=1, device="cpu",
+    full = rl_evaluate.evaluate(summary["checkpoint"], ["mdp"], trials=16, seed=1, device="cpu",
                          env_overrides={"episode_length_s": float(EPISODE_S)})
     assert full["scenarios"]["mdp"] == result["scenarios"]["mdp"]
 
@@ -357,7 +365,7 @@ def test_pick_checkpoint_keeps_the_best_validated_iteration(trained, tmp_path):
     chosen = load_checkpoint(str(work / f"model_{info['iteration']}.pt"))
     assert best["kind"] == "small" and best["iter"] == chosen["iter"]
     assert all(torch.equal(best["actor_state_dict"][k], v) for k, v in chosen["actor_state_dict"].items())
-    again = play.evaluate(str(work / "policy_best.pt"), ["mdp"], trials=8, seed=11, device="cpu",
+    again = rl_evaluate.evaluate(str(work / "policy_best.pt"), ["mdp"], trials=8, seed=11, device="cpu",
                           env_overrides={"episode_length_s": float(EPISODE_S)})
     assert again["scenarios"]["mdp"]["successes"] == scores[info["iteration"]]
 
@@ -373,11 +381,11 @@ def test_pick_checkpoint_keeps_an_incumbent_that_validates_strictly_better(train
     incumbent = os.path.join(ROOT, "checkpoints", "rpo_mdp.pt")
     calls = []
 
-    def fake_evaluate(path, scenarios, trials, seed, device, env_overrides):
+    def fake_evaluate(path, scenarios, trials, seed, device, env_overrides, log):
         calls.append((os.path.basename(path), tuple(scenarios), trials, seed))
         return {"scenarios": {scenarios[0]: {"successes": held if path == incumbent else 3}}}
 
-    monkeypatch.setattr(pick_checkpoint, "evaluate", fake_evaluate)
+    monkeypatch.setattr(selection, "evaluate", fake_evaluate)
     info = pick_checkpoint.main(["--log_dir", str(work), "--scenario", "flicker_0.3", "--trials", "8", "--seed", "11",
                                  "--every", "5", "--min_iteration", "5", "--device", "cpu", "--incumbent", incumbent])
     assert {c[1:] for c in calls} == {(("flicker_0.3",), 8, 11)} and calls[-1][0] == "rpo_mdp.pt"
@@ -394,12 +402,12 @@ def test_pick_checkpoint_candidates_and_ties(tmp_path):
     for it in (0, 50, 100, 150, 200, 250, 499):
         (tmp_path / f"model_{it}.pt").touch()
     (tmp_path / "policy_small.pt").touch()
-    its = [it for it, _ in pick_checkpoint.candidates(tmp_path, every=100, min_iteration=100)]
+    its = [it for it, _ in selection.candidates(tmp_path, every=100, min_iteration=100)]
     assert its == [100, 200, 499]
-    assert pick_checkpoint.pick({100: 7, 200: 9, 499: 9}) == 499 and pick_checkpoint.pick({100: 9, 499: 8}) == 100
+    assert selection.pick({100: 7, 200: 9, 499: 9}) == 499 and selection.pick({100: 9, 499: 8}) == 100
     (tmp_path / "empty").mkdir()
     with pytest.raises(FileNotFoundError, match="--log_dir"):
-        pick_checkpoint.candidates(tmp_path / "empty", 100, 100)
+        selection.candidates(tmp_path / "empty", 100, 100)
 
 
 @pytest.mark.parametrize("argv, option", [

@@ -1,12 +1,15 @@
 """USD assets: regenerated files equal the committed ones; prims, schemas and mass properties."""
 
 import filecmp
+from pathlib import Path
 
 import pytest
 from pxr import Usd, UsdGeom, UsdPhysics
 
-from uav_warp.params import ASSETS_DIR, default_husky, default_quadrotor
+from uav_warp.params import default_husky, default_quadrotor
 from uav_warp.usd import export_assets
+
+ASSETS_DIR = Path(__file__).resolve().parents[1] / "assets"
 
 
 @pytest.fixture(scope="module")
@@ -73,10 +76,12 @@ def test_recorded_rollout_matches_the_simulator(tmp_path):
     from pxr import Gf
 
     from tasks import make_env
-    from tools.play import CONTROLLERS, PlotObserver, UsdObserver, run_trials
+    from rl.evaluate import CONTROLLERS
+    from tasks.evaluation import run_trials
+    from tasks.evaluation.observers import PlotObserver, UsdObserver
 
     env = make_env("mdp", num_envs=3, device="cpu", seed=1, episode_length_s=0.3)
-    ctrl = CONTROLLERS["lee_ekf:gated"](None, env)
+    ctrl = CONTROLLERS["lee_ekf:gated"](env, None, "cpu")
     path = tmp_path / "roll.usda"
     poses = []
 

@@ -5,14 +5,14 @@
 #   bash tools/reproduce.sh                      # the reference recipe on a GPU (4096 envs, 500 + 500 its)
 #   NUM_ENVS=64 ITERS=2 FT_ITERS=1 TRIALS=8 SCENARIOS="flicker_0.3" ABLATION=0 bash tools/reproduce.sh  # smoke
 #
-# Environment knobs: OUT (default results/reproduce), NUM_ENVS, ITERS (MDP iterations), FT_ITERS
+# Environment knobs: OUT (default logs/reproduce), NUM_ENVS, ITERS (MDP iterations), FT_ITERS
 # (fine-tuning iterations), TRIALS, SEED (training seed), EVAL_SEED (held-out trial seed), SCENARIOS
 # (POMDP rows; default the nine non-mdp rows of the reference table), ABLATION (1: also the ablation
 # algorithms on the three ablation scenarios), DEVICE (default auto), PICK (N > 0: each fine-tuning's row is
 # its best saved checkpoint on N validation trials of seed 11, tools/pick_checkpoint.py; default 0: the last).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-OUT=${OUT:-results/reproduce}
+OUT=${OUT:-logs/reproduce}
 NUM_ENVS=${NUM_ENVS:-4096}
 ITERS=${ITERS:-500}
 FT_ITERS=${FT_ITERS:-500}

@@ -18,6 +18,11 @@ import warp as wp
 from .params import HuskyParams, QuadrotorParams
 from .trajectories import TrajectoryArrays, platform_state
 
+DECK_COLUMNS = ("x", "y", "vx", "vy", "heading", "yaw_rate")
+"""Columns of the per-env platform row ``deck[e]`` (world frame; m, m/s, rad, rad/s), written by
+:func:`events_kernel` and read through :func:`deck_position` / :func:`deck_velocity` / :func:`deck_heading` /
+:func:`deck_yaw_rate`."""
+
 EVENT_ON_DECK = wp.constant(1)
 EVENT_GROUND = wp.constant(2)
 EVENT_LANDED = wp.constant(4)
@@ -95,6 +100,30 @@ def deck_point_velocity(deck_pos: wp.vec3, deck_vel: wp.vec3, yaw_rate: float, p
 
 
 @wp.func
+def deck_position(deck: wp.array2d[float], e: int) -> wp.vec3:
+    """Platform origin of env ``e`` on the ground (z = 0), world frame [m]."""
+    return wp.vec3(deck[e, 0], deck[e, 1], 0.0)
+
+
+@wp.func
+def deck_velocity(deck: wp.array2d[float], e: int) -> wp.vec3:
+    """Platform velocity of env ``e``, world frame [m/s]."""
+    return wp.vec3(deck[e, 2], deck[e, 3], 0.0)
+
+
+@wp.func
+def deck_heading(deck: wp.array2d[float], e: int) -> float:
+    """Platform heading of env ``e`` (yaw about world z) [rad]."""
+    return deck[e, 4]
+
+
+@wp.func
+def deck_yaw_rate(deck: wp.array2d[float], e: int) -> float:
+    """Platform yaw rate of env ``e`` [rad/s]."""
+    return deck[e, 5]
+
+
+@wp.func
 def compute_events(geo: EventGeometry, x: wp.transform, v: wp.spatial_vector, deck_pos: wp.vec3, heading: float) -> int:
     """Bit set of ``EVENT_*`` flags for one UAV pose ``x`` / twist ``v`` and the platform pose."""
     if not is_finite_transform(x, v):
@@ -146,7 +175,7 @@ def events_kernel(
     flags: wp.array[wp.int32],
     deck: wp.array2d[float],
 ):
-    """Per env: event flags and the platform state ``deck[e] = (x, y, vx, vy, heading, yaw_rate)``."""
+    """Per env: event flags and the platform row ``deck[e]`` (:data:`DECK_COLUMNS`)."""
     e = wp.tid()
     pos, vel, heading, yaw_rate = platform_state(tr, traj_id[e], t0[e], theta[e], env_time[e])
     b = drone_body[e]

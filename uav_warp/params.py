@@ -4,19 +4,22 @@ All quantities are SI (kg, m, s, N, rad). Frames: the world frame is Z-up; the q
 FLU (x forward, y left, z up), with its origin at the centre of mass. The Husky body frame is also FLU,
 with its origin on the ground plane below the centre of its footprint.
 
-Defaults come with a source in each field's comment. Both dataclasses load from TOML files in
-``assets/`` (``QuadrotorParams.from_file("assets/x500.toml")``), so an airframe is a data file, not code.
+Defaults live in code, each with a source in its docstring, so an installed package needs no data files.
+Both dataclasses also load from TOML files (``QuadrotorParams.from_file("my_airframe.toml")``): the
+repository's ``assets/x500.toml`` and ``assets/husky.toml`` hold the defaults as editable examples.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-ASSETS_DIR = Path(__file__).resolve().parent.parent / "assets"
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
 
 GRAVITY = 9.81
 """Gravitational acceleration [m/s^2], along world -z (Newton's default)."""
@@ -35,9 +38,9 @@ def _load_toml(cls, path: str | Path, section: str):
     return cls(**kwargs)
 
 
-def _require(cond: bool, name: str, allowed: str, value) -> None:
+def _require(cond: bool, name: str, valid: str, value) -> None:
     if not cond:
-        raise ValueError(f"{name} must be {allowed} (got {value!r})")
+        raise ValueError(f"{name} must be {valid} (got {value!r})")
 
 
 @dataclass(frozen=True)
@@ -63,7 +66,7 @@ class QuadrotorParams:
     """Spin direction of rotors 1..4 about body +z (+1 = counter-clockwise seen from above)."""
     thrust_max: float = 14.7
     """Maximum thrust per rotor [N]. 4 * 14.7 N / (2.0 kg * 9.81) = 3.0 thrust-to-weight, the middle of the
-    SPEC's 2.5-3.5 band (X500 V2 2216-920KV motors with 10x4.5 props on 4S are rated ~1.5 kg each)."""
+    2.5-3.5 band of X500-class airframes (X500 V2 2216-920KV motors with 10x4.5 props on 4S are rated ~1.5 kg each)."""
     tau_up: float = 0.0125
     """Motor time constant for rising thrust [s]. Source: PX4 gz ``x500`` ``timeConstantUp``."""
     tau_down: float = 0.025
@@ -149,7 +152,7 @@ class HuskyParams:
     """Clearpath Husky A200 as a kinematic platform with a flat landing deck on top.
 
     Source for dimensions and speed: Clearpath Husky A200 datasheet (990 x 670 x 390 mm overall,
-    max speed 1.0 m/s); SPEC: base 0.99 x 0.57 x 0.25 m, top plate 0.73 x 0.57 m at z ~= 0.377 m,
+    max speed 1.0 m/s); the reference task: base 0.99 x 0.57 x 0.25 m, top plate 0.73 x 0.57 m at z ~= 0.377 m,
     trajectories at most 0.98 m/s (2.2 mph).
     """
 
@@ -190,13 +193,13 @@ class HuskyParams:
 
 
 def default_quadrotor() -> QuadrotorParams:
-    """The X500 airframe from ``assets/x500.toml``."""
-    return QuadrotorParams.from_file(ASSETS_DIR / "x500.toml")
+    """The X500 airframe (the dataclass defaults; ``assets/x500.toml`` holds the same values)."""
+    return QuadrotorParams()
 
 
 def default_husky() -> HuskyParams:
-    """The Husky platform from ``assets/husky.toml``."""
-    return HuskyParams.from_file(ASSETS_DIR / "husky.toml")
+    """The Husky platform (the dataclass defaults; ``assets/husky.toml`` holds the same values)."""
+    return HuskyParams()
 
 
 __all__ = ["GRAVITY", "QuadrotorParams", "HuskyParams", "default_quadrotor", "default_husky"]

@@ -3,10 +3,11 @@
 Applied on the device to the clean, scaled 13-vector every control step, with per-env random streams
 (reproducible from the env seed). In order:
 
-1. sensor rates (optional): each sensor group — relative position (0:3), linear velocity (3:6), gyro
-   (6:9), attitude (9:13) — samples at its own rate, drawn per episode uniformly in ``rate_range`` Hz,
-   and holds its last sample in between (sample-and-hold; a phase accumulator handles non-integer
-   periods, and every group samples on the first step of an episode);
+1. sensor rates (optional): each sensor — for the landing task relative position, linear velocity, gyro
+   and attitude; the task says which element of its observation vector each sensor produces
+   (``group_of``) — samples at its own rate, drawn per episode uniformly in ``rate_range`` Hz, and holds
+   its last sample in between (sample-and-hold; a phase accumulator handles non-integer periods, and every
+   sensor samples on the first step of an episode);
 2. noise: proportional noise with noise-to-signal ratio ``s`` on each new sample:
    ``o + s * |o| * n``, ``n ~ N(0, 1)``; ``s = noise_s``, optionally ramped linearly from 0 over the first
    ``noise_ramp_steps`` control steps of the env's life (a curriculum over training);
@@ -14,7 +15,8 @@ Applied on the device to the clean, scaled 13-vector every control step, with pe
    per env, or for all envs at once (``flicker_sync``).
 
 It also keeps ``time_since_valid`` [s]: the time since the env last received an unflickered
-observation (a privileged critic input).
+observation (a privileged critic input). The kernels work on any vector length and sensor count: the
+observation vector is ``clean.shape[1]`` long, and the sensors are the columns of ``rate``.
 """
 
 from __future__ import annotations
@@ -22,10 +24,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import warp as wp
-
-OBS_DIM = 13
-SENSOR_GROUPS = (("rel_pos", 0, 3), ("lin_vel", 3, 6), ("gyro", 6, 9), ("attitude", 9, 13))
-
 
 @dataclass
 class SensorCfg:
@@ -85,27 +83,15 @@ def make_sensor_params(cfg: SensorCfg, dt: float, seed: int) -> SensorParams:
     return p
 
 
-@wp.func
-def group_of(i: int) -> int:
-    g = int(3)
-    if i < 3:
-        g = 0
-    elif i < 6:
-        g = 1
-    elif i < 9:
-        g = 2
-    return g
-
-
 @wp.kernel
 def sensor_reset_kernel(p: SensorParams, reset_mask: wp.array[wp.bool], rng: wp.array[wp.uint32],
                         rate: wp.array2d[float], phase: wp.array2d[float], time_since_valid: wp.array[float]):
-    """Draw the per-group rates [Hz] of the envs that start an episode; sample all groups next step."""
+    """Draw the per-sensor rates [Hz] of the envs that start an episode; sample every sensor next step."""
     e = wp.tid()
     if not reset_mask[e]:
         return
     s = rng[e]
-    for g in range(4):
+    for g in range(rate.shape[1]):
         r = 1.0 / p.dt
         if p.sensor_rates != 0:
             r = wp.randf(s, p.rate_min, p.rate_max)
@@ -119,6 +105,7 @@ def sensor_reset_kernel(p: SensorParams, reset_mask: wp.array[wp.bool], rng: wp.
 def corrupt_kernel(
     p: SensorParams,
     clean: wp.array2d[float],
+    group_of: wp.array[wp.int32],
     step_count: wp.array[wp.int64],
     rng: wp.array[wp.uint32],
     rate: wp.array2d[float],
@@ -127,26 +114,27 @@ def corrupt_kernel(
     policy: wp.array2d[float],
     time_since_valid: wp.array[float],
 ):
-    """policy[e] = corrupted clean[e]; advances the env's random stream, sample phases and flicker clock."""
+    """policy[e] = corrupted clean[e]; advances the env's random stream, sample phases and flicker clock.
+
+    ``group_of[i]``: the sensor (column of ``rate`` / ``phase``) that produces element ``i``."""
     e = wp.tid()
     s = rng[e]
     step = step_count[0]
+    dim = clean.shape[1]
     ratio = p.noise_s
     if p.noise_ramp_steps > 0:
         ratio = p.noise_s * wp.min(1.0, float(step) / float(p.noise_ramp_steps))
-    sample = wp.vec4()
-    for g in range(4):
-        ph = phase[e, g]
-        if p.sensor_rates == 0 or ph >= 1.0:
-            sample[g] = 1.0
-            ph = ph - wp.floor(ph)
-        phase[e, g] = ph + rate[e, g] * p.dt
-    for i in range(OBS_DIM):
-        if sample[group_of(i)] > 0.0:
+    for i in range(dim):
+        if p.sensor_rates == 0 or phase[e, group_of[i]] >= 1.0:  # this sensor samples now
             o = clean[e, i]
             if ratio > 0.0:
                 o = o + ratio * wp.abs(o) * wp.randn(s)
             held[e, i] = o
+    for g in range(phase.shape[1]):
+        ph = phase[e, g]
+        if p.sensor_rates == 0 or ph >= 1.0:
+            ph = ph - wp.floor(ph)
+        phase[e, g] = ph + rate[e, g] * p.dt
     flick = False
     if p.flicker_p > 0.0:
         if p.flicker_sync != 0:
@@ -154,7 +142,7 @@ def corrupt_kernel(
             flick = wp.randf(g_state) < p.flicker_p
         else:
             flick = wp.randf(s) < p.flicker_p
-    for i in range(OBS_DIM):
+    for i in range(dim):
         policy[e, i] = wp.where(flick, 0.0, held[e, i])
     if flick:
         time_since_valid[e] = time_since_valid[e] + p.dt

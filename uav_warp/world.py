@@ -1,10 +1,12 @@
 """The Newton world: N replicated environments, each one quadrotor (free rigid body) and one kinematic
 Husky, over a shared ground plane; the physics substep loop; masked resets.
 
-Layout per environment (Newton world e, all worlds co-located at the origin for precision): body
-``2e`` is the quadrotor, body ``2e + 1`` the Husky; each has a FREE joint with 7 coordinates
-(position, quaternion xyzw) and 6 velocities (COM linear, angular; world frame). The index arrays in
-:class:`World` are read from the finalized model, not assumed.
+Layout per environment (Newton world e, all worlds co-located at the origin for precision): one body
+labelled ``uav`` (the quadrotor) and one labelled ``husky``; each has a FREE joint with 7 coordinates
+(position, quaternion xyzw) and 6 velocities (COM linear, angular; world frame). The per-env index arrays
+of :class:`World` are read from the finalized model (labels and worlds), not assumed; code outside reads
+body state through :meth:`World.drone_state` / :meth:`World.platform_state` and writes it through
+:meth:`World.reset_envs` / :meth:`World.set_drone_state`.
 
 One physics substep (``dt / substeps`` seconds) is: platform kinematics (pose and matching velocity
 from the scripted trajectory, into body and joint coordinates) -> rotor model (motor lag, wrench into
@@ -21,6 +23,7 @@ import newton
 import numpy as np
 import warp as wp
 
+from .events import EventGeometry, events_kernel
 from .params import HuskyParams, QuadrotorParams
 from .rotors import make_rotor_model, rotor_kernel
 from .trajectories import TrajectoryArrays, platform_state
@@ -122,6 +125,46 @@ def platform_kernel(
     write_free_body(body_q, body_qd, joint_q, joint_qd, husky_body[e], husky_q[e], husky_qd[e], pose,
                     wp.vec3(vel[0], vel[1], 0.0), wp.vec3(0.0, 0.0, yaw_rate))
     env_time[e] = t + dt
+
+
+@wp.kernel
+def reset_envs_kernel(
+    mask: wp.array[wp.bool],
+    pose: wp.array[wp.transform],
+    lin_vel: wp.array[wp.vec3],
+    ang_vel: wp.array[wp.vec3],
+    new_traj_id: wp.array[wp.int32],
+    new_t0: wp.array[float],
+    new_theta: wp.array[float],
+    hover_thrust: float,
+    drone_body: wp.array[wp.int32],
+    drone_q: wp.array[wp.int32],
+    drone_qd: wp.array[wp.int32],
+    traj_id: wp.array[wp.int32],
+    t0: wp.array[float],
+    theta: wp.array[float],
+    env_time: wp.array[float],
+    thrust: wp.array2d[float],
+    world_mask: wp.array[wp.bool],
+    body_q: wp.array[wp.transform],
+    body_qd: wp.array[wp.spatial_vector],
+    joint_q: wp.array[float],
+    joint_qd: wp.array[float],
+):
+    """Start a new episode in the envs flagged in ``mask``: UAV state, platform trajectory, env time 0, rotors at
+    hover thrust; flag their worlds for ``solver.reset``."""
+    e = wp.tid()
+    world_mask[e] = mask[e]
+    if not mask[e]:
+        return
+    write_free_body(body_q, body_qd, joint_q, joint_qd, drone_body[e], drone_q[e], drone_qd[e], pose[e], lin_vel[e],
+                    ang_vel[e])
+    traj_id[e] = new_traj_id[e]
+    t0[e] = new_t0[e]
+    theta[e] = new_theta[e]
+    env_time[e] = 0.0
+    for i in range(4):
+        thrust[e, i] = hover_thrust
 
 
 @wp.kernel
@@ -248,23 +291,32 @@ class World:
         return scene.finalize(device=self.device)
 
     def _index_bodies(self) -> None:
+        """Per-env body and joint-coordinate indices of the UAV and the platform, found by label and world."""
         n = self.num_envs
-        if self.model.body_count != 2 * n or self.model.joint_count != 2 * n:
-            raise RuntimeError(f"expected 2 bodies and 2 joints per env, model has {self.model.body_count} bodies")
+        labels = list(self.model.body_label)
+        world = self.model.body_world.numpy()
         q_start = self.model.joint_q_start.numpy()
         qd_start = self.model.joint_qd_start.numpy()
         child = self.model.joint_child.numpy()
-        body_of_joint = np.empty(2 * n, dtype=np.int64)
-        body_of_joint[child] = np.arange(2 * n)
-        drone = np.arange(n) * 2
-        husky = drone + 1
+        joint_of_body = np.full(self.model.body_count, -1, dtype=np.int64)
+        joint_of_body[child] = np.arange(len(child))
+
+        def bodies(label: str) -> np.ndarray:
+            idx = np.array([b for b, lb in enumerate(labels) if lb == label], dtype=np.int64)
+            if len(idx) != n or not np.array_equal(np.sort(world[idx]), np.arange(n)):
+                raise RuntimeError(f"expected one body labelled {label!r} in each of the {n} worlds")
+            return idx[np.argsort(world[idx])]
+
+        drone, husky = bodies("uav"), bodies("husky")
 
         def arr(x):
             return wp.array(np.asarray(x, dtype=np.int32), dtype=wp.int32, device=self.device)
 
         self.drone_body, self.husky_body = arr(drone), arr(husky)
-        self.drone_q, self.drone_qd = arr(q_start[body_of_joint[drone]]), arr(qd_start[body_of_joint[drone]])
-        self.husky_q, self.husky_qd = arr(q_start[body_of_joint[husky]]), arr(qd_start[body_of_joint[husky]])
+        self._drone_idx = wp.to_torch(self.drone_body).long()
+        self._husky_idx = wp.to_torch(self.husky_body).long()
+        self.drone_q, self.drone_qd = arr(q_start[joint_of_body[drone]]), arr(qd_start[joint_of_body[drone]])
+        self.husky_q, self.husky_qd = arr(q_start[joint_of_body[husky]]), arr(qd_start[joint_of_body[husky]])
 
     # -- stepping -----------------------------------------------------------------------------------
 
@@ -302,6 +354,45 @@ class World:
             self.solver.step(self.state_0, self.state_1, self.control, self.contacts, self.cfg.substep_dt)
             self.state_0, self.state_1 = self.state_1, self.state_0
         self.write_platform(advance=False)  # platform pose at the same instant as the UAV state
+
+    def reset_envs(self, mask: wp.array, pose: wp.array, lin_vel: wp.array, ang_vel: wp.array, traj_id: wp.array,
+                   t0: wp.array, theta: wp.array) -> None:
+        """Start new episodes in the envs flagged in ``mask`` ((N,) bool); capture-safe, no host sync.
+
+        Per env (N,) device arrays, read where ``mask``: the UAV ``pose`` (transform: body origin position, quaternion
+        xyzw; world frame), ``lin_vel`` / ``ang_vel`` (COM linear and angular velocity, world frame), and the platform's
+        trajectory ``traj_id``, start phase ``t0`` [s] and rotation ``theta`` [rad]. The env time restarts at 0, the
+        rotors at hover thrust, the platform is placed at its pose for time 0 and the solver re-reads these worlds.
+        """
+        s = self.state_0
+        wp.launch(reset_envs_kernel, dim=self.num_envs, device=self.device, inputs=[
+            mask, pose, lin_vel, ang_vel, traj_id, t0, theta, self.quad.hover_thrust,
+            self.drone_body, self.drone_q, self.drone_qd, self.traj_id, self.t0, self.theta, self.env_time,
+            self.thrust, self.world_mask, s.body_q, s.body_qd, s.joint_q, s.joint_qd])
+        self.write_platform(advance=False, mask=mask)  # the others are in place since simulate()
+        self.reset_solver()
+
+    def eval_events(self, geo: EventGeometry, flags: wp.array, deck: wp.array) -> None:
+        """Per env: the ``EVENT_*`` flags of the current state into ``flags`` (N,) and the platform row into
+        ``deck`` (N, 6) (:mod:`uav_warp.events`); capture-safe."""
+        s = self.state_0
+        wp.launch(events_kernel, dim=self.num_envs, device=self.device, inputs=[
+            geo, self.traj, self.traj_id, self.t0, self.theta, self.env_time, s.body_q, s.body_qd, self.drone_body,
+            flags, deck])
+
+    def drone_state(self) -> tuple:
+        """(pose (N, 7): position [m] + quaternion xyzw, twist (N, 6): COM linear [m/s] + angular [rad/s] velocity),
+        world frame, as torch tensors (copies) of the current state."""
+        return self._body_state(self._drone_idx)
+
+    def platform_state(self) -> tuple:
+        """(pose (N, 7), twist (N, 6)) of the platforms, as :meth:`drone_state`."""
+        return self._body_state(self._husky_idx)
+
+    def _body_state(self, idx) -> tuple:
+        q = wp.to_torch(self.state_0.body_q)
+        qd = wp.to_torch(self.state_0.body_qd)
+        return q[idx], qd[idx]
 
     def set_drone_state(self, env_ids, pos, quat_xyzw=None, lin_vel=None, ang_vel=None) -> None:
         """Place the UAVs of ``env_ids`` (host-side helper for tests and tools, not for the step loop).

@@ -2,7 +2,9 @@
 
 Per control step, batched over envs on the env's device (no Python loop over envs, no host sync):
 
-1. unscale the 13-vector ``[d, v, omega, q]``; an all-zero vector is a dropped (flickered) frame;
+1. read the observation's named terms (``target_rel_pos``, ``lin_vel``, ``ang_vel``, ``quat`` of the
+   :class:`~uav_warp.obs_layout.ObsLayout` it is given) in physical units; an all-zero vector is a dropped
+   (flickered) frame;
 2. own attitude and rates: the measured ones (``q`` normalised); in ``gated`` mode a dropped frame is
    bridged by integrating the rigid-body equations with the moment the rotors were commanded to give
    (``naive`` mode takes the zeros at face value: identity attitude, zero rates);
@@ -22,59 +24,51 @@ from dataclasses import replace
 
 import torch
 
+from uav_warp.obs_layout import ObsLayout
 from uav_warp.params import GRAVITY, QuadrotorParams
 
 from .ekf import EkfParams, RelativeDeckEkf
 from .lee import LeeController, LeeGains, quat_mul, quat_normalize, quat_to_rotmat, yaw_of_rotmat
 from .planner import LANDED, WAIT, LandingPlanner, PlannerParams
 
-_DEFAULT_SCALES = (0.2, 0.5, 1.0 / math.pi)
-
-
-def _unpack(cfg_or_params):
-    """(quad, (scale_pos, scale_vel, scale_ang_vel), noise_s or None, sim dt or None) of a
-    ``LandingEnvCfg``, a ``LandingEnv`` or a bare ``QuadrotorParams``."""
-    if isinstance(cfg_or_params, QuadrotorParams):
-        return cfg_or_params, _DEFAULT_SCALES, None, None
-    cfg = getattr(cfg_or_params, "cfg", cfg_or_params)  # a LandingEnv carries its cfg
-    if not hasattr(cfg, "quadrotor"):
-        raise TypeError(f"expected a LandingEnvCfg, LandingEnv or QuadrotorParams (got {type(cfg_or_params).__name__})")
-    scales = (cfg.obs_scale_pos, cfg.obs_scale_vel, cfg.obs_scale_ang_vel)
-    sensors = getattr(cfg, "sensors", None)
-    sim = getattr(cfg, "sim", None)
-    return cfg.quadrotor, scales, getattr(sensors, "noise_s", None), getattr(sim, "dt", None)
+REQUIRED_TERMS = ("target_rel_pos", "lin_vel", "ang_vel", "quat")
+"""Observation terms the controller reads: deck target minus UAV position [m] and UAV velocity [m/s] in an
+inertial z-up frame, body angular velocity [rad/s], attitude quaternion (x, y, z, w) in that frame."""
 
 
 class LeeEkfController:
     """Batched Lee-EKF landing controller.
 
     Args:
-        env_cfg_or_params: a ``LandingEnvCfg`` (or ``LandingEnv``) — airframe, observation scales and
-            the sensor noise ratio are read from it — or a ``QuadrotorParams`` (default scales, no noise).
+        quad: the airframe (mass, inertia, rotor geometry and motor time constants of the model).
+        layout: the layout of the observation vector it is given (see :data:`REQUIRED_TERMS`).
         num_envs: batch size N.
         device: torch device of the observations and actions.
         mode: ``"naive"`` (every frame is a measurement) or ``"gated"`` (empty frames and gate
             failures are skipped).
-        dt: control period [s]; must match the env's.
-        noise_ratio: proportional noise ratio assumed by the filter; None: the cfg's ``noise_s``.
+        dt: control period [s]; the env's.
+        noise_ratio: proportional noise ratio assumed by the filter; None: ``ekf_params.noise_ratio``.
         gains, ekf_params, planner_params: override the defaults of the three parts.
     """
 
-    def __init__(self, env_cfg_or_params, num_envs: int, device: str | torch.device = "cpu", mode: str = "naive",
-                 dt: float = 0.01, noise_ratio: float | None = None, gains: LeeGains | None = None,
-                 ekf_params: EkfParams | None = None, planner_params: PlannerParams | None = None):
-        quad, scales, noise_s, cfg_dt = _unpack(env_cfg_or_params)
-        if cfg_dt is not None and abs(cfg_dt - dt) > 1e-9:
-            raise ValueError(f"dt={dt} does not match the env's control period {cfg_dt}")
+    def __init__(self, quad: QuadrotorParams, layout: ObsLayout, num_envs: int, device: str | torch.device = "cpu",
+                 mode: str = "naive", dt: float = 0.01, noise_ratio: float | None = None,
+                 gains: LeeGains | None = None, ekf_params: EkfParams | None = None,
+                 planner_params: PlannerParams | None = None):
+        if not isinstance(quad, QuadrotorParams):
+            raise TypeError(f"quad must be a QuadrotorParams (got {type(quad).__name__})")
+        if not (0.0 < dt <= 0.05):
+            raise ValueError(f"dt must be in (0, 0.05] s (got {dt})")
+        layout.require(*REQUIRED_TERMS)
         self.quad = quad
+        self.layout = layout
         self.num_envs = num_envs
         self.device = torch.device(device)
         self.mode = mode
         self.dt = float(dt)
-        self.scale_pos, self.scale_vel, self.scale_ang_vel = scales
         ekf_params = ekf_params or EkfParams()
         if noise_ratio is None:
-            noise_ratio = noise_s if noise_s is not None else ekf_params.noise_ratio
+            noise_ratio = ekf_params.noise_ratio
         ekf_params = replace(ekf_params, noise_ratio=float(noise_ratio))
 
         self.lee = LeeController(quad, gains, self.device)
@@ -113,19 +107,20 @@ class LeeEkfController:
         self.wrench_applied = torch.where(m, self._hover_wrench, self.wrench_applied)
 
     def __call__(self, obs) -> torch.Tensor:
-        """``act`` on a TensorDict with a ``policy`` group (as ``tools/play.py`` passes) or on the tensor."""
+        """``act`` on a TensorDict with a ``policy`` group (as the evaluator passes) or on the tensor."""
         if not isinstance(obs, torch.Tensor):
             obs = obs["policy"]
         return self.act(obs)
 
     @torch.no_grad()
     def act(self, policy_obs: torch.Tensor) -> torch.Tensor:
-        """Actions (N, 4) in [-1, 1] for the policy observation (N, 13) of this step."""
+        """Actions (N, 4) in [-1, 1] for the policy observation (N, layout.dim) of this step."""
         o = policy_obs.to(self.device, torch.float32)
-        d = o[:, 0:3] / self.scale_pos
-        v = o[:, 3:6] / self.scale_vel
-        w = o[:, 6:9] / self.scale_ang_vel
-        q = quat_normalize(o[:, 9:13])
+        L = self.layout
+        d = L.unscale(o, "target_rel_pos")
+        v = L.unscale(o, "lin_vel")
+        w = L.unscale(o, "ang_vel")
+        q = quat_normalize(L.unscale(o, "quat"))
         empty = (o == 0).all(1)
 
         # own attitude: measurement, or (gated, dropped frame) the rigid body driven by the applied moment

@@ -1,0 +1,58 @@
+"""``uav-warp-benchmark`` / ``python tools/benchmark.py``: simulator throughput vs the number of envs.
+
+    uav-warp-benchmark --num_envs 1024,4096,16384,65536 --out docs/benchmarks_h100.json
+
+See :mod:`tasks.benchmark` for what is timed.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+
+import torch
+
+from rl.cli.common import CliParser, int_list, resolve_device, run
+from tasks.benchmark import markdown, run_benchmark
+
+
+def build_parser() -> CliParser:
+    ap = CliParser(prog="uav-warp-benchmark", description="Simulator throughput vs the number of envs.")
+    ap.add_argument("--num_envs", default="1024,4096,16384,65536", help="comma-separated env counts")
+    ap.add_argument("--steps", type=int, default=200, help="control steps per timed run (default 200)")
+    ap.add_argument("--warmup", type=int, default=20, help="untimed steps first (default 20)")
+    ap.add_argument("--repeats", type=int, default=3, help="timed runs; the median is reported (default 3)")
+    ap.add_argument("--device", default="auto", help="cpu, cuda[:i] or auto (default)")
+    ap.add_argument("--out", default=None, help="write the results as JSON here")
+    return ap
+
+
+def main(argv=None) -> dict:
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    try:
+        counts = int_list(args.num_envs, "--num_envs")
+        device = torch.device(resolve_device(args.device))
+    except ValueError as e:
+        ap.error(str(e))
+    for name, low in (("steps", 1), ("warmup", 0), ("repeats", 1)):
+        if getattr(args, name) < low:
+            ap.error(f"--{name} must be >= {low} (got {getattr(args, name)})")
+    result = run_benchmark(counts, device, args.steps, args.warmup, args.repeats, log=lambda m: print(m, flush=True))
+    result["command"] = "uav-warp-benchmark " + " ".join(argv if argv is not None else sys.argv[1:])
+    print(f"\ndevice: {result['device']}")
+    print(markdown(result))
+    if args.out:
+        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+        with open(args.out, "w") as f:
+            json.dump(result, f, indent=2)
+    return result
+
+
+def entry() -> None:
+    run(lambda argv: (main(argv), 0)[1])
+
+
+if __name__ == "__main__":
+    entry()

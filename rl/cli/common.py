@@ -1,0 +1,87 @@
+"""Shared pieces of the command-line programs: one-line errors, ``KEY=VALUE`` overrides, devices."""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import json
+import sys
+from typing import Any, NoReturn
+
+import torch
+
+
+class CliParser(argparse.ArgumentParser):
+    """``argparse`` with a one-line error (``prog: error: message``, exit status 2) instead of usage + error."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def parse_value(text: str) -> Any:
+    """``KEY=VALUE`` value: JSON, else a Python literal, else the string itself."""
+    for parse in (json.loads, ast.literal_eval):
+        try:
+            return parse(text)
+        except (ValueError, SyntaxError, TypeError, MemoryError, RecursionError):
+            continue
+    return text
+
+
+def parse_overrides(items: list[str], option: str, parser: argparse.ArgumentParser) -> dict[str, Any]:
+    """``["a.b=1", "c=x"]`` -> ``{"a": {"b": 1}, "c": "x"}``; a malformed item exits naming ``option``."""
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key or any(not p for p in key.split(".")):
+            parser.error(f"{option}: expected KEY=VALUE (dotted keys for nested options), got {item!r}")
+        parts = key.split(".")
+        node = out
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                parser.error(f"{option}: {key!r} conflicts with another override")
+        if isinstance(node.get(parts[-1]), dict):
+            parser.error(f"{option}: {key!r} conflicts with another override")
+        node[parts[-1]] = parse_value(text)
+    return out
+
+
+def resolve_device(device: str, option: str = "--device") -> str:
+    """``auto`` -> ``cuda:0`` if CUDA is available else ``cpu``; an explicit device is checked (``ValueError``
+    naming ``option`` and the visible devices)."""
+    if device == "auto":
+        return "cuda:0" if torch.cuda.is_available() else "cpu"
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, ValueError):
+        raise ValueError(f"{option} {device!r} is not a device; use cpu, cuda, cuda:<index> or auto") from None
+    if dev.type not in ("cpu", "cuda"):
+        raise ValueError(f"{option} {device!r}: only cpu and cuda devices are supported")
+    if dev.type == "cuda":
+        count = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        if count == 0:
+            raise ValueError(f"{option} {device!r}: CUDA is not available on this machine (use cpu)")
+        if dev.index is not None and dev.index >= count:
+            visible = ", ".join(f"cuda:{i}" for i in range(count))
+            raise ValueError(f"{option} {device!r}: no such CUDA device; visible: {visible}")
+        if dev.index is None:
+            return "cuda:0"
+    return device
+
+
+def int_list(text: str, option: str) -> list[int]:
+    """Comma-separated positive integers (``ValueError`` naming ``option``)."""
+    try:
+        values = [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise ValueError(f"{option} must be comma-separated integers (got {text!r})") from None
+    if not values or min(values) < 1:
+        raise ValueError(f"{option} must list integers >= 1 (got {text!r})")
+    return values
+
+
+def run(main, argv=None) -> None:
+    """Console-script wrapper: exit with ``main``'s status (an int, or 0)."""
+    status = main(argv)
+    sys.exit(status if isinstance(status, int) else 0)

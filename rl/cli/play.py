@@ -1,0 +1,129 @@
+"""``uav-warp-play`` / ``python tools/play.py``: success table of a policy or the Lee-EKF over held-out trials.
+
+Example::
+
+    uav-warp-play --checkpoint checkpoints/rpo_full_mdp.pt --scenarios table2 --trials 100 --seed 1 \\
+        --out results/rpo_full --plot results/rpo_full --usd results/rpo_full/rollout.usdc --usd_envs 16
+    uav-warp-play --controller lee_ekf:gated --scenarios table2 --trials 100 --seed 1 --out results/lee_ekf_gated
+
+The policy is evaluated with the env configuration stored in its checkpoint (observation frame, scales,
+airframe, spawn, episode length); ``--env`` / ``--episode_length_s`` override it, and every difference from
+the stored configuration is printed. See :mod:`rl.evaluate` for the trials and :mod:`tasks.evaluation` for the
+outputs: a Markdown table on stdout and ``<out>/play.json``, ``play.md``, ``play.csv`` and ``trials.csv``
+(one row per trial: outcome, start distance and height, episode length, touchdown values).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from typing import Any
+
+from rl.checkpoint import CheckpointError, load_checkpoint
+from rl.cli.common import CliParser, parse_overrides, resolve_device, run
+from rl.evaluate import CONTROLLERS, EVAL_FIELDS, check_usd, evaluate
+from tasks import SCENARIO_GROUPS, LandingEnvCfg, expand_scenarios
+from tasks.evaluation import failure_table, markdown_table, write_outputs
+from uav_warp.config import apply_overrides
+
+
+def build_parser() -> CliParser:
+    p = CliParser(prog="uav-warp-play", description="Evaluate a landing controller on held-out trajectories.")
+    p.add_argument("--checkpoint", default=None, help="full (model_<it>.pt) or small (policy_small.pt) checkpoint")
+    p.add_argument("--controller", default="policy", help=f"one of {', '.join(CONTROLLERS)} (default policy)")
+    p.add_argument("--scenarios", default="mdp",
+                   help=f"comma-separated scenario names, or {' / '.join(SCENARIO_GROUPS)} (default mdp)")
+    p.add_argument("--trials", type=int, default=100, help="trials (parallel envs) per scenario (default 100)")
+    p.add_argument("--seed", type=int, default=0, help="env seed and held-out trajectory seed (default 0)")
+    p.add_argument("--device", default="auto", help="cpu, cuda[:i] or auto (default: cuda:0 if available)")
+    p.add_argument("--out", default=None, help="output dir (default <checkpoint dir>/play)")
+    p.add_argument("--episode_length_s", type=float, default=None,
+                   help="episode limit in s (default: the checkpoint's, else 20)")
+    p.add_argument("--env", nargs="+", default=[], metavar="KEY=VALUE",
+                   help="env overrides of the evaluation envs (LandingEnvCfg fields, dotted for nested ones), e.g. "
+                        "--env obs_frame=world sim.solver=mujoco")
+    p.add_argument("--usd", default=None, help="record the first trials to this USD stage (.usdc, or .usda)")
+    p.add_argument("--usd_envs", type=int, default=16, help="trials recorded with --usd (default 16)")
+    p.add_argument("--plot", default=None, metavar="DIR", help="write landing-path and success-rate PNGs here")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    return p
+
+
+def parse_args(argv: list[str] | None = None):
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.controller not in CONTROLLERS:
+        parser.error(f"--controller {args.controller!r} is unknown; valid: {', '.join(CONTROLLERS)}")
+    if args.controller == "policy":
+        if not args.checkpoint:
+            parser.error("--checkpoint is required for --controller policy")
+        try:
+            load_checkpoint(args.checkpoint)
+        except CheckpointError as e:
+            parser.error(f"--checkpoint: {e}")
+    if args.trials < 1:
+        parser.error(f"--trials must be >= 1 (got {args.trials})")
+    try:
+        args.scenarios = expand_scenarios(args.scenarios)
+    except ValueError as e:
+        parser.error(f"--scenarios: {e}")
+    if not args.scenarios:
+        parser.error("--scenarios is empty")
+    if args.episode_length_s is not None and not args.episode_length_s > 0:
+        parser.error(f"--episode_length_s must be > 0 (got {args.episode_length_s})")
+    args.env_overrides = parse_overrides(args.env, "--env", parser)
+    fixed = sorted(set(args.env_overrides) & set(EVAL_FIELDS))
+    if fixed:
+        parser.error(f"--env {', '.join(fixed)}: set by the evaluation itself (use --trials, --seed and --scenarios)")
+    if args.episode_length_s is not None:
+        args.env_overrides["episode_length_s"] = args.episode_length_s
+    try:
+        apply_overrides(LandingEnvCfg(), args.env_overrides).validate()
+    except ValueError as e:
+        parser.error(f"--env {e}")
+    try:
+        check_usd(args.usd, args.usd_envs)
+        args.device = resolve_device(args.device)
+    except ValueError as e:
+        parser.error(str(e))
+    if args.out is None:
+        base = os.path.dirname(os.path.abspath(args.checkpoint)) if args.checkpoint else os.getcwd()
+        args.out = os.path.join(base, "play")
+    return args
+
+
+class Progress:
+    """``[play] <scenario>: <done>/<total> trials`` on stderr, at most once a second and at the end."""
+
+    def __init__(self, every_s: float = 1.0):
+        self.every_s, self.last = every_s, 0.0
+
+    def __call__(self, scenario: str, done: int, total: int) -> None:
+        now = time.monotonic()
+        if done == total or now - self.last >= self.every_s:
+            self.last = now
+            print(f"[play] {scenario}: {done}/{total} trials done", file=sys.stderr, flush=True)
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    """Evaluate, print the Markdown table, write the outputs; returns play.json's dict."""
+    args = parse_args(argv)
+    per_trial: dict = {}
+    result = evaluate(args.checkpoint, args.scenarios, trials=args.trials, seed=args.seed, device=args.device,
+                      controller=args.controller, env_overrides=args.env_overrides, usd=args.usd,
+                      usd_envs=args.usd_envs, plot_dir=args.plot, per_trial=per_trial,
+                      progress=None if args.quiet else Progress())
+    paths = write_outputs(result, args.out, per_trial)
+    print(markdown_table(result))
+    print("\n" + failure_table(result))
+    print(f"\n[play] wrote {paths['json']}")
+    return result
+
+
+def entry() -> None:
+    run(lambda argv: (main(argv), 0)[1])
+
+
+if __name__ == "__main__":
+    entry()

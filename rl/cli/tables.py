@@ -1,0 +1,138 @@
+"""``uav-warp-tables`` / ``python tools/tables.py``: the results tables and training-curve figures.
+
+From the committed checkpoints (evaluates each manifest entry on its scenario and the Lee-EKF baseline in both
+modes on the Table-2 rows, then tabulates; CPU, about an hour on 2 cores)::
+
+    uav-warp-tables --manifest checkpoints/MANIFEST.json --trials 100 --seed 1 --device cpu --out docs/tables
+
+From existing play.json files (each ``--<column>`` takes one or more; their scenarios are merged, a later file
+wins), with budget tags from train summaries::
+
+    uav-warp-tables --ppo a/play.json --rpo_full b/play.json --lee_ekf c/play.json --summaries runs --out docs/tables
+
+Figures: ``--curves`` (TensorBoard event files or a curves JSON; reward and success rate of each run ->
+``training_curves.png`` + ``training_curves.json``) and ``--scenario_curves`` (``<algo>_<scenario>`` runs -> one
+panel per scenario, ``scenario_curves.png`` + ``curves.json``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+
+from rl.cli.common import CliParser, resolve_device, run
+from rl.tables import (ABLATION_COLUMNS, TABLE2_COLUMNS, TABLE2_ROWS, load_budgets, load_curves, load_manifest,
+                       load_results, manifest_budgets, plot_curves, plot_scenario_curves, to_markdown, write_tables)
+
+COLUMNS = tuple(sorted(set(TABLE2_COLUMNS) | set(ABLATION_COLUMNS)))
+LEE_EKF_COLUMNS = {"lee_ekf": "lee_ekf:naive", "lee_ekf_gated": "lee_ekf:gated"}
+
+
+def build_parser() -> CliParser:
+    ap = CliParser(prog="uav-warp-tables", description="Assemble the results tables and training-curve figures.")
+    ap.add_argument("--manifest", default=None, metavar="JSON",
+                    help="evaluate every checkpoint of this manifest (and the Lee-EKF) and tabulate the results")
+    ap.add_argument("--trials", type=int, default=100, help="--manifest: trials per cell (default 100)")
+    ap.add_argument("--seed", type=int, default=1, help="--manifest: held-out trial seed (default 1, the test seed)")
+    ap.add_argument("--device", default="auto", help="--manifest: cpu, cuda[:i] or auto")
+    ap.add_argument("--no_lee_ekf", action="store_true", help="--manifest: leave the Lee-EKF columns out")
+    for c in COLUMNS:
+        ap.add_argument(f"--{c}", nargs="+", default=[], metavar="PLAY_JSON", help=f"play.json file(s) of {c}")
+    ap.add_argument("--summaries", nargs="+", default=[], metavar="DIR",
+                    help="folders of <algo>_<scenario>_summary.json: tag each learned cell with its budget")
+    ap.add_argument("--curves", nargs="+", default=[], metavar="FILE",
+                    help="TensorBoard event files or a curves JSON: reward and success rate per run")
+    ap.add_argument("--scenario_curves", nargs="+", default=[], metavar="FILE",
+                    help="<algo>_<scenario>.tfevents files and/or curves.json: reward per scenario panel")
+    ap.add_argument("--out", required=True, help="output directory")
+    return ap
+
+
+def evaluate_manifest(manifest_path: str, trials: int, seed: int, device: str, out: str, lee_ekf: bool = True,
+                      log=print) -> dict[str, dict[str, dict]]:
+    """Evaluate every manifest checkpoint on its scenario (and the Lee-EKF on the Table-2 rows); writes each
+    play.json under ``out/play/<name>/`` and returns ``{column: {scenario: play.json entry}}``."""
+    from rl.evaluate import evaluate
+    from tasks.evaluation import write_outputs
+
+    manifest = load_manifest(manifest_path)
+    base = os.path.dirname(os.path.abspath(manifest_path))
+    results: dict[str, dict[str, dict]] = {c: {} for c in COLUMNS}
+    jobs = [(name, "policy", os.path.join(base, e["file"]), [e["scenario"]], e["algo"])
+            for name, e in sorted(manifest["checkpoints"].items())]
+    if lee_ekf:
+        jobs += [(col, ctrl, None, list(TABLE2_ROWS), col) for col, ctrl in LEE_EKF_COLUMNS.items()]
+    for i, (name, controller, path, scenarios, column) in enumerate(jobs, 1):
+        log(f"[tables] {i}/{len(jobs)} {name}: {', '.join(scenarios)}")
+        per_trial: dict = {}
+        r = evaluate(path, scenarios, trials=trials, seed=seed, device=device, controller=controller,
+                     per_trial=per_trial, log=log)
+        if path is not None:
+            r["checkpoint"] = os.path.relpath(path)
+        write_outputs(r, os.path.join(out, "play", name), per_trial)
+        if column in results:
+            results[column].update(r["scenarios"])
+    return results
+
+
+def main(argv=None) -> dict:
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    for c in COLUMNS:
+        for p in getattr(args, c):
+            if not os.path.isfile(p):
+                ap.error(f"--{c}: no such file {p!r}")
+    for opt in ("curves", "scenario_curves"):
+        for p in getattr(args, opt):
+            if not os.path.isfile(p):
+                ap.error(f"--{opt}: no such file {p!r}")
+    for d in args.summaries:
+        if not os.path.isdir(d):
+            ap.error(f"--summaries: no such directory {d!r}")
+    if args.trials < 1:
+        ap.error(f"--trials must be >= 1 (got {args.trials})")
+    manifest = None
+    if args.manifest is not None:
+        if any(getattr(args, c) for c in COLUMNS):
+            ap.error("--manifest evaluates every column itself: give either --manifest or play.json files")
+        try:
+            manifest = load_manifest(args.manifest)
+            args.device = resolve_device(args.device)
+        except (OSError, ValueError) as e:
+            ap.error(f"--manifest: {e}")
+    try:
+        results = {c: load_results(getattr(args, c)) for c in COLUMNS}
+        budgets = load_budgets(args.summaries)
+    except (OSError, ValueError) as e:
+        ap.error(str(e))
+    if manifest is not None:
+        results = evaluate_manifest(args.manifest, args.trials, args.seed, args.device, args.out,
+                                    lee_ekf=not args.no_lee_ekf,
+                                    log=lambda msg: print(msg, file=sys.stderr, flush=True))
+        budgets = {**budgets, **manifest_budgets(manifest)}
+    out = write_tables(results, budgets, args.out)
+    if args.curves:
+        curves = load_curves(args.curves)
+        with open(os.path.join(args.out, "training_curves.json"), "w", encoding="utf-8") as f:
+            json.dump(curves, f, separators=(",", ":"))
+        out["curves"] = plot_curves(curves, os.path.join(args.out, "training_curves.png"))
+    if args.scenario_curves:
+        curves = load_curves(args.scenario_curves)
+        with open(os.path.join(args.out, "curves.json"), "w", encoding="utf-8") as f:
+            json.dump(curves, f, separators=(",", ":"))
+        out["scenario_curves"] = plot_scenario_curves(curves, os.path.join(args.out, "scenario_curves.png"))
+    with open(os.path.join(args.out, "tables.json"), "w", encoding="utf-8") as f:
+        json.dump(out, f, indent=2)
+    print(to_markdown(out["table2"]))
+    print()
+    print(to_markdown(out["ablation"]))
+    return out
+
+
+def entry() -> None:
+    run(lambda argv: (main(argv), 0)[1])
+
+
+if __name__ == "__main__":
+    entry()

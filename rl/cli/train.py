@@ -1,0 +1,124 @@
+"""``uav-warp-train`` / ``python tools/train.py``: train a landing policy with rsl_rl (PPO / RPO / ablations).
+
+Examples::
+
+    uav-warp-train                                          # rpo_full, mdp, 4096 envs, 500 iterations
+    uav-warp-train --algo ppo --num_envs 1024 --max_iterations 200 --run_name baseline
+    uav-warp-train --scenario flicker_0.3 --init_from checkpoints/rpo_full_mdp.pt
+    uav-warp-train --resume logs/rpo_full/mdp/<run>/model_250.pt
+    uav-warp-train --algo rpo --env spawn_radius=2.0 sim.solver=mujoco --agent algorithm.rpo_alpha=0.3
+    torchrun --nproc_per_node=2 tools/train.py --distributed --num_envs 4096   # one env batch per GPU (NCCL)
+
+Outputs: see :mod:`rl.training`. Ctrl-C saves a checkpoint and exits with status 130.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+
+from rl.checkpoint import CheckpointError, load_checkpoint
+from rl.cli.common import CliParser, parse_overrides, resolve_device, run
+from rl.configs import ALGOS, DEFAULT_ALGO, make_agent_cfg
+from rl.training import TrainError, TrainOptions, distributed_setup, train
+from tasks import LandingEnvCfg, scenario_sensor_cfg
+from uav_warp.config import apply_overrides
+
+LOGGERS = ("tensorboard", "wandb")
+
+
+def build_parser() -> CliParser:
+    p = CliParser(prog="uav-warp-train", description="Train a UAV landing policy with rsl_rl.")
+    p.add_argument("--num_envs", type=int, default=4096, help="parallel environments (default 4096)")
+    p.add_argument("--algo", default=DEFAULT_ALGO, help=f"one of {', '.join(ALGOS)} (default {DEFAULT_ALGO})")
+    p.add_argument("--scenario", default="mdp", help="observation scenario, e.g. mdp, flicker_0.3, noise_0.2")
+    p.add_argument("--max_iterations", type=int, default=500, help="learning iterations (default 500)")
+    p.add_argument("--seed", type=int, default=0, help="seed of torch, numpy and the env (default 0)")
+    p.add_argument("--device", default="auto", help="cpu, cuda[:i] or auto (default: cuda:0 if available)")
+    p.add_argument("--run_name", default="", help="suffix of the default log dir; shown in the console log")
+    p.add_argument("--log_dir", default=None, help="output dir (default logs/<algo>/<scenario>/<time>[_<run>])")
+    p.add_argument("--init_from", default=None, metavar="CKPT",
+                   help="initialise actor (and critic if compatible) from a full or small checkpoint; "
+                        "fresh optimizer and iteration counter (fine-tuning)")
+    p.add_argument("--resume", default=None, metavar="CKPT",
+                   help="resume an rsl_rl checkpoint (weights, optimizer, iteration)")
+    p.add_argument("--logger", default="tensorboard", help="tensorboard or wandb")
+    p.add_argument("--episode_length_s", type=float, default=None, help="episode limit in s (env default 20)")
+    p.add_argument("--distributed", action="store_true",
+                   help="multi-GPU via torchrun: one process and one env batch per GPU, rsl_rl averages gradients")
+    p.add_argument("--env", nargs="+", default=[], metavar="KEY=VALUE",
+                   help="env overrides (LandingEnvCfg fields, dotted for nested ones), e.g. --env spawn_radius=2.0 "
+                        "sim.solver=mujoco quadrotor.mass=2.2 (values: JSON / Python literals, else strings)")
+    p.add_argument("--agent", nargs="+", default=[], metavar="KEY=VALUE",
+                   help="agent config overrides with dotted keys, e.g. --agent algorithm.learning_rate=3e-4 "
+                        "actor.distribution_cfg.init_std=0.3 num_steps_per_env=24")
+    return p
+
+
+def parse_args(argv: list[str] | None = None) -> TrainOptions:
+    """Parse and validate options; an invalid one exits with status 2 and one line naming it."""
+    parser = build_parser()
+    a = parser.parse_args(argv)
+    if a.num_envs < 1:
+        parser.error(f"--num_envs must be >= 1 (got {a.num_envs})")
+    if a.algo not in ALGOS:
+        parser.error(f"--algo {a.algo!r} is unknown; valid: {', '.join(ALGOS)}")
+    if a.max_iterations < 0:
+        parser.error(f"--max_iterations must be >= 0 (got {a.max_iterations})")
+    if a.logger not in LOGGERS:
+        parser.error(f"--logger {a.logger!r} is unknown; valid: {', '.join(LOGGERS)}")
+    if a.logger == "wandb" and importlib.util.find_spec("wandb") is None:
+        parser.error("--logger wandb needs the 'wandb' package, which is not installed")
+    if a.episode_length_s is not None and not a.episode_length_s > 0:
+        parser.error(f"--episode_length_s must be > 0 (got {a.episode_length_s})")
+    if a.init_from and a.resume:
+        parser.error("--init_from and --resume are exclusive")
+    try:
+        scenario_sensor_cfg(a.scenario)
+    except ValueError as e:
+        parser.error(f"--scenario: {e}")
+    env_overrides = parse_overrides(a.env, "--env", parser)
+    if a.episode_length_s is not None:
+        env_overrides["episode_length_s"] = a.episode_length_s
+    try:
+        apply_overrides(LandingEnvCfg(), env_overrides)
+    except ValueError as e:
+        parser.error(f"--env {e}")
+    agent_overrides = parse_overrides(a.agent, "--agent", parser)
+    try:
+        make_agent_cfg(a.algo, **agent_overrides)
+    except ValueError as e:
+        parser.error(f"--agent {e}")
+    try:
+        dist, device, seed = distributed_setup(a.distributed, a.device, a.seed)
+        device = resolve_device(device)
+    except ValueError as e:
+        parser.error(str(e))
+    for opt in ("init_from", "resume"):
+        path = getattr(a, opt)
+        if path:
+            try:
+                load_checkpoint(path)
+            except CheckpointError as e:
+                parser.error(f"--{opt}: {e}")
+    return TrainOptions(num_envs=a.num_envs, algo=a.algo, scenario=a.scenario, max_iterations=a.max_iterations,
+                        seed=seed, device=device, run_name=a.run_name, log_dir=a.log_dir, init_from=a.init_from,
+                        resume=a.resume, logger=a.logger, env_overrides=env_overrides,
+                        agent_overrides=agent_overrides, dist=dist)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Parse ``argv``, train; exit status 0, or 130 when interrupted with Ctrl-C."""
+    opts = parse_args(argv)
+    try:
+        summary, _ = train(opts)
+    except TrainError as e:
+        build_parser().error(str(e))
+    return 130 if summary and summary.get("interrupted") else 0
+
+
+def entry() -> None:
+    run(main)
+
+
+if __name__ == "__main__":
+    entry()

@@ -1,0 +1,203 @@
+"""Evaluate a trained policy or the Lee-EKF baseline on seeded held-out trials (what ``uav-warp-play`` runs).
+
+For each scenario :func:`evaluate` builds ``make_env(scenario, num_envs=trials, trajectory_set="heldout",
+heldout_seed=seed, seed=seed)`` — with the env configuration stored in the policy's checkpoint, so that it
+observes, flies and is scaled as it was trained — and runs the deterministic controller (Gaussian mean;
+recurrent state reset at every episode boundary) until every env has finished its first episode: ``trials``
+independent trials. A trial succeeds if the UAV lands on the deck before any crash or out-of-range.
+
+Controllers: :data:`CONTROLLERS` maps names to factories ``(env, checkpoint, device) -> Controller``
+(``policy``: a checkpoint; ``lee_ekf`` / ``lee_ekf:naive``: every frame is a measurement, like the reference
+baseline; ``lee_ekf:gated``: empty frames and chi-square outliers skipped).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from typing import Any
+
+import torch
+
+from rl.checkpoint import build_actor, load_checkpoint
+from tasks import LandingEnvCfg, make_env
+from tasks.evaluation import Controller, TrialObserver, per_trial_rows, run_trials, trial_metrics
+from tasks.evaluation.observers import PlotObserver, UsdObserver
+from uav_warp.config import apply_overrides
+
+EVAL_FIELDS = ("num_envs", "seed", "scenario", "sensors", "trajectory_set", "heldout_seed", "heldout_count")
+"""Env fields an evaluation sets itself; every other field comes from the checkpoint's stored env config."""
+
+
+class PolicyController:
+    """A trained rsl_rl actor (deterministic mean action) from :func:`rl.checkpoint.load_checkpoint`'s dict."""
+
+    def __init__(self, checkpoint: dict, env, device: str | torch.device) -> None:
+        if checkpoint["agent_cfg"] is None:
+            raise ValueError(f"{checkpoint['path']}: full checkpoint without params/agent.json next to it; "
+                             "cannot rebuild the actor (use the run's policy_small.pt)")
+        self.checkpoint = checkpoint
+        self.actor = build_actor(checkpoint["agent_cfg"], env.get_observations().to(device), env.num_actions, device,
+                                 checkpoint["actor_state_dict"])
+        self.device = device
+
+    def reset(self, dones: torch.Tensor | None = None) -> None:
+        self.actor.reset(dones)
+
+    def __call__(self, obs) -> torch.Tensor:
+        return self.actor(obs.to(self.device))
+
+
+def lee_ekf_controller(env, mode: str = "naive") -> Controller:
+    """The Lee-EKF baseline for ``env``: its airframe, policy-observation layout, control period and noise ratio."""
+    from uav_warp.control import LeeEkfController
+
+    return LeeEkfController(env.cfg.quadrotor, env.obs_layouts["policy"], env.num_envs, env.device, mode=mode,
+                            dt=env.cfg.sim.dt, noise_ratio=env.cfg.sensors.noise_s)
+
+
+ControllerFactory = Callable[[Any, "dict | None", str], Controller]
+
+CONTROLLERS: dict[str, ControllerFactory] = {
+    "policy": lambda env, ckpt, device: PolicyController(ckpt, env, device),
+    "lee_ekf": lambda env, ckpt, device: lee_ekf_controller(env, "naive"),
+    "lee_ekf:naive": lambda env, ckpt, device: lee_ekf_controller(env, "naive"),
+    "lee_ekf:gated": lambda env, ckpt, device: lee_ekf_controller(env, "gated"),
+}
+"""Controller name -> factory ``(env, checkpoint dict or None, device) -> Controller``."""
+
+
+def stored_env_overrides(stored: dict | None, overrides: dict[str, Any] | None = None,
+                         log: Callable[[str], None] = print) -> dict[str, Any]:
+    """The env overrides that rebuild a checkpoint's training env for evaluation.
+
+    ``stored``: the checkpoint's env config dict (``None``: none stored). Evaluation fields (:data:`EVAL_FIELDS`) are
+    dropped; fields the stored config lacks (an older format) take today's default, and ``overrides`` (``--env``)
+    replace stored values. Every default taken and every override of a different stored value is reported through
+    ``log``, so that an evaluation never differs silently from how the policy was trained.
+    """
+    overrides = dict(overrides or {})
+    fixed = sorted(set(overrides) & set(EVAL_FIELDS))
+    if fixed:
+        raise ValueError(f"env option(s) {fixed} are set by the evaluation itself (trials, seed and scenarios choose "
+                         "them); remove them from the overrides")
+    if stored is None:
+        if overrides:
+            log(f"[play] env overrides (the checkpoint stores no env config): {_fmt(overrides)}")
+        return overrides
+    defaults = LandingEnvCfg().to_dict()
+    out: dict[str, Any] = {}
+    for key, value in stored.items():
+        if key in EVAL_FIELDS:
+            continue
+        if key not in defaults:
+            log(f"[play] the checkpoint's env config has {key}={value!r}, which this version does not know: ignored")
+            continue
+        out[key] = value
+    for key in defaults:
+        if key not in EVAL_FIELDS and key not in stored and key not in overrides:
+            log(f"[play] the checkpoint's env config has no {key!r} (an older format): using the default "
+                f"{key}={defaults[key]!r}")
+    for key, value in overrides.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            value = {**out[key], **value}  # a nested override changes only the fields it names
+        if key in stored and _normal(stored[key]) != _normal(value):
+            log(f"[play] override: {key}={value!r} (the checkpoint was trained with {key}={stored[key]!r})")
+        out[key] = value
+    return out
+
+
+def _normal(value):
+    """JSON-like normal form (dataclasses as dicts, tuples as lists) for comparing stored and given values."""
+    import dataclasses
+    import json
+
+    if dataclasses.is_dataclass(value):
+        value = dataclasses.asdict(value)
+    return json.loads(json.dumps(value, default=str))
+
+
+def _fmt(d: dict) -> str:
+    return " ".join(f"{k}={v!r}" for k, v in d.items())
+
+
+def evaluate(
+    checkpoint: str | None,
+    scenarios: list[str],
+    trials: int = 100,
+    seed: int = 0,
+    device: str = "cpu",
+    controller: str = "policy",
+    env_overrides: dict[str, Any] | None = None,
+    usd: str | None = None,
+    usd_envs: int = 16,
+    plot_dir: str | None = None,
+    per_trial: dict[str, list[dict[str, Any]]] | None = None,
+    log: Callable[[str], None] = print,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> dict[str, Any]:
+    """Evaluate ``controller`` (default: the policy in ``checkpoint``) on each scenario; returns play.json's dict.
+
+    ``per_trial``: if given, filled with scenario -> per-trial rows (what ``trials.csv`` holds).
+    ``usd``: record the first ``usd_envs`` trials of each scenario to this stage (``<stem>_<scenario><ext>``
+    when several scenarios run); ``plot_dir``: write ``<scenario>_paths.png`` per scenario and, for several
+    scenarios, ``success_rates.png``. ``log`` receives notes on the env configuration, ``progress(scenario,
+    done, total)`` the number of finished trials.
+    """
+    if controller not in CONTROLLERS:
+        raise ValueError(f"unknown controller {controller!r}; valid: {', '.join(CONTROLLERS)}")
+    check_usd(usd, usd_envs)
+    ckpt = None
+    overrides = dict(env_overrides or {})
+    if controller == "policy":
+        if checkpoint is None:
+            raise ValueError("the policy controller needs a checkpoint")
+        ckpt = load_checkpoint(checkpoint, map_location=device)  # loaded once for all scenarios
+        overrides = stored_env_overrides(ckpt["env_cfg"], overrides, log)
+    apply_overrides(LandingEnvCfg(), overrides)  # a wrong key or type fails before any env is built
+    result: dict[str, Any] = {
+        "scenarios": {},
+        "checkpoint": checkpoint,
+        "controller": controller,
+        "seed": seed,
+        "trials": trials,
+        "device": str(device),
+        "trajectory_set": "heldout",
+        "env_overrides": dict(env_overrides or {}),
+    }
+    for scenario in scenarios:
+        torch.manual_seed(seed)
+        env = make_env(scenario=scenario, num_envs=trials, device=device, seed=seed, trajectory_set="heldout",
+                       heldout_seed=seed, **overrides)
+        ctrl = CONTROLLERS[controller](env, ckpt, device)
+        observers: list[TrialObserver] = []
+        if usd:
+            stem, ext = os.path.splitext(usd)
+            observers.append(UsdObserver(usd if len(scenarios) == 1 else f"{stem}_{scenario}{ext}", usd_envs))
+        if plot_dir:
+            observers.append(PlotObserver(os.path.join(plot_dir, f"{scenario}_paths.png"), 6,
+                                          f"{controller} on {scenario} (held-out seed {seed})"))
+        report = (lambda done, total, s=scenario: progress(s, done, total)) if progress else None
+        records = run_trials(env, ctrl, observers=tuple(observers), progress=report)
+        result["scenarios"][scenario] = trial_metrics(records)
+        if per_trial is not None:
+            per_trial[scenario] = per_trial_rows(records)
+    if plot_dir and len(scenarios) > 1:
+        from tasks.evaluation.plots import plot_success_bars
+
+        m = result["scenarios"]
+        plot_success_bars(os.path.join(plot_dir, "success_rates.png"), list(m), [m[s]["success_rate"] for s in m],
+                          [m[s]["success_ci95"] for s in m], f"{controller}: successful landings ({trials} trials)")
+    return result
+
+
+def check_usd(usd: str | None, usd_envs: int) -> None:
+    """ValueError naming ``--usd`` / ``--usd_envs`` when the stage path or the recorded-trial count is invalid."""
+    if usd and os.path.splitext(usd)[1] not in (".usdc", ".usda", ".usd"):
+        raise ValueError(f"--usd must end in .usdc, .usda or .usd (got {usd!r})")
+    if usd_envs < 1:
+        raise ValueError(f"--usd_envs must be >= 1 (got {usd_envs})")
+
+
+__all__ = ["CONTROLLERS", "EVAL_FIELDS", "PolicyController", "check_usd", "evaluate", "lee_ekf_controller",
+           "stored_env_overrides"]

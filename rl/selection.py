@@ -1,0 +1,72 @@
+"""Model selection on validation trials: the best of a run's saved checkpoints.
+
+A fine-tuning run's training success often peaks before its last iteration and then slides. This evaluates the
+rsl_rl checkpoints ``model_<it>.pt`` a run saved every ``save_interval`` iterations with :func:`rl.evaluate.evaluate`
+on held-out trials of a *validation* seed (the published tables use test seed 1; selection uses seed 11) and
+keeps the one with the most successes; ties go to the later iteration. An ``incumbent`` policy competes on the
+same trials and is kept only when it lands strictly more.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from rl.checkpoint import load_checkpoint, small_copy
+from rl.evaluate import evaluate
+
+_MODEL = re.compile(r"^model_(\d+)\.pt$")
+
+
+def candidates(log_dir: Path, every: int, min_iteration: int) -> list[tuple[int, Path]]:
+    """``(iteration, path)`` of the saved checkpoints to evaluate, oldest first: every ``every``-th iteration
+    from ``min_iteration`` on, and always the last one."""
+    saved = sorted((int(m[1]), log_dir / f) for f in os.listdir(log_dir) if (m := _MODEL.match(f)))
+    if not saved:
+        raise FileNotFoundError(f"--log_dir {log_dir}: no model_<iteration>.pt checkpoints")
+    last = saved[-1][0]
+    return [(it, p) for it, p in saved if it == last or (it >= min_iteration and it % every == 0)]
+
+
+def pick(scores: dict[int, int]) -> int:
+    """The iteration with the most successes; the later one on ties."""
+    return max(scores, key=lambda it: (scores[it], it))
+
+
+def pick_checkpoint(log_dir: str | Path, scenario: str, trials: int = 100, seed: int = 11, every: int = 100,
+                    min_iteration: int = 100, device: str = "cpu", env_overrides: dict | None = None,
+                    incumbent: str | None = None, log: Callable[[str], None] = print) -> dict[str, Any]:
+    """Evaluate the candidates of ``log_dir`` (and ``incumbent``) on the same validation trials; writes
+    ``log_dir/pick.json`` and the choice as the small checkpoint ``log_dir/policy_best.pt``; returns pick.json's dict."""
+    log_dir = Path(log_dir)
+    paths = dict(candidates(log_dir, every, min_iteration))
+
+    def successes(path: str, label: str) -> int:
+        row = evaluate(path, [scenario], trials=trials, seed=seed, device=device, env_overrides=env_overrides,
+                       log=lambda msg: None)
+        n = row["scenarios"][scenario]["successes"]
+        log(f"[pick] {label}: {n}/{trials} on {scenario} (seed {seed})")
+        return n
+
+    scores = {it: successes(str(path), f"iteration {it}") for it, path in paths.items()}
+    best = pick(scores)
+    info = {"scenario": scenario, "trials": trials, "seed": seed, "device": device,
+            "successes": {str(it): n for it, n in scores.items()}, "iteration": best,
+            "last_iteration": max(scores), "checkpoint": paths[best].name}
+    chosen_path = paths[best]
+    if incumbent is not None:
+        held = successes(incumbent, f"incumbent {incumbent}")
+        info["incumbent"] = {"checkpoint": incumbent, "successes": held}
+        info["chosen"] = "incumbent" if held > scores[best] else "run"
+        if info["chosen"] == "incumbent":
+            chosen_path = Path(incumbent)
+    small_copy(load_checkpoint(str(chosen_path)), str(log_dir / "policy_best.pt"), infos={"pick": info})
+    (log_dir / "pick.json").write_text(json.dumps(info, indent=1) + "\n")
+    kept = "the incumbent" if info.get("chosen") == "incumbent" else f"iteration {best}"
+    log(f"[pick] chose {kept} (run's best {scores[best]}/{trials}; last {scores[max(scores)]}) -> "
+        f"{log_dir / 'policy_best.pt'}")
+    return info

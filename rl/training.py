@@ -1,0 +1,287 @@
+"""Training glue: an rsl_rl ``OnPolicyRunner`` on the landing env, with the run's artefacts.
+
+:func:`train` takes a :class:`TrainOptions` and writes into ``log_dir`` (default
+``logs/<algo>/<scenario>/<timestamp>[_<run_name>]`` under the working directory):
+
+- ``model_<it>.pt``: rsl_rl checkpoints (every ``save_interval`` iterations and at the end / on Ctrl-C),
+- ``params/env.json``, ``params/agent.json``: the full env and agent (runner) configs,
+- TensorBoard (or W&B) scalars: rsl_rl's losses, rewards and ``Episode/*`` env logs, plus
+  ``Landing/success_rate``, ``Landing/crash_rate``, ... exact per-iteration outcome rates,
+- ``policy_small.pt``: actor + critic weights (with normalisers), agent and env config; no optimizer,
+- ``summary.json``: what started it (``init_from`` / ``resume``, agent overrides, observation frame),
+  iterations, env steps, wall time, steps/s, final success / crash rates.
+
+Ctrl-C stops training after saving a checkpoint, the small checkpoint and the summary.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import json
+import os
+import random
+import statistics
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+
+from rl.checkpoint import SMALL_FORMAT, CheckpointError, load_checkpoint, read_checkpoint_file, save_small_checkpoint
+from rl.configs import DEFAULT_ALGO, make_agent_cfg
+from rl.episode_stats import LandingStatsEnv
+
+WANDB_PROJECT = "uav-warp"
+
+
+@dataclass
+class TrainOptions:
+    """One training run (what ``uav-warp-train`` / ``tools/train.py`` parse their options into)."""
+
+    num_envs: int = 4096
+    algo: str = DEFAULT_ALGO
+    scenario: str = "mdp"
+    max_iterations: int = 500
+    seed: int = 0
+    device: str = "cpu"
+    run_name: str = ""
+    log_dir: str | None = None
+    init_from: str | None = None
+    """Initialise actor (and critic if compatible) from a checkpoint; fresh optimizer and iteration counter."""
+    resume: str | None = None
+    """Resume an rsl_rl checkpoint (weights, optimizer, iteration)."""
+    logger: str = "tensorboard"
+    env_overrides: dict[str, Any] = field(default_factory=dict)
+    """``make_env`` overrides (``LandingEnvCfg`` fields; nested ones as dicts)."""
+    agent_overrides: dict[str, Any] = field(default_factory=dict)
+    """``make_agent_cfg`` overrides (nested dicts)."""
+    dist: dict[str, Any] = field(default_factory=lambda: {"rank": 0, "local_rank": 0, "world_size": 1,
+                                                          "is_main": True})
+    """Multi-GPU rank settings (:func:`distributed_setup`)."""
+
+
+class TrainError(ValueError):
+    """A training option that cannot be honoured (the message names the option)."""
+
+
+def distributed_setup(distributed: bool, device: str, seed: int, environ=None) -> tuple[dict[str, Any], str, int]:
+    """Per-rank settings for ``torchrun --nproc_per_node=K tools/train.py --distributed``: ``(dist, device, seed)``.
+
+    Reads torchrun's ``WORLD_SIZE``, ``RANK`` and ``LOCAL_RANK``; the device becomes ``cuda:<LOCAL_RANK>``
+    (rsl_rl's multi-GPU mode requires it and uses NCCL, so there is no CPU variant) and the seed ``seed + RANK``
+    (each rank simulates different episodes). Only rank 0 logs and writes files (``dist["is_main"]``). Without
+    ``distributed`` a ``WORLD_SIZE`` > 1 is an error, since rsl_rl would silently switch to distributed mode.
+    Raises :class:`TrainError` naming the option.
+    """
+    env = os.environ if environ is None else environ
+    world = int(env.get("WORLD_SIZE", "1"))
+    if not distributed:
+        if world > 1:
+            raise TrainError(f"WORLD_SIZE={world} is set (torchrun?) but --distributed is not given")
+        return {"rank": 0, "local_rank": 0, "world_size": 1, "is_main": True}, device, seed
+    if "RANK" not in env or "LOCAL_RANK" not in env or "WORLD_SIZE" not in env:
+        raise TrainError("--distributed must run under torchrun (WORLD_SIZE, RANK and LOCAL_RANK are not set)")
+    rank, local = int(env["RANK"]), int(env["LOCAL_RANK"])
+    if not (0 <= rank < world and 0 <= local < world):
+        raise TrainError(f"--distributed: RANK={rank} / LOCAL_RANK={local} must be in [0, WORLD_SIZE={world})")
+    if device not in ("auto", f"cuda:{local}"):
+        raise TrainError(f"--device {device!r} conflicts with --distributed (rank {rank} uses cuda:{local})")
+    return {"rank": rank, "local_rank": local, "world_size": world, "is_main": rank == 0}, f"cuda:{local}", seed + rank
+
+
+def seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    torch.manual_seed(seed)
+    if torch.cuda.is_available():
+        torch.cuda.manual_seed_all(seed)
+
+
+def default_log_dir(algo: str, scenario: str, run_name: str = "") -> str:
+    """``logs/<algo>/<scenario>/<timestamp>[_<run_name>]`` under the working directory."""
+    stamp = datetime.datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
+    return os.path.join(os.getcwd(), "logs", algo, scenario, stamp + (f"_{run_name}" if run_name else ""))
+
+
+def env_cfg_dict(env) -> dict[str, Any]:
+    """The env config as a JSON-able dict (``cfg.to_dict()`` of ``LandingEnvCfg``)."""
+    cfg = env.cfg
+    if hasattr(cfg, "to_dict"):
+        d = cfg.to_dict()
+    elif dataclasses.is_dataclass(cfg):
+        d = dataclasses.asdict(cfg)
+    else:
+        d = dict(cfg)
+    return json.loads(json.dumps(d, default=str))
+
+
+def write_json(path: str, data: Any) -> None:
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    with open(path, "w", encoding="utf-8") as f:
+        json.dump(data, f, indent=2, default=str)
+        f.write("\n")
+
+
+def make_training_env(opts: TrainOptions):
+    """Build the env of a run; a wrong env option raises :class:`TrainError` naming it."""
+    from tasks import make_env
+
+    try:
+        return make_env(scenario=opts.scenario, num_envs=opts.num_envs, device=opts.device, seed=opts.seed,
+                        **opts.env_overrides)
+    except (ValueError, TypeError) as e:
+        raise TrainError(f"--env: {e}") from None
+
+
+def check_resumable(path: str, device: str = "cpu") -> None:
+    """:class:`TrainError` naming ``--resume`` unless ``path`` is a full rsl_rl checkpoint (with optimizer state)."""
+    try:
+        raw = read_checkpoint_file(path, device)
+    except CheckpointError as e:
+        raise TrainError(f"--resume: {e}") from None
+    if raw.get("format") == SMALL_FORMAT:
+        raise TrainError(f"--resume {path}: a small checkpoint has no optimizer state; use --init_from to fine-tune "
+                         "from it")
+    missing = [k for k in ("actor_state_dict", "optimizer_state_dict", "iter") if k not in raw]
+    if missing:
+        raise TrainError(f"--resume {path}: not an rsl_rl training checkpoint (missing {missing})")
+
+
+def _init_from(runner, path: str) -> None:
+    """Load actor (strict) and, when shapes match, critic weights of another policy for fine-tuning."""
+    try:
+        ckpt = load_checkpoint(path, map_location=runner.device)
+    except CheckpointError as e:
+        raise TrainError(f"--init_from: {e}") from None
+    try:
+        runner.alg._raw_actor.load_state_dict(ckpt["actor_state_dict"], strict=True)
+    except RuntimeError as e:
+        raise TrainError(f"--init_from {path}: its actor does not match --algo's actor "
+                         f"({' '.join(str(e).split())[:200]})") from None
+    critic_sd = ckpt.get("critic_state_dict")
+    try:
+        if critic_sd is None:
+            raise RuntimeError("checkpoint has no critic")
+        runner.alg._raw_critic.load_state_dict(critic_sd, strict=True)
+        print(f"[train] --init_from: loaded actor and critic from {path} ({ckpt['kind']} checkpoint)")
+    except RuntimeError as e:
+        print(f"[train] --init_from: loaded actor from {path}; critic left fresh ({' '.join(str(e).split())[:200]})")
+
+
+def train(args: TrainOptions):
+    """Run one training; returns ``(summary, runner)`` (``summary`` is None on ranks other than 0)."""
+    from rsl_rl.runners import OnPolicyRunner
+
+    seed_everything(args.seed)
+    log_dir = os.path.abspath(args.log_dir or default_log_dir(args.algo, args.scenario, args.run_name))
+    logger_cfg: Any = "tensorboard"
+    if args.logger == "wandb":
+        logger_cfg = {"class_name": "WandbLogWriter", "project_name": WANDB_PROJECT}
+    overrides = args.agent_overrides
+    agent_cfg = make_agent_cfg(args.algo, **overrides)
+    agent_cfg.update(max_iterations=args.max_iterations, seed=args.seed, run_name=args.run_name, logger=logger_cfg)
+
+    env = make_training_env(args)
+    dist_over = overrides.get("actor", {}).get("distribution_cfg", {})
+    q = getattr(env.cfg, "quadrotor", None)
+    if q is not None and "init_mean" not in dist_over and "init_mean" in agent_cfg["actor"].get("distribution_cfg", {}):
+        agent_cfg["actor"]["distribution_cfg"]["init_mean"] = q.hover_action
+    stats_env = LandingStatsEnv(env, agent_cfg["num_steps_per_env"])
+    runner = OnPolicyRunner(stats_env, agent_cfg, log_dir=log_dir, device=args.device)
+    runner.add_git_repo_to_log(os.path.dirname(os.path.abspath(__file__)))  # recorded if run from a checkout
+
+    if args.resume:
+        check_resumable(args.resume, args.device)
+        runner.load(args.resume, map_location=args.device)
+        print(f"[train] resumed {args.resume} at iteration {runner.current_learning_iteration}")
+    elif args.init_from:
+        _init_from(runner, args.init_from)
+
+    dist = args.dist
+    env_cfg = env_cfg_dict(env)
+    if dist["is_main"]:
+        write_json(os.path.join(log_dir, "params", "env.json"), env_cfg)
+        write_json(os.path.join(log_dir, "params", "agent.json"), runner.cfg)
+
+    # Count completed policy updates (exact even when interrupted mid-iteration).
+    updates = {"n": 0}
+    alg_update = runner.alg.update
+
+    def counting_update():
+        out = alg_update()
+        updates["n"] += 1
+        return out
+
+    runner.alg.update = counting_update  # type: ignore[method-assign]
+
+    interrupted = False
+    checkpoint = None
+    t0 = time.time()
+    try:
+        runner.learn(num_learning_iterations=args.max_iterations, init_at_random_ep_len=True)
+        checkpoint = os.path.join(log_dir, f"model_{runner.current_learning_iteration}.pt")
+    except KeyboardInterrupt:
+        interrupted = True
+        checkpoint = os.path.join(log_dir, f"model_{runner.current_learning_iteration}_interrupted.pt")
+        if dist["is_main"]:
+            runner.save(checkpoint)
+        print(f"\n[train] interrupted: saved {checkpoint}")
+    wall = time.time() - t0
+    writer = runner.logger.writer
+    if writer is not None:
+        if interrupted:
+            runner.logger.stop_logging_writer()  # learn() does this itself when it finishes
+        if hasattr(writer, "close"):
+            writer.close()  # flush TensorBoard events now
+
+    if not dist["is_main"]:
+        return None, runner  # rank 0 writes the checkpoint and the summary
+    small = save_small_checkpoint(
+        os.path.join(log_dir, "policy_small.pt"), runner.alg._raw_actor, runner.alg._raw_critic, runner.cfg,
+        env_cfg, runner.current_learning_iteration,
+        infos={"algo": args.algo, "scenario": args.scenario, "seed": args.seed},
+    )
+
+    env_steps = stats_env._steps * env.num_envs * dist["world_size"]
+    stats = stats_env.summary(last=10)
+    final = stats["final"]
+    summary = {
+        "algo": args.algo,
+        "scenario": args.scenario,
+        "num_envs": env.num_envs,
+        "world_size": dist["world_size"],
+        "device": args.device,
+        "seed": args.seed,
+        "init_from": args.init_from,
+        "resume": args.resume,
+        "agent_overrides": overrides,
+        "obs_frame": env_cfg.get("obs_frame"),
+        "iterations": updates["n"],
+        "last_iteration": runner.current_learning_iteration,
+        "env_steps": env_steps,
+        "wall_time_s": wall,
+        "steps_per_s": env_steps / wall if wall > 0 else None,
+        "success_rate": final["success_rate"],
+        "crash_rate": final["crash_rate"],
+        "out_of_range_rate": final["out_of_range_rate"],
+        "time_out_rate": final["time_out_rate"],
+        "final_window": {"iterations": stats["window_iterations"], "episodes": final["episodes"]},
+        "whole_run": stats["whole_run"],
+        "mean_episode_reward": statistics.mean(runner.logger.rewbuffer) if runner.logger.rewbuffer else None,
+        "mean_step_reward_first": stats["mean_step_reward_first"],
+        "mean_step_reward_last": stats["mean_step_reward_last"],
+        "interrupted": interrupted,
+        "checkpoint": checkpoint,
+        "small_checkpoint": small,
+        "log_dir": log_dir,
+    }
+    write_json(os.path.join(log_dir, "summary.json"), summary)
+    sr = summary["success_rate"]
+    print(f"[train] {summary['iterations']} iterations, {env_steps} env steps in {wall:.1f} s "
+          f"({summary['steps_per_s'] or 0:.0f} steps/s); success rate "
+          f"{'n/a' if sr is None else f'{sr:.3f}'}; outputs in {log_dir}")
+    return summary, runner
+
+

@@ -1,0 +1,162 @@
+"""Bad inputs: every CLI option and config field with a wrong type, range or name gives one line naming it.
+
+Each case runs a program's option parsing in-process and asserts exit status 2 and a single stderr line that
+names the option (no traceback, no usage block); library entry points (``make_env``, ``env.step``,
+``make_agent_cfg``) raise ``ValueError`` / ``TypeError`` naming the field.
+"""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+import torch
+
+from rl.cli import benchmark, export_usd, pick_checkpoint, play, tables, train
+from rl.configs import make_agent_cfg
+from tasks import make_env
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+CKPT = os.path.join(ROOT, "checkpoints", "rpo_mdp.pt")
+
+
+@pytest.fixture(scope="module")
+def bad_files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("bad")
+    (d / "empty.pt").write_bytes(b"")
+    (d / "garbage.pt").write_bytes(b"this is not a checkpoint" * 10)
+    torch.save([1, 2, 3], d / "list.pt")
+    torch.save({"weights": torch.zeros(2)}, d / "foreign.pt")
+    (d / "bad.toml").write_text("[quadrotor]\nmass = 'heavy'\n")
+    (d / "logdir").mkdir()
+    return d
+
+
+# (program, argv, text the one-line error must contain); "{bad}" is the folder of bad files
+CASES = [
+    (train, ["--num_envs", "0"], "--num_envs"),
+    (train, ["--num_envs", "four"], "--num_envs"),
+    (train, ["--algo", "sac"], "--algo"),
+    (train, ["--scenario", "flicker_1.5"], "--scenario"),
+    (train, ["--scenario", "fog"], "--scenario"),
+    (train, ["--max_iterations", "-1"], "--max_iterations"),
+    (train, ["--logger", "mlflow"], "--logger"),
+    (train, ["--episode_length_s", "-1"], "--episode_length_s"),
+    (train, ["--device", "tpu"], "--device"),
+    (train, ["--env", "spawn_radiuss=1"], "spawn_radiuss"),
+    (train, ["--env", "spawn_radius=big"], "spawn_radius"),
+    (train, ["--env", "sim={...}"], "sim"),
+    (train, ["--env", "sim.solver=7"], "sim.solver"),
+    (train, ["--env", "quadrotor.mass=heavy"], "quadrotor.mass"),
+    (train, ["--env", "quadrotor.masss=2.0"], "quadrotor"),
+    (train, ["--env", "noequals"], "--env"),
+    (train, ["--agent", "algorithm.gama=0.9"], "--agent"),
+    (train, ["--agent", "actor.hidden_dims=64"], "actor.hidden_dims"),
+    (train, ["--agent", "algorithm.learning_rate=abc"], "algorithm.learning_rate"),
+    (train, ["--agent", "num_steps_per_env=2.5"], "num_steps_per_env"),
+    (train, ["--resume", "/nonexistent/model_1.pt"], "--resume"),
+    (train, ["--resume", "{bad}/garbage.pt"], "--resume"),
+    (train, ["--resume", CKPT], "--resume"),
+    (train, ["--init_from", "{bad}/empty.pt"], "--init_from"),
+    (train, ["--init_from", "{bad}/list.pt"], "--init_from"),
+    (train, ["--init_from", "{bad}/foreign.pt"], "--init_from"),
+    (train, ["--init_from", CKPT, "--resume", CKPT], "--init_from"),
+    (play, [], "--checkpoint"),
+    (play, ["--checkpoint", "{bad}/garbage.pt"], "--checkpoint"),
+    (play, ["--checkpoint", "{bad}/foreign.pt"], "--checkpoint"),
+    (play, ["--checkpoint", CKPT, "--trials", "0"], "--trials"),
+    (play, ["--checkpoint", CKPT, "--scenarios", "rain"], "--scenarios"),
+    (play, ["--checkpoint", CKPT, "--scenarios", ","], "--scenarios"),
+    (play, ["--checkpoint", CKPT, "--controller", "pid"], "--controller"),
+    (play, ["--checkpoint", CKPT, "--env", "num_envs=8"], "num_envs"),
+    (play, ["--checkpoint", CKPT, "--env", "trajectory_set=train"], "trajectory_set"),
+    (play, ["--checkpoint", CKPT, "--env", "obs_frame=body"], "obs_frame"),
+    (play, ["--checkpoint", CKPT, "--env", "spawn_radius=big"], "spawn_radius"),
+    (play, ["--checkpoint", CKPT, "--usd", "x.obj"], "--usd"),
+    (play, ["--checkpoint", CKPT, "--usd_envs", "0"], "--usd_envs"),
+    (play, ["--checkpoint", CKPT, "--episode_length_s", "0"], "--episode_length_s"),
+    (play, ["--checkpoint", CKPT, "--device", "cuda:x"], "--device"),
+    (pick_checkpoint, ["--log_dir", "{bad}/logdir", "--scenario", "flicker_x"], "--scenario"),
+    (pick_checkpoint, ["--log_dir", "{bad}/logdir", "--scenario", "mdp", "--trials", "0"], "--trials"),
+    (pick_checkpoint, ["--log_dir", "{bad}/logdir", "--scenario", "mdp", "--every", "0"], "--every"),
+    (pick_checkpoint, ["--log_dir", "{bad}/none", "--scenario", "mdp"], "--log_dir"),
+    (pick_checkpoint, ["--log_dir", "{bad}/logdir", "--scenario", "mdp"], "--log_dir"),
+    (pick_checkpoint, ["--log_dir", "{bad}/logdir", "--scenario", "mdp", "--incumbent", "{bad}/empty.pt"],
+     "--incumbent"),
+    (tables, ["--out", "{bad}/t", "--ppo", "{bad}/none.json"], "--ppo"),
+    (tables, ["--out", "{bad}/t", "--manifest", "{bad}/garbage.pt"], "--manifest"),
+    (tables, ["--out", "{bad}/t", "--curves", "{bad}/none.tfevents"], "--curves"),
+    (tables, ["--out", "{bad}/t", "--summaries", "{bad}/none"], "--summaries"),
+    (tables, ["--out", "{bad}/t", "--trials", "0"], "--trials"),
+    (tables, [], "--out"),
+    (benchmark, ["--num_envs", "a,b"], "--num_envs"),
+    (benchmark, ["--num_envs", "0"], "--num_envs"),
+    (benchmark, ["--steps", "0"], "--steps"),
+    (benchmark, ["--repeats", "0"], "--repeats"),
+    (benchmark, ["--device", "gpu"], "--device"),
+    (export_usd, ["--out", "{bad}/usd", "--quadrotor", "{bad}/none.toml"], "--quadrotor"),
+    (export_usd, ["--out", "{bad}/usd", "--quadrotor", "{bad}/bad.toml"], "--quadrotor"),
+]
+
+
+@pytest.mark.parametrize("program, argv, text", CASES, ids=[f"{c[0].__name__.split('.')[-1]}:{' '.join(c[1])}"
+                                                            for c in CASES])
+def test_cli_bad_input_is_one_line_naming_the_option(program, argv, text, bad_files, capsys):
+    argv = [a.replace("{bad}", str(bad_files)) for a in argv]
+    with pytest.raises(SystemExit) as exc:
+        program.main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert text in lines[0] and "error:" in lines[0], lines[0]
+
+
+def test_a_missing_cuda_device_names_the_visible_ones(monkeypatch, capsys):
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 2)
+    with pytest.raises(SystemExit):
+        train.parse_args(["--device", "cuda:9"])
+    line = capsys.readouterr().err.strip()
+    assert "--device 'cuda:9'" in line and "visible: cuda:0, cuda:1" in line
+
+
+@pytest.mark.parametrize("kwargs, text", [
+    ({"num_envs": "4"}, "num_envs: expected int"),
+    ({"num_envs": 2.5}, "num_envs: expected int"),
+    ({"num_envs": True}, "num_envs: expected int"),
+    ({"seed": "abc"}, "seed: expected int"),
+    ({"spawn_radius": "big"}, "spawn_radius: expected float"),
+    ({"spawn_height": (1.0,)}, "spawn_height: expected a list of 2"),
+    ({"sim": {"solver": 3}}, "sim.solver: expected str"),
+    ({"sim": {"substeps": 3}}, "SimCfg.substeps must be an even integer"),
+    ({"quadrotor": {"mass": -1.0}}, "QuadrotorParams.mass"),
+    ({"quadrotor": {"mas": 2.0}}, "quadrotor.'mas'"),
+    ({"sensors": {"flicker_p": 1.5}}, "SensorCfg.flicker_p"),
+    ({"spawn_radiuss": 1.0}, "spawn_radiuss"),
+    ({"num_envs": 0}, "num_envs must be >= 1"),
+    ({"scenario": 3}, "scenario: expected str"),
+])
+def test_make_env_rejects_wrong_types_and_ranges_naming_the_field(kwargs, text):
+    kwargs = {"num_envs": 2, "device": "cpu", **kwargs}
+    with pytest.raises(ValueError) as exc:
+        make_env(**kwargs)
+    assert text in str(exc.value) and "\n" not in str(exc.value)
+
+
+@pytest.mark.parametrize("overrides, text", [
+    ({"actor": {"hidden_dims": 64}}, "actor.hidden_dims: expected a list"),
+    ({"algorithm": {"learning_rate": "abc"}}, "algorithm.learning_rate: expected number"),
+    ({"algorithm": {"gama": 0.9}}, "gama"),
+    ({"policy": {}}, "unknown agent config keys ['policy']"),
+])
+def test_agent_config_rejects_wrong_types_and_names(overrides, text):
+    with pytest.raises(ValueError, match=None) as exc:
+        make_agent_cfg("rpo_full", **overrides)
+    assert text in str(exc.value)
+
+
+def test_env_step_rejects_wrong_shape_naming_it():
+    env = make_env("mdp", num_envs=2, device="cpu")
+    with pytest.raises(ValueError, match=r"actions must have shape \(2, 4\)"):
+        env.step(torch.zeros(3, 4))
