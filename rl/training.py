@@ -174,6 +174,8 @@ def train(args: TrainOptions):
     """Run one training; returns ``(summary, runner)`` (``summary`` is None on ranks other than 0)."""
     from rsl_rl.runners import OnPolicyRunner
 
+    if args.resume:
+        check_resumable(args.resume, args.device)
     seed_everything(args.seed)
     log_dir = os.path.abspath(args.log_dir or default_log_dir(args.algo, args.scenario, args.run_name))
     logger_cfg: Any = "tensorboard"
@@ -193,7 +195,6 @@ def train(args: TrainOptions):
     runner.add_git_repo_to_log(os.path.dirname(os.path.abspath(__file__)))  # recorded if run from a checkout
 
     if args.resume:
-        check_resumable(args.resume, args.device)
         runner.load(args.resume, map_location=args.device)
         print(f"[train] resumed {args.resume} at iteration {runner.current_learning_iteration}")
     elif args.init_from:

@@ -101,3 +101,49 @@ def test_scenario_curves_from_event_files_and_from_their_json(tmp_path):
     assert os.path.getsize(out["scenario_curves"]) > 10_000
     again = main(["--scenario_curves", str(tmp_path / "t" / "curves.json"), "--out", str(tmp_path / "t2")])
     assert load_curves([str(tmp_path / "t2" / "curves.json")]) == curves and os.path.isfile(again["scenario_curves"])
+
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def test_the_manifest_lists_every_checkpoint_with_its_hash_and_reproduces_the_tables_tags():
+    """checkpoints/MANIFEST.json: one entry per committed checkpoint, the right sha256 and test count, and budget tags
+    that are exactly the ones of the published tables."""
+    import hashlib
+
+    from rl.tables import load_manifest, manifest_budgets
+
+    manifest = load_manifest(os.path.join(ROOT, "checkpoints", "MANIFEST.json"))
+    files = sorted(f for f in os.listdir(os.path.join(ROOT, "checkpoints")) if f.endswith(".pt"))
+    assert sorted(e["file"] for e in manifest["checkpoints"].values()) == files
+    cells = {}
+    for name in ("table2", "ablation"):
+        table = json.load(open(os.path.join(ROOT, "docs", "tables", "tables.json")))[name]
+        for row in table["rows"]:
+            for col in table["columns"]:
+                cell = row.get(col)
+                if isinstance(cell, str) and "[" in cell:
+                    cells[(col, row["scenario"])] = cell
+    budgets = manifest_budgets(manifest)
+    for name, e in manifest["checkpoints"].items():
+        data = open(os.path.join(ROOT, "checkpoints", e["file"]), "rb").read()
+        assert hashlib.sha256(data).hexdigest() == e["sha256"], name
+        key = (e["algo"], e["scenario"])
+        if key in cells:
+            assert cells[key] == f"{e['test']['successes']}/{e['test']['trials']} [{budgets[key]}]", name
+    assert len(cells) == 35
+
+
+def test_tables_from_a_manifest_evaluate_each_checkpoint(tmp_path):
+    import shutil
+
+    from rl.cli.tables import evaluate_manifest
+
+    shutil.copy(os.path.join(ROOT, "checkpoints", "rpo_mdp.pt"), tmp_path / "rpo_mdp.pt")
+    (tmp_path / "m.json").write_text(json.dumps({"format": "uav-warp/manifest/1", "checkpoints": {"rpo_mdp": {
+        "file": "rpo_mdp.pt", "algo": "rpo", "scenario": "mdp", "device": "cpu", "num_envs": 64, "iterations": 2}}}))
+    results = evaluate_manifest(str(tmp_path / "m.json"), trials=2, seed=1, device="cpu", out=str(tmp_path / "t"),
+                                lee_ekf=False, log=lambda m: None)
+    entry = json.load(open(tmp_path / "t" / "play" / "rpo_mdp" / "play.json"))
+    assert results["rpo"]["mdp"] == entry["scenarios"]["mdp"] and entry["scenarios"]["mdp"]["trials"] == 2
+    assert entry["checkpoint"].endswith("rpo_mdp.pt")

@@ -22,8 +22,10 @@ EVAL_SEED=${EVAL_SEED:-1}
 DEVICE=${DEVICE:-auto}
 PICK=${PICK:-0}
 ABLATION=${ABLATION:-1}
-SCENARIOS=${SCENARIOS:-"flicker_0.3 flicker_0.4 flicker_0.5 noise_0.15 noise_0.2 noise_0.25 flicker_0.1_noise_0.15 flicker_0.1_noise_0.2 flicker_0.1_noise_0.25"}
-ABLATION_SCENARIOS="flicker_0.3 noise_0.25 flicker_0.1_noise_0.25"
+export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
+rows() { python -c "import tasks; print(' '.join(n for n in tasks.$1 if n != 'mdp'))" 2>/dev/null; }
+SCENARIOS=${SCENARIOS:-$(rows SCENARIOS)}
+ABLATION_SCENARIOS=$(rows ABLATION_SCENARIOS)
 mkdir -p "$OUT/checkpoints"
 
 train() {  # algo scenario [--init_from CKPT]

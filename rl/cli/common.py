@@ -82,6 +82,7 @@ def int_list(text: str, option: str) -> list[int]:
 
 
 def run(main, argv=None) -> None:
-    """Console-script wrapper: exit with ``main``'s status (an int, or 0)."""
+    """Console-script wrapper: exit with ``main``'s status (an int; any other return value, e.g. a result dict,
+    is success)."""
     status = main(argv)
     sys.exit(status if isinstance(status, int) else 0)

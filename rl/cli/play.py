@@ -122,7 +122,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
 
 def entry() -> None:
-    run(lambda argv: (main(argv), 0)[1])
+    run(main)
 
 
 if __name__ == "__main__":

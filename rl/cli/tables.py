@@ -131,7 +131,7 @@ def main(argv=None) -> dict:
 
 
 def entry() -> None:
-    run(lambda argv: (main(argv), 0)[1])
+    run(main)
 
 
 if __name__ == "__main__":

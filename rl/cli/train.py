@@ -19,7 +19,7 @@ import importlib.util
 from rl.checkpoint import CheckpointError, load_checkpoint
 from rl.cli.common import CliParser, parse_overrides, resolve_device, run
 from rl.configs import ALGOS, DEFAULT_ALGO, make_agent_cfg
-from rl.training import TrainError, TrainOptions, distributed_setup, train
+from rl.training import TrainError, TrainOptions, check_resumable, distributed_setup, train
 from tasks import LandingEnvCfg, scenario_sensor_cfg
 from uav_warp.config import apply_overrides
 
@@ -100,6 +100,11 @@ def parse_args(argv: list[str] | None = None) -> TrainOptions:
                 load_checkpoint(path)
             except CheckpointError as e:
                 parser.error(f"--{opt}: {e}")
+    if a.resume:
+        try:
+            check_resumable(a.resume)
+        except TrainError as e:
+            parser.error(str(e))
     return TrainOptions(num_envs=a.num_envs, algo=a.algo, scenario=a.scenario, max_iterations=a.max_iterations,
                         seed=seed, device=device, run_name=a.run_name, log_dir=a.log_dir, init_from=a.init_from,
                         resume=a.resume, logger=a.logger, env_overrides=env_overrides,
