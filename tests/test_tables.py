@@ -131,7 +131,7 @@ def test_the_manifest_lists_every_checkpoint_with_its_hash_and_reproduces_the_ta
         key = (e["algo"], e["scenario"])
         if key in cells:
             assert cells[key] == f"{e['test']['successes']}/{e['test']['trials']} [{budgets[key]}]", name
-    assert len(cells) == 35
+    assert len(cells) == 29  # 20 learned Table-2 cells + 15 ablation cells, 6 of them (ppo, rpo_full) in both
 
 
 def test_tables_from_a_manifest_evaluate_each_checkpoint(tmp_path):
