@@ -215,7 +215,8 @@ class LandingEnv(VecEnv):
         self._record = wp.full((n, len(K.REC_COLUMNS)), wp.nan, dtype=float, device=dev)
         self._log_step = z(K.LOG_SUMS)
         self._log_ema = z(K.LOG_SUMS)
-        self._nonfinite_total = z(1)
+        self._nonfinite_total = z(2)
+        self._action_fault = z(n, dtype=wp.int32)
         self._log_out = z(len(K.LOG_KEYS))
         self._clean = z(n, OBS_DIM)
         self._policy = z(n, OBS_DIM)
@@ -279,12 +280,14 @@ class LandingEnv(VecEnv):
 
     def _step_device(self) -> None:
         w = self.world
+        wp.launch(K.action_guard_kernel, dim=self.num_envs, device=self.wp_device,
+                  inputs=[self.cfg.quadrotor.hover_action, w.actions, self._action_fault])
         w.simulate()
         self._events()
         self._log_step.zero_()
         s = w.state_0
         wp.launch(K.step_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
-            self._params, self._geo, self._flags, self._deck, w.env_time, s.body_q, s.body_qd, w.drone_body,
+            self._params, self._geo, self._flags, self._action_fault, self._deck, w.env_time, s.body_q, s.body_qd, w.drone_body,
             self._ep_len, self._latch, self._latch_vals, self._reward, self._terminated, self._time_out,
             self._done, self._reset_mask, self._record, self._log_step])
         wp.launch(K.log_kernel, dim=1, device=self.wp_device, inputs=[
@@ -324,9 +327,21 @@ class LandingEnv(VecEnv):
                           batch_size=[self.num_envs], device=self.device)
 
     def step(self, actions: torch.Tensor):
+        """One control step for every env (see the module docstring); returns ``(obs, rewards, dones, extras)``.
+
+        ``actions``: a float32 tensor (num_envs, 4) on the env's device (anything else raises naming what was
+        expected). A row holding NaN or inf ends that env's episode — it is reset and counted in
+        ``extras["log"]["nonfinite_actions"]`` — on the device, without a host sync; the other envs are unaffected.
+        """
+        if not isinstance(actions, torch.Tensor):
+            raise TypeError(f"actions must be a torch.Tensor (got {type(actions).__name__})")
         if actions.shape != (self.num_envs, self.num_actions):
             raise ValueError(f"actions must have shape ({self.num_envs}, {self.num_actions}), "
                              f"got {tuple(actions.shape)}")
+        if actions.dtype != torch.float32:
+            raise TypeError(f"actions must be float32 (got {actions.dtype}); convert with actions.float()")
+        if actions.device != self.device:
+            raise ValueError(f"actions must be on the env's device {self.device} (got {actions.device})")
         self._actions_t.copy_(actions)
         if self._graph is not None:
             wp.capture_launch(self._graph)
@@ -347,10 +362,11 @@ class LandingEnv(VecEnv):
 
         Float columns (NaN where undefined): landed, crashed, out_of_range, time_out, stayed_on_deck (0/1);
         touchdown_speed [m/s] relative to the deck at first contact; touchdown_error [m] |d| at landing;
-        time_to_land [s]; final_distance [m]; nonfinite (0/1).
+        time_to_land [s]; final_distance [m]; nonfinite (0/1: non-finite state); nonfinite_action (0/1: ended by
+        a NaN / inf action).
         """
         rec = {k: self._record_t[:, i] for i, k in enumerate(K.REC_COLUMNS)}
-        for k in ("landed", "crashed", "out_of_range", "time_out", "stayed_on_deck", "nonfinite"):
+        for k in ("landed", "crashed", "out_of_range", "time_out", "stayed_on_deck", "nonfinite", "nonfinite_action"):
             rec[k] = rec[k] > 0.5
         rec["done"] = self._done_t
         return rec

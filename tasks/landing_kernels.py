@@ -39,8 +39,9 @@ REC_TOUCHDOWN_ERROR = wp.constant(6)
 REC_TIME_TO_LAND = wp.constant(7)
 REC_FINAL_DISTANCE = wp.constant(8)
 REC_NONFINITE = wp.constant(9)
+REC_NONFINITE_ACTION = wp.constant(10)
 REC_COLUMNS = ("landed", "crashed", "out_of_range", "time_out", "stayed_on_deck", "touchdown_speed",
-               "touchdown_error", "time_to_land", "final_distance", "nonfinite")
+               "touchdown_error", "time_to_land", "final_distance", "nonfinite", "nonfinite_action")
 
 # per-step log sums (atomics) and their ratios
 LOG_DONE = wp.constant(0)
@@ -53,9 +54,10 @@ LOG_TOUCH_SPEED = wp.constant(6)
 LOG_FINAL_DIST = wp.constant(7)
 LOG_NONFINITE = wp.constant(8)
 LOG_STAYED = wp.constant(9)
-LOG_SUMS = wp.constant(10)
+LOG_NONFINITE_ACTION = wp.constant(10)
+LOG_SUMS = wp.constant(11)
 LOG_KEYS = ("success_rate", "crash_rate", "out_of_range_rate", "time_out_rate", "stayed_on_deck_rate",
-            "touchdown_speed", "final_distance", "nonfinite_resets")
+            "touchdown_speed", "final_distance", "nonfinite_resets", "nonfinite_actions")
 
 
 @wp.struct
@@ -121,10 +123,26 @@ def landing_reward(d: wp.vec3, omega_b: wp.vec3, q: wp.quat, deck_heading: float
 
 
 @wp.kernel
+def action_guard_kernel(hover_action: float, actions: wp.array2d[float], action_fault: wp.array[wp.int32]):
+    """Flag the envs whose action row holds NaN or inf (``action_fault[e] = 1``) and give their rotors the hover
+    command for this last step of the episode, so that the physics stays finite; :func:`step_kernel` ends and
+    counts these episodes."""
+    e = wp.tid()
+    ok = bool(True)
+    for i in range(actions.shape[1]):
+        ok = ok and wp.isfinite(actions[e, i])
+    action_fault[e] = wp.where(ok, 0, 1)
+    if not ok:
+        for i in range(actions.shape[1]):
+            actions[e, i] = hover_action
+
+
+@wp.kernel
 def step_kernel(
     p: TaskParams,
     geo: EventGeometry,
     flags: wp.array[wp.int32],
+    action_fault: wp.array[wp.int32],
     deck: wp.array2d[float],
     env_time: wp.array[float],
     body_q: wp.array[wp.transform],
@@ -153,6 +171,7 @@ def step_kernel(
     v = body_qd[b]
 
     nonfinite = (f & EVENT_NONFINITE) != 0
+    bad_action = action_fault[e] != 0
     dist = float(0.0)
     rew = float(0.0)
     if not nonfinite:
@@ -172,11 +191,11 @@ def step_kernel(
             latch_vals[e, 1] = env_time[e]
             latch_vals[e, 2] = dist
         latch[e] = lt
-    reward[e] = rew
+    reward[e] = wp.where(bad_action, 0.0, rew)
 
     crashed = (f & EVENT_GROUND) != 0
     oor = dist > p.out_of_range
-    term = nonfinite or crashed or oor
+    term = nonfinite or crashed or oor or bad_action
     trunc = (not term) and ep >= p.max_episode_length
     terminated[e] = term
     time_out[e] = trunc
@@ -200,6 +219,7 @@ def step_kernel(
         record[e, REC_TIME_TO_LAND] = wp.where(landed, latch_vals[e, 1], nan)
         record[e, REC_FINAL_DISTANCE] = wp.where(nonfinite, nan, dist)
         record[e, REC_NONFINITE] = wp.where(nonfinite, 1.0, 0.0)
+        record[e, REC_NONFINITE_ACTION] = wp.where(bad_action, 1.0, 0.0)
         wp.atomic_add(log_step, LOG_DONE, 1.0)
         if landed:
             wp.atomic_add(log_step, LOG_SUCCESS, 1.0)
@@ -214,6 +234,8 @@ def step_kernel(
         if touched:
             wp.atomic_add(log_step, LOG_TOUCHED, 1.0)
             wp.atomic_add(log_step, LOG_TOUCH_SPEED, latch_vals[e, 0])
+        if bad_action:
+            wp.atomic_add(log_step, LOG_NONFINITE_ACTION, 1.0)
         if nonfinite:
             wp.atomic_add(log_step, LOG_NONFINITE, 1.0)
         else:
@@ -342,13 +364,15 @@ def critic_obs_kernel(
 @wp.kernel
 def log_kernel(decay: float, log_step: wp.array[float], log_ema: wp.array[float], nonfinite_total: wp.array[float],
                step_count: wp.array[wp.int64], out: wp.array[float]):
-    """Exponential moving averages (factor ``decay`` per step) of the ended episodes' statistics; counts
-    the control steps taken (``step_count``)."""
+    """Exponential moving averages (factor ``decay`` per step) of the ended episodes' statistics, and the running
+    totals of non-finite states and actions (``nonfinite_total[0]``, ``[1]``); counts the control steps taken
+    (``step_count``)."""
     step_count[0] = step_count[0] + wp.int64(1)
     for i in range(LOG_SUMS):
         log_ema[i] = decay * log_ema[i] + log_step[i]
     n = wp.max(log_ema[LOG_DONE], 1.0e-6)
     nonfinite_total[0] = nonfinite_total[0] + log_step[LOG_NONFINITE]
+    nonfinite_total[1] = nonfinite_total[1] + log_step[LOG_NONFINITE_ACTION]
     out[0] = log_ema[LOG_SUCCESS] / n
     out[1] = log_ema[LOG_CRASH] / n
     out[2] = log_ema[LOG_OUT_OF_RANGE] / n
@@ -357,3 +381,4 @@ def log_kernel(decay: float, log_step: wp.array[float], log_ema: wp.array[float]
     out[5] = log_ema[LOG_TOUCH_SPEED] / wp.max(log_ema[LOG_TOUCHED], 1.0e-6)
     out[6] = log_ema[LOG_FINAL_DIST] / wp.max(log_ema[LOG_DONE] - log_ema[LOG_NONFINITE], 1.0e-6)
     out[7] = nonfinite_total[0]
+    out[8] = nonfinite_total[1]
