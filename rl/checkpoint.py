@@ -22,6 +22,8 @@ from tensordict import TensorDict
 
 from rsl_rl.utils import resolve_class, resolve_obs_groups
 
+from uav_warp.atomic import atomic_path
+
 class CheckpointError(ValueError):
     """A file that is not a readable uav-warp or rsl_rl checkpoint (the message names the file)."""
 
@@ -69,8 +71,8 @@ def _write_small(path: str, actor_state: dict[str, torch.Tensor], critic_state: 
         "iter": int(iteration),
         "infos": infos,
     }
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    torch.save(payload, path)
+    with atomic_path(path) as tmp:
+        torch.save(payload, tmp)
     return path
 
 
@@ -79,6 +81,17 @@ def _read_json(path: str) -> dict | None:
         with open(path, encoding="utf-8") as f:
             return json.load(f)
     return None
+
+
+def latest_checkpoint(log_dir: str) -> str:
+    """The ``model_<it>.pt`` of the highest iteration in a training log dir (``CheckpointError`` if there is none).
+    Checkpoints are written atomically, so every file of that name is complete."""
+    import re
+
+    its = [(int(m[1]), f) for f in os.listdir(log_dir) if (m := re.match(r"^model_(\d+)(_interrupted)?\.pt$", f))]
+    if not its:
+        raise CheckpointError(f"{log_dir}: no model_<iteration>.pt checkpoint in this folder")
+    return os.path.join(log_dir, max(its)[1])
 
 
 def read_checkpoint_file(path: str, map_location: str | torch.device = "cpu") -> dict[str, Any]:

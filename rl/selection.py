@@ -9,7 +9,6 @@ same trials and is kept only when it lands strictly more.
 
 from __future__ import annotations
 
-import json
 import os
 import re
 from collections.abc import Callable
@@ -18,6 +17,7 @@ from typing import Any
 
 from rl.checkpoint import load_checkpoint, small_copy
 from rl.evaluate import evaluate
+from uav_warp.atomic import write_json
 
 _MODEL = re.compile(r"^model_(\d+)\.pt$")
 
@@ -65,7 +65,7 @@ def pick_checkpoint(log_dir: str | Path, scenario: str, trials: int = 100, seed:
         if info["chosen"] == "incumbent":
             chosen_path = Path(incumbent)
     small_copy(load_checkpoint(str(chosen_path)), str(log_dir / "policy_best.pt"), infos={"pick": info})
-    (log_dir / "pick.json").write_text(json.dumps(info, indent=1) + "\n")
+    write_json(log_dir / "pick.json", info, indent=1)
     kept = "the incumbent" if info.get("chosen") == "incumbent" else f"iteration {best}"
     log(f"[pick] chose {kept} (run's best {scores[best]}/{trials}; last {scores[max(scores)]}) -> "
         f"{log_dir / 'policy_best.pt'}")

@@ -10,14 +10,15 @@ Curves come from TensorBoard event files or their ``curves.json`` extracts (:fun
 
 from __future__ import annotations
 
-import csv
 import glob
 import json
 import os
 
 from rl.configs import ALGOS
 from tasks.scenarios import ABLATION_SCENARIOS as ABLATION_ROWS
+from tasks.evaluation.report import csv_text
 from tasks.scenarios import SCENARIOS as TABLE2_ROWS
+from uav_warp.atomic import write_text
 
 TABLE2_COLUMNS = ("ppo", "rpo_full", "lee_ekf", "lee_ekf_gated")
 ABLATION_COLUMNS = ("ppo", "rpo", "rpo_critic", "rpo_lstm", "rpo_full")
@@ -141,12 +142,10 @@ def to_markdown(table: dict) -> str:
 
 
 def write_table(table: dict, stem: str) -> None:
-    with open(stem + ".md", "w", encoding="utf-8") as f:
-        f.write(to_markdown(table) + "\n")
-    with open(stem + ".csv", "w", encoding="utf-8", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=table["columns"])
-        w.writeheader()
-        w.writerows(table["rows"])
+    """``<stem>.md`` and ``<stem>.csv``, each written atomically."""
+    write_text(stem + ".md", to_markdown(table) + "\n")
+    cols = table["columns"]
+    write_text(stem + ".csv", csv_text(cols, [[row.get(c, "") for c in cols] for row in table["rows"]]))
 
 
 CURVE_TAGS = ("Train/mean_reward", "Landing/success_rate")

@@ -32,6 +32,7 @@ import torch
 from rl.checkpoint import SMALL_FORMAT, CheckpointError, load_checkpoint, read_checkpoint_file, save_small_checkpoint
 from rl.configs import DEFAULT_ALGO, make_agent_cfg
 from rl.episode_stats import LandingStatsEnv
+from uav_warp import atomic
 
 WANDB_PROJECT = "uav-warp"
 
@@ -118,10 +119,8 @@ def env_cfg_dict(env) -> dict[str, Any]:
 
 
 def write_json(path: str, data: Any) -> None:
-    os.makedirs(os.path.dirname(path), exist_ok=True)
-    with open(path, "w", encoding="utf-8") as f:
-        json.dump(data, f, indent=2, default=str)
-        f.write("\n")
+    """JSON (indent 2, unknown types as strings) written atomically."""
+    atomic.write_json(path, data, default=str)
 
 
 def make_training_env(opts: TrainOptions):
@@ -172,11 +171,13 @@ def _init_from(runner, path: str) -> None:
 
 def train(args: TrainOptions):
     """Run one training; returns ``(summary, runner)`` (``summary`` is None on ranks other than 0)."""
-    from rsl_rl.runners import OnPolicyRunner
+    from rl.runner import LandingRunner
 
     if args.resume:
         check_resumable(args.resume, args.device)
     seed_everything(args.seed)
+    if args.log_dir is None and args.resume:
+        args.log_dir = os.path.dirname(os.path.abspath(args.resume))  # a resumed run continues its log
     log_dir = os.path.abspath(args.log_dir or default_log_dir(args.algo, args.scenario, args.run_name))
     logger_cfg: Any = "tensorboard"
     if args.logger == "wandb":
@@ -191,12 +192,13 @@ def train(args: TrainOptions):
     if q is not None and "init_mean" not in dist_over and "init_mean" in agent_cfg["actor"].get("distribution_cfg", {}):
         agent_cfg["actor"]["distribution_cfg"]["init_mean"] = q.hover_action
     stats_env = LandingStatsEnv(env, agent_cfg["num_steps_per_env"])
-    runner = OnPolicyRunner(stats_env, agent_cfg, log_dir=log_dir, device=args.device)
+    runner = LandingRunner(stats_env, agent_cfg, log_dir=log_dir, device=args.device)
     runner.add_git_repo_to_log(os.path.dirname(os.path.abspath(__file__)))  # recorded if run from a checkout
 
     if args.resume:
         runner.load(args.resume, map_location=args.device)
-        print(f"[train] resumed {args.resume} at iteration {runner.current_learning_iteration}")
+        how = "env and random states restored" if runner.resumed_exactly else "weights and optimizer only"
+        print(f"[train] resumed {args.resume}: continuing at iteration {runner.current_learning_iteration} ({how})")
     elif args.init_from:
         _init_from(runner, args.init_from)
 
@@ -221,7 +223,7 @@ def train(args: TrainOptions):
     checkpoint = None
     t0 = time.time()
     try:
-        runner.learn(num_learning_iterations=args.max_iterations, init_at_random_ep_len=True)
+        runner.learn(num_learning_iterations=args.max_iterations, init_at_random_ep_len=not runner.resumed_exactly)
         checkpoint = os.path.join(log_dir, f"model_{runner.current_learning_iteration}.pt")
     except KeyboardInterrupt:
         interrupted = True

@@ -153,7 +153,6 @@ def bench_one(num_envs: int, device: torch.device, steps: int, warmup: int, repe
         "raw_kernel_steps_per_s": num_envs / t_raw,
         "env_vs_raw": t_env / t_raw,
     }
-    del env
     return res
 
 

@@ -21,6 +21,7 @@ Actions (N, 4) in [-1, 1] (clipped): thrust command ``(a + 1) / 2 * T_max`` per 
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from dataclasses import dataclass, field
 
@@ -30,7 +31,7 @@ import warp as wp
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
-from uav_warp.events import events_kernel, make_event_geometry
+from uav_warp.events import make_event_geometry
 from uav_warp.params import HuskyParams, QuadrotorParams, default_husky, default_quadrotor
 from uav_warp.sensors import SensorCfg, corrupt_kernel, make_sensor_params, sensor_reset_kernel
 from uav_warp.trajectories import make_trajectory_set
@@ -384,6 +385,42 @@ class LandingEnv(VecEnv):
     def platform_state(self) -> torch.Tensor:
         """(N, 6) platform state (x, y, vx, vy, heading, yaw_rate) at the current env time."""
         return wp.to_torch(self._deck)
+
+    # -- snapshots (exact resumes) ---------------------------------------------------------------------
+
+    def _state_arrays(self) -> dict[str, wp.array]:
+        """Every device array that changes while the env runs: this env's buffers and random streams, the world's
+        per-env arrays and both Newton state buffers."""
+        out = {f"env.{k}": v for k, v in vars(self).items() if isinstance(v, wp.array)}
+        out.update({f"world.{k}": v for k, v in vars(self.world).items() if isinstance(v, wp.array)})
+        for name in ("state_0", "state_1"):
+            st = getattr(self.world, name)
+            for k in ("body_q", "body_qd", "body_f", "joint_q", "joint_qd"):
+                out[f"world.{name}.{k}"] = getattr(st, k)
+        return out
+
+    def state_dict(self) -> dict:
+        """A host copy of the env's whole dynamic state (numpy arrays by name) and its configuration."""
+        return {"cfg": self.cfg.to_dict(), "arrays": {k: a.numpy().copy() for k, a in self._state_arrays().items()}}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore a :meth:`state_dict` of an env of the same configuration (``ValueError`` naming what differs);
+        the solver then re-reads every world."""
+        mine = self.cfg.to_dict()
+        diff = sorted(k for k in mine if json.dumps(mine[k], default=str) != json.dumps(state["cfg"].get(k), default=str))
+        if diff:
+            raise ValueError(f"the saved env state is of another configuration (differs in {diff})")
+        arrays = self._state_arrays()
+        if set(arrays) != set(state["arrays"]):
+            raise ValueError("the saved env state has other buffers than this env")
+        for k, a in arrays.items():
+            v = state["arrays"][k]
+            if v.shape != a.numpy().shape:
+                raise ValueError(f"the saved env state's {k} has shape {v.shape}, this env's {a.shape}")
+            a.assign(v)
+        self.world.world_mask.fill_(True)
+        self.world.reset_solver()
+        self.world.world_mask.assign(state["arrays"]["world.world_mask"])
 
     def reset(self) -> TensorDict:
         """Reset every env (outside of training: rsl_rl resets envs inside ``step``)."""

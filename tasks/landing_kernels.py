@@ -11,7 +11,7 @@ import warp as wp
 
 from uav_warp.events import (EVENT_GROUND, EVENT_LANDED, EVENT_NONFINITE, EVENT_ON_DECK, EventGeometry,
                              deck_heading, deck_point_velocity, deck_position, deck_velocity, deck_yaw_rate)
-from uav_warp.trajectories import PHASE_WINDOW, TrajectoryArrays
+from uav_warp.trajectories import PHASE_WINDOW
 
 from .observations import (OFS_ANG_VEL, OFS_DECK_VEL, OFS_DECK_YAW_RATE, OFS_ON_DECK, OFS_ON_GROUND, OFS_POS,
                            OFS_QUAT, OFS_THRUST, OFS_TIME_SINCE_VALID, OFS_VEL, STATE_SPECS)

@@ -103,3 +103,95 @@ def test_a_blown_up_body_state_is_isolated_and_reset(solver, kind):
     if kind == "huge_velocity":  # leaves the range in one step: ended as out of range
         assert bool(faulty[k_fault][3][bad])
     assert all(math.isfinite(float(v)) for v in extras["log"].values())
+
+
+# ------------------------------------------------------------------------------------- resume and crash safety
+def _train(tmp, name, iters, algo, resume=None):
+    from rl.cli import train
+
+    from rl import training
+
+    argv = ["--num_envs", "16", "--algo", algo, "--max_iterations", str(iters), "--seed", "3", "--device", "cpu",
+            "--episode_length_s", "0.5", "--log_dir", str(tmp / name), "--agent", "save_interval=1"]
+    if resume:
+        argv += ["--resume", str(resume)]
+    summary, runner = training.train(train.parse_args(argv))
+    return summary, runner
+
+
+@pytest.mark.usefixtures("single_torch_thread")
+@pytest.mark.parametrize("algo", ["rpo", "rpo_full"])
+def test_a_resumed_run_ends_bit_identical_to_an_uninterrupted_one(tmp_path, algo):
+    """N = 2 iterations, then --resume for M = 1 more, against N + M = 3 in one go (CPU, XPBD): weights, optimizer
+    state (incl. the adaptive learning rate), observation normalisers and the env's state match exactly."""
+    full, r_full = _train(tmp_path, "full", 3, algo)
+    part, _ = _train(tmp_path, "part", 2, algo)
+    resumed, r_res = _train(tmp_path, "resumed", 1, algo, resume=tmp_path / "part" / "model_1.pt")
+    assert r_res.resumed_exactly and resumed["last_iteration"] == full["last_iteration"] == 2
+    a = torch.load(tmp_path / "full" / "model_2.pt", weights_only=False)
+    b = torch.load(tmp_path / "resumed" / "model_2.pt", weights_only=False)
+    for key in ("actor_state_dict", "critic_state_dict"):
+        assert a[key].keys() == b[key].keys()
+        for k in a[key]:
+            assert torch.equal(a[key][k], b[key][k]), (key, k)
+    assert a["optimizer_state_dict"]["param_groups"][0]["lr"] == b["optimizer_state_dict"]["param_groups"][0]["lr"]
+    for k, v in a["resume"]["env"]["arrays"].items():
+        assert np.array_equal(v, b["resume"]["env"]["arrays"][k], equal_nan=True), k
+
+
+def test_checkpoints_are_written_atomically(tmp_path, monkeypatch):
+    """A save that dies mid-write leaves the previous file intact and no partial file under the real name."""
+    from rl.checkpoint import load_checkpoint, save_small_checkpoint
+
+    model = torch.nn.Linear(2, 2)
+    path = tmp_path / "policy_small.pt"
+    save_small_checkpoint(str(path), model, model, {"a": 1}, None, 1)
+    before = path.read_bytes()
+    real_save = torch.save
+
+    def dying_save(obj, f, *args, **kwargs):
+        with open(f, "wb") as fh:
+            fh.write(b"partial")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(torch, "save", dying_save)
+    with pytest.raises(KeyboardInterrupt):
+        save_small_checkpoint(str(path), model, model, {"a": 2}, None, 2)
+    monkeypatch.setattr(torch, "save", real_save)
+    assert path.read_bytes() == before and load_checkpoint(str(path))["iter"] == 1
+    assert [p.name for p in tmp_path.iterdir()] == ["policy_small.pt"]
+
+
+def test_a_training_killed_while_writing_checkpoints_resumes_from_the_last_complete_one(tmp_path):
+    """SIGKILL a training process that saves every iteration; every model_<it>.pt left is complete, and
+    ``--resume <log dir>`` continues from the latest one."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from rl.checkpoint import latest_checkpoint, load_checkpoint
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    log = tmp_path / "run"
+    cmd = [sys.executable, os.path.join(root, "tools", "train.py"), "--num_envs", "16", "--algo", "rpo", "--seed", "3",
+           "--max_iterations", "10000", "--device", "cpu", "--episode_length_s", "0.5", "--log_dir", str(log),
+           "--agent", "save_interval=1"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.time() + 300
+        while time.time() < deadline and not (log / "model_4.pt").exists():
+            time.sleep(0.05)
+        time.sleep(0.37)  # somewhere inside a later iteration or save
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    assert (log / "model_4.pt").exists()
+    saved = sorted(p for p in log.glob("model_*.pt"))
+    for p in saved:  # no partial file under a checkpoint's name
+        assert load_checkpoint(str(p))["iter"] == int(p.stem.split("_")[1])
+    last = latest_checkpoint(str(log))
+    summary, runner = _train(tmp_path, "resumed", 2, "rpo", resume=log)
+    assert runner.resumed_exactly and summary["resume"] == last
+    assert summary["last_iteration"] == load_checkpoint(last)["iter"] + 2

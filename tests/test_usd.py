@@ -73,7 +73,6 @@ def test_scene_references_both_assets(exported):
 def test_recorded_rollout_matches_the_simulator(tmp_path):
     """play's USD observer: one time sample per control step, prims per env, final pose = simulator state."""
     import torch
-    from pxr import Gf
 
     from tasks import make_env
     from rl.evaluate import CONTROLLERS

@@ -8,13 +8,13 @@ See :mod:`tasks.benchmark` for what is timed.
 from __future__ import annotations
 
 import json
-import os
 import sys
 
 import torch
 
 from rl.cli.common import CliParser, int_list, resolve_device, run
 from tasks.benchmark import markdown, run_benchmark
+from uav_warp.atomic import write_text
 
 
 def build_parser() -> CliParser:
@@ -44,9 +44,7 @@ def main(argv=None) -> dict:
     print(f"\ndevice: {result['device']}")
     print(markdown(result))
     if args.out:
-        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-        with open(args.out, "w") as f:
-            json.dump(result, f, indent=2)
+        write_text(args.out, json.dumps(result, indent=2))
     return result
 
 

@@ -22,6 +22,7 @@ import os
 import sys
 
 from rl.cli.common import CliParser, resolve_device, run
+from uav_warp.atomic import write_json, write_text
 from rl.tables import (ABLATION_COLUMNS, TABLE2_COLUMNS, TABLE2_ROWS, load_budgets, load_curves, load_manifest,
                        load_results, manifest_budgets, plot_curves, plot_scenario_curves, to_markdown, write_tables)
 
@@ -114,16 +115,13 @@ def main(argv=None) -> dict:
     out = write_tables(results, budgets, args.out)
     if args.curves:
         curves = load_curves(args.curves)
-        with open(os.path.join(args.out, "training_curves.json"), "w", encoding="utf-8") as f:
-            json.dump(curves, f, separators=(",", ":"))
+        write_json(os.path.join(args.out, "training_curves.json"), curves, indent=None, separators=(",", ":"))
         out["curves"] = plot_curves(curves, os.path.join(args.out, "training_curves.png"))
     if args.scenario_curves:
         curves = load_curves(args.scenario_curves)
-        with open(os.path.join(args.out, "curves.json"), "w", encoding="utf-8") as f:
-            json.dump(curves, f, separators=(",", ":"))
+        write_json(os.path.join(args.out, "curves.json"), curves, indent=None, separators=(",", ":"))
         out["scenario_curves"] = plot_scenario_curves(curves, os.path.join(args.out, "scenario_curves.png"))
-    with open(os.path.join(args.out, "tables.json"), "w", encoding="utf-8") as f:
-        json.dump(out, f, indent=2)
+    write_text(os.path.join(args.out, "tables.json"), json.dumps(out, indent=2))
     print(to_markdown(out["table2"]))
     print()
     print(to_markdown(out["ablation"]))

@@ -15,8 +15,9 @@ Outputs: see :mod:`rl.training`. Ctrl-C saves a checkpoint and exits with status
 from __future__ import annotations
 
 import importlib.util
+import os
 
-from rl.checkpoint import CheckpointError, load_checkpoint
+from rl.checkpoint import CheckpointError, latest_checkpoint, load_checkpoint
 from rl.cli.common import CliParser, parse_overrides, resolve_device, run
 from rl.configs import ALGOS, DEFAULT_ALGO, make_agent_cfg
 from rl.training import TrainError, TrainOptions, check_resumable, distributed_setup, train
@@ -39,8 +40,9 @@ def build_parser() -> CliParser:
     p.add_argument("--init_from", default=None, metavar="CKPT",
                    help="initialise actor (and critic if compatible) from a full or small checkpoint; "
                         "fresh optimizer and iteration counter (fine-tuning)")
-    p.add_argument("--resume", default=None, metavar="CKPT",
-                   help="resume an rsl_rl checkpoint (weights, optimizer, iteration)")
+    p.add_argument("--resume", default=None, metavar="CKPT|DIR",
+                   help="resume a training checkpoint (weights, optimizer, iteration, env and random states), or the "
+                        "latest one in a log dir; the log continues in the checkpoint's folder unless --log_dir is given")
     p.add_argument("--logger", default="tensorboard", help="tensorboard or wandb")
     p.add_argument("--episode_length_s", type=float, default=None, help="episode limit in s (env default 20)")
     p.add_argument("--distributed", action="store_true",
@@ -93,6 +95,11 @@ def parse_args(argv: list[str] | None = None) -> TrainOptions:
         device = resolve_device(device)
     except ValueError as e:
         parser.error(str(e))
+    if a.resume and os.path.isdir(a.resume):
+        try:
+            a.resume = latest_checkpoint(a.resume)
+        except CheckpointError as e:
+            parser.error(f"--resume: {e}")
     for opt in ("init_from", "resume"):
         path = getattr(a, opt)
         if path:

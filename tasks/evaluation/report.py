@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import csv
+import io
 import json
 import os
 from typing import Any
+
+from uav_warp.atomic import write_json, write_text
 
 from .metrics import FAILURE_MODES, PER_TRIAL_COLUMNS
 
@@ -51,27 +54,27 @@ def failure_table(result: dict[str, Any]) -> str:
 
 def write_outputs(result: dict[str, Any], out_dir: str,
                   per_trial: dict[str, list[dict[str, Any]]] | None = None) -> dict[str, str]:
-    """Write play.json, play.md and play.csv (and trials.csv from ``per_trial``) into ``out_dir``; returns paths."""
-    os.makedirs(out_dir, exist_ok=True)
+    """Write play.json, play.md and play.csv (and trials.csv from ``per_trial``) into ``out_dir``, each atomically;
+    returns the paths."""
     paths = {ext: os.path.join(out_dir, f"play.{ext}") for ext in ("json", "md", "csv")}
     if per_trial:
         paths["trials"] = os.path.join(out_dir, "trials.csv")
-        with open(paths["trials"], "w", encoding="utf-8", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(["scenario", "trial", *PER_TRIAL_COLUMNS])
-            for name, rows in per_trial.items():
-                for i, row in enumerate(rows):
-                    w.writerow([name, i, *["" if row[k] is None else row[k] for k in PER_TRIAL_COLUMNS]])
-    with open(paths["json"], "w", encoding="utf-8") as f:
-        json.dump(result, f, indent=2)
-        f.write("\n")
-    with open(paths["md"], "w", encoding="utf-8") as f:
-        f.write(markdown_table(result) + "\n\n" + failure_table(result) + "\n")
+        rows = [[name, i, *["" if row[k] is None else row[k] for k in PER_TRIAL_COLUMNS]]
+                for name, trials in per_trial.items() for i, row in enumerate(trials)]
+        write_text(paths["trials"], csv_text(["scenario", "trial", *PER_TRIAL_COLUMNS], rows))
+    write_json(paths["json"], result)
+    write_text(paths["md"], markdown_table(result) + "\n\n" + failure_table(result) + "\n")
     keys = sorted({k for m in result["scenarios"].values() for k in m})
-    with open(paths["csv"], "w", encoding="utf-8", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["scenario", *keys])
-        for name, m in result["scenarios"].items():
-            w.writerow([name, *[json.dumps(m.get(k)) if isinstance(m.get(k), (list, dict)) else m.get(k)
-                                for k in keys]])
+    rows = [[name, *[json.dumps(m.get(k)) if isinstance(m.get(k), (list, dict)) else m.get(k) for k in keys]]
+            for name, m in result["scenarios"].items()]
+    write_text(paths["csv"], csv_text(["scenario", *keys], rows))
     return paths
+
+
+def csv_text(header: list[str], rows: list[list[Any]]) -> str:
+    """CSV text (``csv`` module dialect, ``\\r\\n`` line ends) of a header and rows."""
+    buf = io.StringIO(newline="")
+    w = csv.writer(buf)
+    w.writerow(header)
+    w.writerows(rows)
+    return buf.getvalue()
