@@ -195,3 +195,47 @@ def test_a_training_killed_while_writing_checkpoints_resumes_from_the_last_compl
     summary, runner = _train(tmp_path, "resumed", 2, "rpo", resume=log)
     assert runner.resumed_exactly and summary["resume"] == last
     assert summary["last_iteration"] == load_checkpoint(last)["iter"] + 2
+
+
+def test_short_soak_loses_and_leaks_nothing():
+    """The CI soak: 200 k env steps of hostile actions with NaN / inf bursts over five scenario families."""
+    from tasks.soak import DEFAULT_SCENARIOS, soak
+
+    rep = soak(num_envs=256, steps=160, scenarios=DEFAULT_SCENARIOS, device="cpu", log=lambda m: None)
+    assert rep.env_steps == 256 * 160 * len(DEFAULT_SCENARIOS) >= 200_000
+    assert rep.faults_injected > 100 and rep.faults_counted == rep.faults_injected
+    assert rep.faults_lost == rep.faults_not_reset == rep.leaked_nonfinite == rep.healthy_mismatches == 0
+    assert rep.bad_calls_rejected == 4 * len(DEFAULT_SCENARIOS)
+    assert rep.memory_growth_mib < 16.0, rep.step_growth_mib
+
+
+# --------------------------------------------------------------------------------------------------- determinism
+def test_the_same_evaluation_twice_writes_byte_identical_files(tmp_path):
+    import os
+
+    from rl.evaluate import evaluate
+    from tasks.evaluation import write_outputs
+
+    ckpt = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "checkpoints", "rpo_full_mdp.pt")
+    for run in ("a", "b"):
+        per_trial: dict = {}
+        r = evaluate(ckpt, ["flicker_0.3_rates"], trials=8, seed=5, device="cpu", per_trial=per_trial,
+                     env_overrides={"episode_length_s": 2.0}, log=lambda m: None)
+        write_outputs(r, str(tmp_path / run), per_trial)
+    for name in ("play.json", "trials.csv", "play.md", "play.csv"):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
+
+
+@pytest.mark.usefixtures("single_torch_thread")
+def test_the_same_training_twice_gives_identical_losses_and_weights(tmp_path):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    runs = [_train(tmp_path, name, 3, "rpo_full") for name in ("a", "b")]
+    losses = []
+    for name in ("a", "b"):
+        ev = EventAccumulator(str(tmp_path / name))
+        ev.Reload()
+        losses.append({t: [e.value for e in ev.Scalars(t)] for t in ("Loss/value", "Loss/surrogate")})
+    assert losses[0] == losses[1] and len(losses[0]["Loss/value"]) == 3
+    a, b = (r[1].alg._raw_actor.state_dict() for r in runs)
+    assert all(torch.equal(a[k], b[k]) for k in a)

@@ -1,0 +1,64 @@
+"""``uav-warp-soak`` / ``python tools/soak.py``: soak the landing env under hostile actions and injected faults.
+
+    uav-warp-soak --num_envs 4096 --steps 500 --device cpu --out docs/soak_cpu.json
+
+Exit status 1 if any fault was lost, any non-finite value leaked, or a healthy env differed from its clean twin.
+See :mod:`tasks.soak` for what runs and what is checked.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from rl.cli.common import CliParser, resolve_device, run
+from tasks.scenarios import expand_scenarios
+from tasks.soak import DEFAULT_SCENARIOS, soak
+from uav_warp.atomic import write_text
+
+
+def build_parser() -> CliParser:
+    p = CliParser(prog="uav-warp-soak", description="Soak the landing env under hostile actions and injected faults.")
+    p.add_argument("--num_envs", type=int, default=256, help="envs per env instance (default 256)")
+    p.add_argument("--steps", type=int, default=800, help="control steps per scenario (default 800)")
+    p.add_argument("--scenarios", default=",".join(DEFAULT_SCENARIOS), help="comma-separated scenario names")
+    p.add_argument("--fault_fraction", type=float, default=0.05, help="fraction of envs with NaN/inf bursts")
+    p.add_argument("--fault_rate", type=float, default=0.02, help="fraction of steps a faulty env gets a burst")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device", default="auto", help="cpu, cuda[:i] or auto (default)")
+    p.add_argument("--out", default=None, help="write the report as JSON here")
+    return p
+
+
+def main(argv=None) -> int:
+    p = build_parser()
+    a = p.parse_args(argv)
+    for name in ("num_envs", "steps"):
+        if getattr(a, name) < 1:
+            p.error(f"--{name} must be >= 1 (got {getattr(a, name)})")
+    for name in ("fault_fraction", "fault_rate"):
+        if not 0.0 <= getattr(a, name) <= 1.0:
+            p.error(f"--{name} must be in [0, 1] (got {getattr(a, name)})")
+    try:
+        scenarios = expand_scenarios(a.scenarios)
+        device = resolve_device(a.device)
+    except ValueError as e:
+        p.error(str(e))
+    rep = soak(a.num_envs, a.steps, scenarios, device, a.fault_fraction, a.fault_rate, a.seed,
+               log=lambda m: print(m, flush=True))
+    out = rep.to_dict()
+    out["command"] = "uav-warp-soak " + " ".join(argv if argv is not None else sys.argv[1:])
+    print(json.dumps({k: out[k] for k in ("env_steps", "faults_injected", "faults_counted", "faults_lost",
+                                          "faults_not_reset", "leaked_nonfinite", "healthy_mismatches",
+                                          "bad_calls_rejected", "memory_growth_mib", "wall_s", "ok")}, indent=1))
+    if a.out:
+        write_text(a.out, json.dumps(out, indent=2) + "\n")
+    return 0 if rep.ok else 1
+
+
+def entry() -> None:
+    run(main)
+
+
+if __name__ == "__main__":
+    entry()
