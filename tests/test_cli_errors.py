@@ -160,3 +160,80 @@ def test_env_step_rejects_wrong_shape_naming_it():
     env = make_env("mdp", num_envs=2, device="cpu")
     with pytest.raises(ValueError, match=r"actions must have shape \(2, 4\)"):
         env.step(torch.zeros(3, 4))
+
+
+def _typed_options():
+    """(program, option) of every int / float option of every program."""
+    out = []
+    for program in (train, play, pick_checkpoint, tables, benchmark, export_usd):
+        parser = program.build_parser() if hasattr(program, "build_parser") else None
+        if parser is None:
+            continue
+        for action in parser._actions:
+            if action.type in (int, float) and action.option_strings:
+                out.append((program, action.option_strings[0]))
+    return out
+
+
+TYPED = _typed_options()
+
+
+@pytest.mark.parametrize("program, option", TYPED, ids=[f"{p.__name__.split('.')[-1]}:{o}" for p, o in TYPED])
+def test_every_numeric_option_rejects_a_non_number_naming_it(program, option, capsys):
+    required = {train: [], play: ["--checkpoint", CKPT], pick_checkpoint: ["--log_dir", ".", "--scenario", "mdp"],
+                tables: ["--out", "x"], benchmark: [], export_usd: ["--out", "x"]}[program]
+    with pytest.raises(SystemExit) as exc:
+        program.main(required + [option, "not-a-number"])
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert exc.value.code == 2 and len(lines) == 1 and option in lines[0], lines
+
+
+def _config_fields():
+    """Dotted names and annotations of every field of LandingEnvCfg and its nested configurations."""
+    import dataclasses
+    import typing
+
+    from tasks import LandingEnvCfg
+
+    out = []
+
+    def walk(cls, prefix):
+        for name, tp in typing.get_type_hints(cls).items():
+            if dataclasses.is_dataclass(tp):
+                walk(tp, f"{prefix}{name}.")
+            else:
+                out.append((f"{prefix}{name}", tp))
+
+    walk(LandingEnvCfg, "")
+    return out
+
+
+FIELDS = _config_fields()
+
+
+@pytest.mark.parametrize("dotted, tp", FIELDS, ids=[f for f, _ in FIELDS])
+def test_every_config_field_rejects_a_wrong_type_naming_it(dotted, tp):
+    """``make_env`` with a value of the wrong type for each field (a dict for a scalar, a string for a number or a
+    flag, a number for a string or a list) raises naming the dotted field and the expected type."""
+    wrong = "not-a-number" if tp in (int, float, bool) or "tuple" in str(tp) else 12345
+    if "None" in str(tp) and tp is not str:
+        wrong = {"not": "valid"}
+    *parents, leaf = dotted.split(".")
+    value = {leaf: wrong}
+    for p in reversed(parents):
+        value = {p: value}
+    kwargs = {"num_envs": 2, "device": "cpu", **value}
+    with pytest.raises(ValueError) as exc:
+        make_env(**kwargs)
+    assert f"{dotted}: expected" in str(exc.value), str(exc.value)
+
+
+def test_every_config_field_rejects_an_unknown_name():
+    from tasks import LandingEnvCfg
+
+    for group in ("", "sim.", "sensors.", "quadrotor.", "husky."):
+        key = f"{group}no_such_option".split(".")
+        value = {key[-1]: 1} if len(key) == 1 else {key[0]: {key[1]: 1}}
+        with pytest.raises(ValueError, match="no_such_option"):
+            make_env(num_envs=2, device="cpu", **value)
+    assert LandingEnvCfg().num_envs == 4096

@@ -106,17 +106,4 @@ def apply_overrides(cfg, overrides: dict[str, Any], prefix: str = ""):
     return dataclasses.replace(cfg, **changes)
 
 
-def field_type(cls, dotted: str):
-    """The annotation of a dotted field path of a dataclass (``"sim.solver"`` -> ``str``); ConfigError if unknown."""
-    tp = cls
-    for i, part in enumerate(dotted.split(".")):
-        if not dataclasses.is_dataclass(tp):
-            raise ConfigError(f"{'.'.join(dotted.split('.')[:i])} is not a group of options")
-        hints = typing.get_type_hints(tp)
-        if part not in hints:
-            raise ConfigError(f"unknown {tp.__name__} option {dotted!r}; valid: {', '.join(hints)}")
-        tp = hints[part]
-    return tp
-
-
-__all__ = ["ConfigError", "apply_overrides", "coerce", "field_type"]
+__all__ = ["ConfigError", "apply_overrides", "coerce"]
