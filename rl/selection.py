@@ -41,7 +41,8 @@ def pick_checkpoint(log_dir: str | Path, scenario: str, trials: int = 100, seed:
                     min_iteration: int = 100, device: str = "cpu", env_overrides: dict | None = None,
                     incumbent: str | None = None, log: Callable[[str], None] = print) -> dict[str, Any]:
     """Evaluate the candidates of ``log_dir`` (and ``incumbent``) on the same validation trials; writes
-    ``log_dir/pick.json`` and the choice as the small checkpoint ``log_dir/policy_best.pt``; returns pick.json's dict."""
+    ``log_dir/pick.json`` and the choice as the small checkpoint ``log_dir/policy_best.pt``; returns pick.json's
+    dict."""
     log_dir = Path(log_dir)
     paths = dict(candidates(log_dir, every, min_iteration))
 

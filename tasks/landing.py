@@ -288,7 +288,8 @@ class LandingEnv(VecEnv):
         self._log_step.zero_()
         s = w.state_0
         wp.launch(K.step_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
-            self._params, self._geo, self._flags, self._action_fault, self._deck, w.env_time, s.body_q, s.body_qd, w.drone_body,
+            self._params, self._geo, self._flags, self._action_fault, self._deck, w.env_time, s.body_q, s.body_qd,
+            w.drone_body,
             self._ep_len, self._latch, self._latch_vals, self._reward, self._terminated, self._time_out,
             self._done, self._reset_mask, self._record, self._log_step])
         wp.launch(K.log_kernel, dim=1, device=self.wp_device, inputs=[
@@ -407,7 +408,8 @@ class LandingEnv(VecEnv):
         """Restore a :meth:`state_dict` of an env of the same configuration (``ValueError`` naming what differs);
         the solver then re-reads every world."""
         mine = self.cfg.to_dict()
-        diff = sorted(k for k in mine if json.dumps(mine[k], default=str) != json.dumps(state["cfg"].get(k), default=str))
+        diff = sorted(k for k in mine
+                      if json.dumps(mine[k], default=str) != json.dumps(state["cfg"].get(k), default=str))
         if diff:
             raise ValueError(f"the saved env state is of another configuration (differs in {diff})")
         arrays = self._state_arrays()

@@ -10,8 +10,8 @@ and hover plus noise. After every step it checks that
 - every injected fault is counted (``nonfinite_actions``) and ends that env's episode (lost = injected - counted);
 - the envs that never received a fault are bit-identical in both envs (observations, rewards, dones);
 
-and that the resident memory does not grow while stepping (``step_growth_mib``). Calls with actions of the wrong dtype, shape or
-type are made too and must raise without changing the env.
+and that the resident memory does not grow while stepping (``step_growth_mib``). Calls with actions of the wrong
+dtype, shape or type are made too and must raise without changing the env.
 """
 
 from __future__ import annotations
@@ -157,7 +157,8 @@ def soak(num_envs: int = 256, steps: int = 800, scenarios=DEFAULT_SCENARIOS, dev
         del faulty, clean
         rep.rss_mib.append(rss_mib())
         log(f"[soak] {scenario}: {steps * num_envs} env steps, faults injected {injected_here}, counted {counted}; "
-            f"leaked {rep.leaked_nonfinite}, healthy mismatches {rep.healthy_mismatches}, rss {rep.rss_mib[-1]:.0f} MiB")
+            f"leaked {rep.leaked_nonfinite}, healthy mismatches {rep.healthy_mismatches}, "
+            f"rss {rep.rss_mib[-1]:.0f} MiB")
     rep.wall_s = time.perf_counter() - t0
     return rep
 

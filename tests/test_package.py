@@ -64,7 +64,8 @@ assert train.main(["--num_envs", "8", "--max_iterations", "1", "--episode_length
 assert os.path.isfile("run/policy_small.pt") and os.path.isfile("run/summary.json")
 result = play.main(["--checkpoint", ckpt, "--trials", "2", "--seed", "1", "--device", "cpu", "--episode_length_s",
                     "0.3", "--out", "eval", "--quiet", "--usd", "eval/roll.usda", "--usd_envs", "1"])
-assert result["scenarios"]["mdp"]["trials"] == 2 and os.path.isfile("eval/play.json") and os.path.isfile("eval/roll.usda")
+assert result["scenarios"]["mdp"]["trials"] == 2
+assert os.path.isfile("eval/play.json") and os.path.isfile("eval/roll.usda")
 paths = export_usd.main(["--out", "usd"])
 assert all(os.path.isfile(p) for p in paths.values())
 print("OUTSIDE-OK")

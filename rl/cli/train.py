@@ -42,7 +42,8 @@ def build_parser() -> CliParser:
                         "fresh optimizer and iteration counter (fine-tuning)")
     p.add_argument("--resume", default=None, metavar="CKPT|DIR",
                    help="resume a training checkpoint (weights, optimizer, iteration, env and random states), or the "
-                        "latest one in a log dir; the log continues in the checkpoint's folder unless --log_dir is given")
+                        "latest one in a log dir; the log continues in the checkpoint's folder unless --log_dir is "
+                        "given")
     p.add_argument("--logger", default="tensorboard", help="tensorboard or wandb")
     p.add_argument("--episode_length_s", type=float, default=None, help="episode limit in s (env default 20)")
     p.add_argument("--distributed", action="store_true",
