@@ -1,0 +1,133 @@
+"""Export a trained policy for deployment: ONNX and TorchScript of the deterministic actor, plus its contract.
+
+``export_policy(checkpoint, out_dir)`` writes
+
+- ``policy.onnx``: rsl_rl's ONNX module of the actor (``actor.as_onnx()``: observation normaliser folded in,
+  deterministic tanh-bounded mean). Recurrent actors take and return their state explicitly:
+  ``(obs, h_in, c_in) -> (actions, h_out, c_out)``; MLP actors ``obs -> actions``. The batch dimension is free.
+- ``policy.pt``: the same module as TorchScript (traced), with the same inputs and outputs.
+- ``contract.json``: what a flight stack must feed and how to read the output — observation names, order, units,
+  frames and scales (the task's ``policy`` layout), the quaternion order, the observation frame and how to
+  compute it on a vehicle, the control rate, the action-to-thrust map and rotor geometry, and the initial
+  recurrent state.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from typing import Any
+
+import torch
+
+from rl.checkpoint import build_actor, load_checkpoint
+from tasks import LandingEnvCfg
+from tasks.observations import policy_layout
+from uav_warp.atomic import atomic_path, write_json
+from uav_warp.config import apply_overrides
+
+CONTRACT_FORMAT = "uav-warp/policy-contract/1"
+
+HEADING_FRAME = (
+    "Inertial, z up: the world frame (ENU; convert NED by x<->y, z -> -z) rotated about z by the UAV's yaw at the "
+    "start of the landing attempt, held fixed until the next attempt. With psi0 that yaw: v_obs = Rz(-psi0) v_world, "
+    "d_obs = Rz(-psi0) (p_target - p_uav), q_obs = q_z(-psi0) * q_world_body (x, y, z, w), sign flipped so that "
+    "w >= 0. At the start of an attempt the observed yaw is 0.")
+WORLD_FRAME = "The simulation's world frame (inertial, z up, ENU); no rotation."
+
+
+def env_cfg_of(checkpoint: dict) -> LandingEnvCfg:
+    """The env configuration a checkpoint was trained with (defaults for fields an older file lacks)."""
+    stored = dict(checkpoint.get("env_cfg") or {})
+    known = {k: v for k, v in stored.items() if k in LandingEnvCfg().to_dict() and k not in ("sensors",)}
+    return apply_overrides(LandingEnvCfg(), known)
+
+
+def contract(checkpoint: dict, cfg: LandingEnvCfg, module) -> dict[str, Any]:
+    """The deployment contract (see the module docstring) of a loaded checkpoint."""
+    layout = policy_layout(cfg)
+    q = cfg.quadrotor
+    recurrent = bool(getattr(module, "is_recurrent", False))
+    state = None
+    if recurrent:
+        shape = [module.num_layers, 1, module.hidden_size]
+        state = {"names": module.input_names[1:], "shape": shape, "initial": "zeros",
+                 "reset": "set to zeros at the start of every landing attempt (the policy was trained so)"}
+    return {
+        "format": CONTRACT_FORMAT,
+        "checkpoint": {"path": checkpoint["path"], "sha256": _sha256(checkpoint["path"]),
+                       "algo": checkpoint["agent_cfg"].get("algo"), "scenario": (checkpoint.get("env_cfg") or {}).get(
+                           "scenario"), "iteration": checkpoint["iter"]},
+        "inputs": module.input_names,
+        "outputs": module.output_names,
+        "observation": {
+            "dim": layout.dim,
+            "terms": [{"name": t.name, "slice": [t.start, t.stop], "frame": t.frame, "unit": t.unit,
+                       "scale": t.scale, "description": t.description} for t in layout.terms],
+            "value": "physical value (unit) * scale, in this order, float32",
+            "frames": {"obs": HEADING_FRAME if cfg.obs_frame == "heading" else WORLD_FRAME,
+                       "body": "UAV body frame FLU (x forward, y left, z up), origin at the centre of mass"},
+            "obs_frame": cfg.obs_frame,
+            "quaternion_order": "x, y, z, w (w >= 0)",
+            "target": "the deck target: where the UAV's body origin sits when it rests at the deck centre "
+                      f"(deck top + {q.gear_height} m)",
+            "dropped_frame": "a missing measurement is fed as the all-zero 13-vector (the flicker model)",
+        },
+        "action": {
+            "dim": 4, "range": [-1.0, 1.0],
+            "thrust": f"T_i = (clip(a_i, -1, 1) + 1) / 2 * T_max with T_max = {q.thrust_max} N (per rotor)",
+            "thrust_max_N": q.thrust_max, "hover_action": q.hover_action,
+            "rotors": [{"index": i + 1, "position_body_m": list(p), "spin": s}
+                       for i, (p, s) in enumerate(zip(q.rotor_positions(), q.spin))],
+            "rotor_order": "1 front-right, 2 front-left, 3 rear-left, 4 rear-right (body FLU); spin +1 = "
+                           "counter-clockwise seen from above",
+            "motor_time_constants_s": {"up": q.tau_up, "down": q.tau_down},
+        },
+        "control_rate_hz": 1.0 / cfg.sim.dt,
+        "recurrent_state": state,
+        "airframe": {"mass_kg": q.mass, "inertia_kg_m2": list(q.inertia), "arm_length_m": q.arm_length},
+    }
+
+
+def _sha256(path: str) -> str:
+    with open(path, "rb") as f:
+        return hashlib.sha256(f.read()).hexdigest()
+
+
+def export_module(checkpoint: dict, cfg: LandingEnvCfg) -> torch.nn.Module:
+    """rsl_rl's ONNX-ready module of the checkpoint's actor (CPU, eval mode)."""
+    from tasks import make_env
+
+    env = make_env("mdp", num_envs=1, device="cpu", **{k: getattr(cfg, k) for k in ("obs_frame", "sim", "quadrotor",
+                                                                                     "husky")})
+    actor = build_actor(checkpoint["agent_cfg"], env.get_observations(), env.num_actions, "cpu",
+                        checkpoint["actor_state_dict"])
+    module = actor.as_onnx(verbose=False)
+    module.to("cpu").eval()
+    return module
+
+
+def export_policy(checkpoint_path: str, out_dir: str) -> dict[str, str]:
+    """Write ``policy.onnx``, ``policy.pt`` and ``contract.json`` for a checkpoint into ``out_dir``; returns paths."""
+    ckpt = load_checkpoint(checkpoint_path)
+    if ckpt["agent_cfg"] is None:
+        raise ValueError(f"{checkpoint_path}: full checkpoint without params/agent.json next to it (use the run's "
+                         "policy_small.pt)")
+    cfg = env_cfg_of(ckpt)
+    module = export_module(ckpt, cfg)
+    dummy = module.get_dummy_inputs()
+    names_in, names_out = list(module.input_names), list(module.output_names)
+    batch = {n: {0: "batch"} for n in names_in[:1] + names_out[:1]}
+    batch.update({n: {1: "batch"} for n in names_in[1:] + names_out[1:]})
+    paths = {"onnx": os.path.join(out_dir, "policy.onnx"), "torchscript": os.path.join(out_dir, "policy.pt"),
+             "contract": os.path.join(out_dir, "contract.json")}
+    with atomic_path(paths["onnx"]) as tmp:
+        torch.onnx.export(module, dummy, tmp, export_params=True, opset_version=18, input_names=names_in,
+                          output_names=names_out, dynamic_axes=batch, dynamo=False)
+    with atomic_path(paths["torchscript"]) as tmp, torch.no_grad():
+        torch.jit.save(torch.jit.trace(module, dummy), tmp)
+    write_json(paths["contract"], contract(ckpt, cfg, module))
+    return paths
+
+
+__all__ = ["CONTRACT_FORMAT", "contract", "env_cfg_of", "export_module", "export_policy"]

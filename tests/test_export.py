@@ -1,0 +1,102 @@
+"""Policy export: ONNX and TorchScript of the deterministic actor match the torch policy over a recorded episode
+(recurrent state carried explicitly), the contract describes the observation layout, and an ONNX policy flies
+the env."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import onnxruntime as ort
+import pytest
+import torch
+
+from rl.checkpoint import build_actor, load_checkpoint
+from rl.cli import export_policy as cli
+from tasks import make_env
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    out = tmp_path_factory.mktemp("export")
+    cli.main(["--checkpoint", os.path.join(ROOT, "checkpoints", "rpo_full_flicker_0.3.pt"), "--out", str(out)])
+    return out
+
+
+def _record(steps=200, seed=4):
+    """Observations of one env over ``steps`` steps flown by the torch policy, and its actions."""
+    ckpt = load_checkpoint(os.path.join(ROOT, "checkpoints", "rpo_full_flicker_0.3.pt"))
+    env = make_env("flicker_0.3", num_envs=1, device="cpu", seed=seed, trajectory_set="heldout", heldout_seed=seed,
+                   episode_length_s=1.0)  # episodes end inside the window: the state is reset on done
+    actor = build_actor(ckpt["agent_cfg"], env.get_observations(), 4, "cpu", ckpt["actor_state_dict"])
+    obs = env.get_observations()
+    actor.reset()
+    rows, actions, dones = [], [], []
+    with torch.inference_mode():
+        for _ in range(steps):
+            a = actor(obs)
+            rows.append(obs["policy"].clone())
+            actions.append(a.clone())
+            obs, _, done, _ = env.step(a)
+            actor.reset(done)
+            dones.append(bool(done[0]))
+    return torch.cat(rows), torch.cat(actions), dones
+
+
+def test_onnx_and_torchscript_match_the_torch_policy_over_200_recurrent_steps(exported):
+    obs, ref, dones = _record()
+    contract = json.loads((exported / "contract.json").read_text())
+    shape = contract["recurrent_state"]["shape"]
+    sess = ort.InferenceSession(str(exported / "policy.onnx"))
+    jit = torch.jit.load(str(exported / "policy.pt"))
+    h = c = np.zeros(shape, dtype=np.float32)
+    th = tc = torch.zeros(shape)
+    got_onnx, got_jit = [], []
+    for k in range(len(obs)):
+        a, h, c = sess.run(["actions", "h_out", "c_out"], {"obs": obs[k:k + 1].numpy(), "h_in": h, "c_in": c})
+        with torch.no_grad():
+            aj, th, tc = jit(obs[k:k + 1], th, tc)
+        got_onnx.append(a)
+        got_jit.append(aj)
+        if dones[k]:  # the contract: zero state at every new attempt
+            h = c = np.zeros(shape, dtype=np.float32)
+            th = tc = torch.zeros(shape)
+    assert any(dones), "the recorded window should cross an episode boundary"
+    np.testing.assert_allclose(np.concatenate(got_onnx), ref.numpy(), atol=1e-5, rtol=0)
+    np.testing.assert_allclose(torch.cat(got_jit).numpy(), ref.numpy(), atol=1e-5, rtol=0)
+
+
+def test_the_contract_names_the_layout_rate_and_thrust_map(exported):
+    c = json.loads((exported / "contract.json").read_text())
+    names = [t["name"] for t in c["observation"]["terms"]]
+    assert names == ["target_rel_pos", "lin_vel", "ang_vel", "quat"] and c["observation"]["dim"] == 13
+    scales = {t["name"]: t["scale"] for t in c["observation"]["terms"]}
+    assert scales["target_rel_pos"] == pytest.approx(0.2) and scales["ang_vel"] == pytest.approx(1 / np.pi)
+    assert c["inputs"] == ["obs", "h_in", "c_in"] and c["outputs"] == ["actions", "h_out", "c_out"]
+    assert c["control_rate_hz"] == pytest.approx(100.0) and c["action"]["thrust_max_N"] == pytest.approx(14.7)
+    assert c["observation"]["quaternion_order"].startswith("x, y, z, w") and c["observation"]["obs_frame"] == "heading"
+    assert c["recurrent_state"]["shape"] == [1, 1, 128] and len(c["checkpoint"]["sha256"]) == 64
+
+
+def test_an_onnx_policy_flies_the_env_batched(exported):
+    """A batch of 8 envs driven by the ONNX model alone (numpy in, numpy out) lands like the torch policy does."""
+    sess = ort.InferenceSession(str(exported / "policy.onnx"))
+    env = make_env("flicker_0.3", num_envs=8, device="cpu", seed=1, trajectory_set="heldout", heldout_seed=1,
+                   episode_length_s=6.0)
+    h = c = np.zeros((1, 8, 128), dtype=np.float32)
+    obs = env.get_observations()["policy"].numpy()
+    landed = np.zeros(8, dtype=bool)
+    ended = np.zeros(8, dtype=bool)
+    for _ in range(env.max_episode_length):
+        a, h, c = sess.run(None, {"obs": obs, "h_in": h, "c_in": c})
+        o, _, done, _ = env.step(torch.from_numpy(a))
+        ep = env.last_episode
+        landed |= (ep["done"] & ep["landed"]).numpy() & ~ended
+        ended |= done.numpy()
+        h[:, done.numpy()] = 0.0
+        c[:, done.numpy()] = 0.0
+        obs = o["policy"].numpy()
+    assert ended.all() and landed.sum() >= 6, landed
