@@ -18,11 +18,12 @@ from tensordict import TensorDict
 
 from rsl_rl.env import VecEnv
 
-OUTCOMES = ("landed", "crashed", "out_of_range", "time_out")
-"""Episode outcome flags counted (keys of ``env.last_episode``); ``landed`` is the success criterion."""
+OUTCOMES = ("landed", "crashed", "out_of_range", "time_out", "safe_landing")
+"""Episode outcome flags counted (keys of ``env.last_episode``; one it lacks counts 0): ``landed`` is the paper's
+success criterion, ``safe_landing`` the soft landing that stays on the deck."""
 
 RATE_NAMES = {"landed": "success_rate", "crashed": "crash_rate", "out_of_range": "out_of_range_rate",
-              "time_out": "time_out_rate"}
+              "time_out": "time_out_rate", "safe_landing": "safe_landing_rate"}
 
 
 class LandingStatsEnv(VecEnv):
@@ -98,7 +99,8 @@ class LandingStatsEnv(VecEnv):
         parts = [torch.zeros((), dtype=torch.float64, device=rewards.device)] * (len(OUTCOMES) + 1)
         if ep is not None:
             done = ep["done"].bool()
-            parts = [done.sum().double()] + [(ep[k].bool() & done).sum().double() for k in OUTCOMES]
+            zero = torch.zeros_like(done)
+            parts = [done.sum().double()] + [(ep.get(k, zero).bool() & done).sum().double() for k in OUTCOMES]
         parts.append(rewards.double().mean())
         self._acc = self._acc + torch.stack(parts)  # out of place: works in and out of inference mode
 

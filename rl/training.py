@@ -270,6 +270,7 @@ def train(args: TrainOptions):
         "crash_rate": final["crash_rate"],
         "out_of_range_rate": final["out_of_range_rate"],
         "time_out_rate": final["time_out_rate"],
+        "safe_landing_rate": final["safe_landing_rate"],
         "final_window": {"iterations": stats["window_iterations"], "episodes": final["episodes"]},
         "whole_run": stats["whole_run"],
         "mean_episode_reward": statistics.mean(runner.logger.rewbuffer) if runner.logger.rewbuffer else None,

@@ -79,7 +79,13 @@ class LandingEnvCfg:
     out_of_range: float = 8.0
     """Terminate when |d| exceeds this distance [m]."""
     landing_radius: float = 0.2
-    """Success: on the deck with |d| below this [m]."""
+    """Success (the paper's metric): on the deck with |d| below this [m], once, before any crash or out-of-range."""
+    safe_touchdown_speed: float = 0.5
+    """Safe landing: the largest speed relative to the deck at the first deck contact [m/s]."""
+    safe_touchdown_tilt: float = math.radians(15.0)
+    """Safe landing: the largest tilt (angle of the body z axis from vertical) at the first deck contact [rad].
+    A safe landing also lands (``landing_radius``) and stays in contact with the deck, inside its footprint, from
+    the first contact to the end of the episode."""
     yaw_term: str = "yaw_rate"
     """Reward yaw term: ``"yaw_rate"`` (default; body yaw rate — the deck is symmetric enough that any
     heading lands, so only spinning is penalised) or ``"yaw_angle"`` (heading error to the Husky)."""
@@ -132,6 +138,10 @@ class LandingEnvCfg:
             raise ValueError("spawn_lin_vel and spawn_ang_vel must be >= 0")
         if not (0.0 < self.landing_radius < 1.0):
             raise ValueError(f"landing_radius must be in (0, 1) m (got {self.landing_radius})")
+        if not (0.0 < self.safe_touchdown_speed <= 10.0):
+            raise ValueError(f"safe_touchdown_speed must be in (0, 10] m/s (got {self.safe_touchdown_speed})")
+        if not (0.0 < self.safe_touchdown_tilt < 0.5 * math.pi):
+            raise ValueError(f"safe_touchdown_tilt must be in (0, pi/2) rad (got {self.safe_touchdown_tilt})")
         if not (0.0 <= self.log_decay < 1.0):
             raise ValueError(f"log_decay must be in [0, 1) (got {self.log_decay})")
         self.sim.validate()
@@ -197,6 +207,8 @@ class LandingEnv(VecEnv):
         p.scale_vel = c.obs_scale_vel
         p.scale_ang_vel = c.obs_scale_ang_vel
         p.heading_frame = OBS_FRAMES.index(c.obs_frame)
+        p.safe_speed = c.safe_touchdown_speed
+        p.safe_tilt = c.safe_touchdown_tilt
         return p
 
     def _alloc(self) -> None:
@@ -206,7 +218,7 @@ class LandingEnv(VecEnv):
         self._deck = z(n, 6)
         self._ep_len = z(n, dtype=wp.int32)
         self._latch = z(n, dtype=wp.int32)
-        self._latch_vals = z(n, 3)
+        self._latch_vals = z(n, 4)
         self._reward = z(n)
         self._terminated = z(n, dtype=wp.bool)
         self._time_out = z(n, dtype=wp.bool)
@@ -365,10 +377,13 @@ class LandingEnv(VecEnv):
         Float columns (NaN where undefined): landed, crashed, out_of_range, time_out, stayed_on_deck (0/1);
         touchdown_speed [m/s] relative to the deck at first contact; touchdown_error [m] |d| at landing;
         time_to_land [s]; final_distance [m]; nonfinite (0/1: non-finite state); nonfinite_action (0/1: ended by
-        a NaN / inf action).
+        a NaN / inf action); safe_landing (0/1: landed, first contact within ``safe_touchdown_speed`` /
+        ``safe_touchdown_tilt``, on the deck without a break from it to the end); touchdown_tilt [rad] at the first
+        deck contact.
         """
         rec = {k: self._record_t[:, i] for i, k in enumerate(K.REC_COLUMNS)}
-        for k in ("landed", "crashed", "out_of_range", "time_out", "stayed_on_deck", "nonfinite", "nonfinite_action"):
+        for k in ("landed", "crashed", "out_of_range", "time_out", "stayed_on_deck", "nonfinite", "nonfinite_action",
+                  "safe_landing"):
             rec[k] = rec[k] > 0.5
         rec["done"] = self._done_t
         return rec

@@ -27,6 +27,7 @@ TILT_PITCH = wp.constant(1)
 # bits of the per-episode latch
 LATCH_TOUCHED = wp.constant(1)
 LATCH_LANDED = wp.constant(2)
+LATCH_LEFT_DECK = wp.constant(4)  # off the deck again after the first contact
 
 # columns of the per-episode record written when an episode ends
 REC_LANDED = wp.constant(0)
@@ -40,8 +41,11 @@ REC_TIME_TO_LAND = wp.constant(7)
 REC_FINAL_DISTANCE = wp.constant(8)
 REC_NONFINITE = wp.constant(9)
 REC_NONFINITE_ACTION = wp.constant(10)
+REC_SAFE = wp.constant(11)
+REC_TOUCHDOWN_TILT = wp.constant(12)
 REC_COLUMNS = ("landed", "crashed", "out_of_range", "time_out", "stayed_on_deck", "touchdown_speed",
-               "touchdown_error", "time_to_land", "final_distance", "nonfinite", "nonfinite_action")
+               "touchdown_error", "time_to_land", "final_distance", "nonfinite", "nonfinite_action", "safe_landing",
+               "touchdown_tilt")
 
 # per-step log sums (atomics) and their ratios
 LOG_DONE = wp.constant(0)
@@ -55,9 +59,10 @@ LOG_FINAL_DIST = wp.constant(7)
 LOG_NONFINITE = wp.constant(8)
 LOG_STAYED = wp.constant(9)
 LOG_NONFINITE_ACTION = wp.constant(10)
-LOG_SUMS = wp.constant(11)
+LOG_SAFE = wp.constant(11)
+LOG_SUMS = wp.constant(12)
 LOG_KEYS = ("success_rate", "crash_rate", "out_of_range_rate", "time_out_rate", "stayed_on_deck_rate",
-            "touchdown_speed", "final_distance", "nonfinite_resets", "nonfinite_actions")
+            "touchdown_speed", "final_distance", "nonfinite_resets", "nonfinite_actions", "safe_landing_rate")
 
 
 @wp.struct
@@ -81,6 +86,8 @@ class TaskParams:
     scale_vel: float
     scale_ang_vel: float
     heading_frame: int
+    safe_speed: float
+    safe_tilt: float
 
 
 @wp.func
@@ -182,10 +189,15 @@ def step_kernel(
         omega_b = wp.quat_rotate_inv(q, wp.spatial_bottom(v))
         rew = landing_reward(d, omega_b, q, deck_heading(deck, e), p.yaw_term, p.tilt_term)
         lt = latch[e]
-        if (f & EVENT_ON_DECK) != 0 and (lt & LATCH_TOUCHED) == 0:
+        on_deck = (f & EVENT_ON_DECK) != 0
+        if (lt & LATCH_TOUCHED) != 0 and not on_deck:
+            lt = lt | LATCH_LEFT_DECK
+        if on_deck and (lt & LATCH_TOUCHED) == 0:
             lt = lt | LATCH_TOUCHED
             vd = deck_point_velocity(deck_pos, deck_velocity(deck, e), deck_yaw_rate(deck, e), pos)
             latch_vals[e, 0] = wp.length(wp.spatial_top(v) - vd)
+            up = wp.quat_rotate(q, wp.vec3(0.0, 0.0, 1.0))
+            latch_vals[e, 3] = wp.acos(wp.clamp(up[2], -1.0, 1.0))
         if (f & EVENT_LANDED) != 0 and (lt & LATCH_LANDED) == 0:
             lt = lt | LATCH_LANDED
             latch_vals[e, 1] = env_time[e]
@@ -208,6 +220,8 @@ def step_kernel(
         landed = (lt & LATCH_LANDED) != 0
         touched = (lt & LATCH_TOUCHED) != 0
         stayed = landed and trunc and (f & EVENT_ON_DECK) != 0
+        safe = (stayed and (lt & LATCH_LEFT_DECK) == 0 and latch_vals[e, 0] <= p.safe_speed
+                and latch_vals[e, 3] <= p.safe_tilt)
         nan = wp.nan
         record[e, REC_LANDED] = wp.where(landed, 1.0, 0.0)
         record[e, REC_CRASHED] = wp.where(crashed and not nonfinite, 1.0, 0.0)
@@ -220,6 +234,8 @@ def step_kernel(
         record[e, REC_FINAL_DISTANCE] = wp.where(nonfinite, nan, dist)
         record[e, REC_NONFINITE] = wp.where(nonfinite, 1.0, 0.0)
         record[e, REC_NONFINITE_ACTION] = wp.where(bad_action, 1.0, 0.0)
+        record[e, REC_SAFE] = wp.where(safe, 1.0, 0.0)
+        record[e, REC_TOUCHDOWN_TILT] = wp.where(touched, latch_vals[e, 3], nan)
         wp.atomic_add(log_step, LOG_DONE, 1.0)
         if landed:
             wp.atomic_add(log_step, LOG_SUCCESS, 1.0)
@@ -231,6 +247,8 @@ def step_kernel(
             wp.atomic_add(log_step, LOG_TIME_OUT, 1.0)
         if stayed:
             wp.atomic_add(log_step, LOG_STAYED, 1.0)
+        if safe:
+            wp.atomic_add(log_step, LOG_SAFE, 1.0)
         if touched:
             wp.atomic_add(log_step, LOG_TOUCHED, 1.0)
             wp.atomic_add(log_step, LOG_TOUCH_SPEED, latch_vals[e, 0])
@@ -382,3 +400,4 @@ def log_kernel(decay: float, log_step: wp.array[float], log_ema: wp.array[float]
     out[6] = log_ema[LOG_FINAL_DIST] / wp.max(log_ema[LOG_DONE] - log_ema[LOG_NONFINITE], 1.0e-6)
     out[7] = nonfinite_total[0]
     out[8] = nonfinite_total[1]
+    out[9] = log_ema[LOG_SAFE] / n

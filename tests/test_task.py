@@ -249,3 +249,30 @@ def test_heading_frame_is_the_world_frame_yawed_to_the_spawn_heading():
     assert (h[:, 12] >= 0).all() and torch.allclose(h[:, 9:13].norm(dim=1), torch.ones(64), atol=1e-5)
     with pytest.raises(ValueError, match="obs_frame must be one of"):
         make_env("mdp", num_envs=2, device="cpu", obs_frame="body")
+
+
+def test_safe_landing_counts_a_soft_landing_and_not_a_touch_and_go_or_a_hard_one():
+    """Three scripted episodes on the moving deck: a soft touchdown that rests (a paper landing and a safe one), a
+    touch-and-go that climbs away at full thrust (a paper landing, not safe) and a hard touchdown at 1.5 m/s that
+    stays (a paper landing, not safe: too fast)."""
+    env = make_env("mdp", num_envs=3, device="cpu", seed=4, episode_length_s=0.8)
+    husky, hv = (x.numpy() for x in env.world.platform_state())
+    tgt = deck_target(env).numpy()
+    start = [tgt[0] + (0, 0, 0.002), tgt[1] + (0, 0, 0.002), tgt[2] + (0, 0, 0.06)]
+    vel = hv[:, :3].copy()
+    vel[2, 2] -= 1.5
+    env.world.set_drone_state([0, 1, 2], start, husky[:, 3:7], vel)
+    env.world.thrust.zero_()
+    act = torch.full((3, 4), -1.0)
+    act[1] = 1.0  # full thrust: off the deck again
+    for _ in range(80):
+        _, _, done, extras = env.step(act)
+    assert done.all()
+    rec = env.last_episode
+    assert rec["landed"].tolist() == [True, True, True]
+    assert rec["safe_landing"].tolist() == [True, False, False]
+    assert rec["stayed_on_deck"].tolist() == [True, False, True]
+    assert rec["touchdown_speed"][0] < 0.1 and rec["touchdown_speed"][2] > 0.5
+    assert rec["touchdown_tilt"][0] < 0.05
+    assert extras["log"]["safe_landing_rate"].item() == pytest.approx(1 / 3)
+    assert extras["log"]["success_rate"].item() == pytest.approx(1.0)

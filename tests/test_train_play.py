@@ -106,11 +106,13 @@ def test_trial_metrics_break_the_failures_down():
     # the deck off target, time-out hovering, unfinished (no record)
     col = {"landed": [1, 0, 0, 0, 0, 0, nan], "crashed": [0, 1, 1, 0, 0, 0, nan],
            "out_of_range": [0, 0, 0, 1, 0, 0, nan], "time_out": [1, 0, 0, 0, 1, 1, nan],
-           "stayed_on_deck": [1, 0, 0, 0, 0, 0, nan], "touchdown_speed": [0.5, nan, 2.0, nan, 0.8, nan, nan],
+           "stayed_on_deck": [1, 0, 0, 0, 0, 0, nan], "safe_landing": [1, 0, 0, 0, 0, 0, nan],
+           "touchdown_speed": [0.5, nan, 2.0, nan, 0.8, nan, nan], "touchdown_tilt": [0.1, nan, 0.3, nan, 0.2, nan, nan],
            "touchdown_error": [0.1, nan, nan, nan, nan, nan, nan], "time_to_land": [2.0] + [nan] * 6,
            "final_distance": [0.05, 1.0, 1.0, 8.1, 0.4, 0.45, nan], "finished": [1, 1, 1, 1, 1, 1, 0]}
     m = trial_metrics({k: torch.tensor(v, dtype=torch.float32) for k, v in col.items()})
-    assert m["successes"] == 1 and m["unfinished"] == 1
+    assert m["successes"] == 1 and m["unfinished"] == 1 and m["safe_landings"] == 1
+    assert m["safe_landing_rate"] == pytest.approx(1 / 7) and m["touchdown_tilt_deg"] == pytest.approx(math.degrees(0.1))
     assert m["failures"] == {"crash_before_deck": 1, "crash_after_deck": 1, "out_of_range": 1,
                              "time_out_touched_deck": 1, "time_out_never_touched": 1, "other": 1}
     table = failure_table({"scenarios": {"mdp": m}})
@@ -211,7 +213,8 @@ def test_training_artefacts(trained):
     events = EventAccumulator(log_dir)
     events.Reload()
     tags = set(events.Tags()["scalars"])
-    assert {"Landing/success_rate", "Landing/crash_rate", "Episode/success_rate", "Train/mean_reward",
+    assert {"Landing/success_rate", "Landing/crash_rate", "Landing/safe_landing_rate", "Episode/safe_landing_rate",
+            "Episode/success_rate", "Train/mean_reward",
             "Loss/value", "Loss/surrogate"} <= tags
     assert len(events.Scalars("Landing/success_rate")) >= 10
     assert all(math.isfinite(e.value) for e in events.Scalars("Loss/value"))

@@ -21,6 +21,10 @@ def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float,
     return (lo, hi)
 
 
+def _deg(x: float | None) -> float | None:
+    return None if x is None else math.degrees(x)
+
+
 def _mean(x: torch.Tensor) -> float | None:
     x = x[torch.isfinite(x)]
     return float(x.mean()) if x.numel() > 0 else None
@@ -35,7 +39,7 @@ bounced off), the time-out without any deck contact (hovering), or neither (non-
 
 def _flags(records: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
     return {k: (records[k].nan_to_num(0.0) > 0.5) for k in ("landed", "crashed", "out_of_range", "time_out",
-                                                            "stayed_on_deck")}
+                                                            "stayed_on_deck", "safe_landing")}
 
 
 def trial_outcomes(records: dict[str, torch.Tensor]) -> list[str]:
@@ -53,7 +57,7 @@ def trial_outcomes(records: dict[str, torch.Tensor]) -> list[str]:
 
 
 PER_TRIAL_COLUMNS = ("outcome", "start_distance_xy", "start_height", "episode_s", "touchdown_speed",
-                     "touchdown_error", "time_to_land", "final_distance")
+                     "touchdown_error", "time_to_land", "final_distance", "safe_landing", "touchdown_tilt")
 """Columns of ``trials.csv`` after scenario and trial index (units of :func:`run_trials`' records)."""
 
 
@@ -82,8 +86,12 @@ def trial_metrics(records: dict[str, torch.Tensor]) -> dict[str, Any]:
         "out_of_range_rate": int(flag["out_of_range"].sum()) / n if n else None,
         "time_out_rate": int(flag["time_out"].sum()) / n if n else None,
         "stayed_on_deck_rate": int((flag["stayed_on_deck"] & landed).sum()) / k if k else None,
+        "safe_landings": int((flag["safe_landing"] & landed).sum()),
+        "safe_landing_rate": int((flag["safe_landing"] & landed).sum()) / n if n else None,
+        "safe_landing_ci95": list(wilson_interval(int((flag["safe_landing"] & landed).sum()), n)),
         "touchdown_error_m": _mean(records["touchdown_error"][landed]),
         "touchdown_speed_mps": _mean(records["touchdown_speed"][landed]),
+        "touchdown_tilt_deg": _deg(_mean(records["touchdown_tilt"][landed])),
         "time_to_land_s": _mean(records["time_to_land"][landed]),
         "final_distance_m": _mean(records["final_distance"]),
         "unfinished": unfinished,

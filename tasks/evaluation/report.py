@@ -15,6 +15,7 @@ from .metrics import FAILURE_MODES, PER_TRIAL_COLUMNS
 
 COLUMNS = (
     ("scenario", None), ("trials", "trials"), ("success", "successes"), ("95% CI", "success_ci95"),
+    ("safe", "safe_landings"),
     ("crash", "crash_rate"), ("out of range", "out_of_range_rate"), ("time out", "time_out_rate"),
     ("td error [m]", "touchdown_error_m"), ("td speed [m/s]", "touchdown_speed_mps"),
     ("time to land [s]", "time_to_land_s"),

@@ -7,8 +7,8 @@ from typing import Protocol
 
 import torch
 
-RECORD_KEYS = ("landed", "crashed", "out_of_range", "time_out", "stayed_on_deck",
-               "touchdown_speed", "touchdown_error", "time_to_land", "final_distance")
+RECORD_KEYS = ("landed", "crashed", "out_of_range", "time_out", "stayed_on_deck", "safe_landing",
+               "touchdown_speed", "touchdown_tilt", "touchdown_error", "time_to_land", "final_distance")
 """Fields of ``env.last_episode`` recorded per trial."""
 
 
