@@ -119,18 +119,26 @@ def manifest_budgets(manifest: dict) -> dict[tuple[str, str], str]:
 def build_table(rows, columns, results: dict[str, dict[str, dict]], reference: dict, ref_names,
                 budgets: dict[tuple[str, str], str] | None = None) -> dict:
     """``{"columns": [...], "rows": [{"scenario", <col>: cell, "ref <name>": n}]}``; with ``budgets`` a
-    learned cell reads ``"94/100 [GPU 4096x500]"``."""
+    learned cell reads ``"94/100 [GPU 4096x500]"``. Where the results hold the safe-landing count, the safe
+    landings of all columns follow the paper-metric columns as ``"<col> safe"``."""
+    entries = [e for c in columns for e in results.get(c, {}).values()]
+    with_safe = any("safe_landings" in e for e in entries)
     out = []
     for r in rows:
         row = {"scenario": r}
         for c in columns:
-            row[c] = _cell(results.get(c, {}).get(r))
+            entry = results.get(c, {}).get(r)
+            row[c] = _cell(entry)
             if budgets and row[c] != "-" and (c, r) in budgets:
                 row[c] += f" [{budgets[(c, r)]}]"
+            if with_safe:
+                row[f"{c} safe"] = (f"{entry['safe_landings']}/{entry['trials']}" if entry and "safe_landings" in entry
+                                    else "-")
         for name, v in zip(ref_names, reference.get(r, ())):
             row[f"ref {name}"] = v
         out.append(row)
-    return {"columns": ["scenario", *columns, *[f"ref {n}" for n in ref_names]], "rows": out}
+    safe_cols = [f"{c} safe" for c in columns] if with_safe else []
+    return {"columns": ["scenario", *columns, *safe_cols, *[f"ref {n}" for n in ref_names]], "rows": out}
 
 
 def to_markdown(table: dict) -> str:

@@ -147,3 +147,13 @@ def test_tables_from_a_manifest_evaluate_each_checkpoint(tmp_path):
     entry = json.load(open(tmp_path / "t" / "play" / "rpo_mdp" / "play.json"))
     assert results["rpo"]["mdp"] == entry["scenarios"]["mdp"] and entry["scenarios"]["mdp"]["trials"] == 2
     assert entry["checkpoint"].endswith("rpo_mdp.pt")
+
+
+def test_safe_landings_follow_the_paper_metric_columns(tmp_path):
+    p = tmp_path / "a.json"
+    p.write_text(json.dumps({"scenarios": {"mdp": {"trials": 100, "successes": 99, "safe_landings": 71}}}))
+    out = main(["--rpo_full", str(p), "--out", str(tmp_path / "t")])
+    cols = out["table2"]["columns"]
+    assert cols.index("rpo_full") < cols.index("rpo_full safe") < cols.index("ref PPO")
+    row = out["table2"]["rows"][0]
+    assert row["rpo_full"] == "99/100" and row["rpo_full safe"] == "71/100" and row["ppo safe"] == "-"

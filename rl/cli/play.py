@@ -3,8 +3,8 @@
 Example::
 
     uav-warp-play --checkpoint checkpoints/rpo_full_mdp.pt --scenarios table2 --trials 100 --seed 1 \\
-        --out results/rpo_full --plot results/rpo_full --usd results/rpo_full/rollout.usdc --usd_envs 16
-    uav-warp-play --controller lee_ekf:gated --scenarios table2 --trials 100 --seed 1 --out results/lee_ekf_gated
+        --out eval/rpo_full --plot eval/rpo_full --usd eval/rpo_full/rollout.usdc --usd_envs 16
+    uav-warp-play --controller lee_ekf:gated --scenarios table2 --trials 100 --seed 1 --out eval/lee_ekf_gated
 
 The policy is evaluated with the env configuration stored in its checkpoint (observation frame, scales,
 airframe, spawn, episode length); ``--env`` / ``--episode_length_s`` override it, and every difference from
