@@ -101,16 +101,14 @@ def parse_args(argv: list[str] | None = None) -> TrainOptions:
             a.resume = latest_checkpoint(a.resume)
         except CheckpointError as e:
             parser.error(f"--resume: {e}")
-    for opt in ("init_from", "resume"):
-        path = getattr(a, opt)
-        if path:
-            try:
-                load_checkpoint(path)
-            except CheckpointError as e:
-                parser.error(f"--{opt}: {e}")
+    if a.init_from:
+        try:
+            load_checkpoint(a.init_from)
+        except CheckpointError as e:
+            parser.error(f"--init_from: {e}")
     if a.resume:
         try:
-            check_resumable(a.resume)
+            check_resumable(a.resume)  # reads the file: a missing, corrupt or small checkpoint is named here
         except TrainError as e:
             parser.error(str(e))
     return TrainOptions(num_envs=a.num_envs, algo=a.algo, scenario=a.scenario, max_iterations=a.max_iterations,
