@@ -21,6 +21,7 @@ from typing import Any
 import torch
 
 from rl.checkpoint import build_actor, load_checkpoint
+from rl.evaluate import stored_env_overrides
 from tasks import LandingEnvCfg
 from tasks.observations import policy_layout
 from uav_warp.atomic import atomic_path, write_json
@@ -36,11 +37,10 @@ HEADING_FRAME = (
 WORLD_FRAME = "The simulation's world frame (inertial, z up, ENU); no rotation."
 
 
-def env_cfg_of(checkpoint: dict) -> LandingEnvCfg:
-    """The env configuration a checkpoint was trained with (defaults for fields an older file lacks)."""
-    stored = dict(checkpoint.get("env_cfg") or {})
-    known = {k: v for k, v in stored.items() if k in LandingEnvCfg().to_dict() and k not in ("sensors",)}
-    return apply_overrides(LandingEnvCfg(), known)
+def training_env_overrides(checkpoint: dict) -> dict[str, Any]:
+    """The env overrides that rebuild the checkpoint's training env (defaults for fields an older file lacks), as
+    the evaluator rebuilds it (:func:`rl.evaluate.stored_env_overrides`)."""
+    return stored_env_overrides(checkpoint.get("env_cfg"), log=lambda msg: None)
 
 
 def contract(checkpoint: dict, cfg: LandingEnvCfg, module) -> dict[str, Any]:
@@ -94,12 +94,11 @@ def _sha256(path: str) -> str:
         return hashlib.sha256(f.read()).hexdigest()
 
 
-def export_module(checkpoint: dict, cfg: LandingEnvCfg) -> torch.nn.Module:
-    """rsl_rl's ONNX-ready module of the checkpoint's actor (CPU, eval mode)."""
+def export_module(checkpoint: dict, overrides: dict[str, Any]) -> torch.nn.Module:
+    """rsl_rl's ONNX-ready module of the checkpoint's actor (CPU, eval mode); ``overrides`` rebuild its env."""
     from tasks import make_env
 
-    env = make_env("mdp", num_envs=1, device="cpu", **{k: getattr(cfg, k) for k in ("obs_frame", "sim", "quadrotor",
-                                                                                     "husky")})
+    env = make_env("mdp", num_envs=1, device="cpu", **overrides)
     actor = build_actor(checkpoint["agent_cfg"], env.get_observations(), env.num_actions, "cpu",
                         checkpoint["actor_state_dict"])
     module = actor.as_onnx(verbose=False)
@@ -113,8 +112,9 @@ def export_policy(checkpoint_path: str, out_dir: str) -> dict[str, str]:
     if ckpt["agent_cfg"] is None:
         raise ValueError(f"{checkpoint_path}: full checkpoint without params/agent.json next to it (use the run's "
                          "policy_small.pt)")
-    cfg = env_cfg_of(ckpt)
-    module = export_module(ckpt, cfg)
+    overrides = training_env_overrides(ckpt)
+    cfg = apply_overrides(LandingEnvCfg(), overrides)
+    module = export_module(ckpt, overrides)
     dummy = module.get_dummy_inputs()
     names_in, names_out = list(module.input_names), list(module.output_names)
     batch = {n: {0: "batch"} for n in names_in[:1] + names_out[:1]}
@@ -130,4 +130,4 @@ def export_policy(checkpoint_path: str, out_dir: str) -> dict[str, str]:
     return paths
 
 
-__all__ = ["CONTRACT_FORMAT", "contract", "env_cfg_of", "export_module", "export_policy"]
+__all__ = ["CONTRACT_FORMAT", "contract", "export_module", "export_policy", "training_env_overrides"]
