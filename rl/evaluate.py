@@ -25,8 +25,10 @@ from tasks.evaluation import Controller, TrialObserver, per_trial_rows, run_tria
 from tasks.evaluation.observers import PlotObserver, UsdObserver
 from uav_warp.config import apply_overrides
 
-EVAL_FIELDS = ("num_envs", "seed", "scenario", "sensors", "trajectory_set", "heldout_seed", "heldout_count")
-"""Env fields an evaluation sets itself; every other field comes from the checkpoint's stored env config."""
+EVAL_FIELDS = ("num_envs", "seed", "scenario", "sensors", "dynamics", "wind", "trajectory_set", "heldout_seed",
+               "heldout_count")
+"""Env fields an evaluation sets itself (the scenario sets the sensors, the airframe draw and the wind); every other
+field comes from the checkpoint's stored env config."""
 
 
 class PolicyController:

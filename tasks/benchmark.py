@@ -13,6 +13,10 @@ For each env count it times, in the same process and on the same device:
 
 Each figure is the median of ``--repeats`` timed runs of ``--steps`` control steps after warm-up.
 
+With more than one scenario (``--scenarios mdp,robust_dr_wind_0-8_latency_0-80ms``), ``env_step`` is also timed
+for each further scenario, alternating the timed runs with the first scenario's env so that both see the same
+machine state; the row gets ``scenario_step_ms`` and each one's ratio to the first (``scenario_vs_first``).
+
 Run it with ``uav-warp-benchmark`` / ``python tools/benchmark.py`` (:mod:`rl.cli.benchmark`).
 """
 
@@ -47,7 +51,8 @@ def raw_quadrotor_kernel(
 ):
     """Reference ceiling: a complete quadrotor rigid-body substep in one kernel (semi-implicit Euler)."""
     e = wp.tid()
-    f_b, tau_b = rotor_wrench_body(m, step_motors(m, actions, thrust, e))
+    tm = wp.vec4(m.thrust_max, m.thrust_max, m.thrust_max, m.thrust_max)
+    f_b, tau_b = rotor_wrench_body(m, step_motors(actions, thrust, e, tm, m.lag_up, m.lag_down), wp.vec3())
     q = rot[e]
     w_b = omega[e]
     v_b = wp.quat_rotate_inv(q, vel[e])
@@ -91,8 +96,9 @@ def _graph_or_eager(fn, device: torch.device):
     return lambda: wp.capture_launch(graph)
 
 
-def bench_one(num_envs: int, device: torch.device, steps: int, warmup: int, repeats: int) -> dict:
-    env = make_env("mdp", num_envs=num_envs, device=str(device), seed=0)
+def _stepper(scenario: str, num_envs: int, device: torch.device):
+    """``LandingEnv.step`` of a fresh env of ``scenario`` with a fixed cycle of 16 random action batches."""
+    env = make_env(scenario, num_envs=num_envs, device=str(device), seed=0)
     gen = torch.Generator(device=device).manual_seed(0)
     actions = [torch.rand(num_envs, 4, device=device, generator=gen) * 2 - 1 for _ in range(16)]
     k = [0]
@@ -101,9 +107,25 @@ def bench_one(num_envs: int, device: torch.device, steps: int, warmup: int, repe
         env.step(actions[k[0] % 16])
         k[0] += 1
 
+    return env, env_step
+
+
+def bench_one(num_envs: int, device: torch.device, steps: int, warmup: int, repeats: int,
+              scenarios: tuple[str, ...] = ("mdp",)) -> dict:
+    env, env_step = _stepper(scenarios[0], num_envs, device)
     for _ in range(warmup):
         env_step()
     t_env = _time(env_step, steps, repeats, device)
+    extra = {}
+    for scenario in scenarios[1:]:
+        _, other_step = _stepper(scenario, num_envs, device)
+        for _ in range(warmup):
+            other_step()
+        base, other = [], []
+        for _ in range(repeats):  # alternate: both envs see the same machine state
+            base.append(_time(env_step, steps, 1, device))
+            other.append(_time(other_step, steps, 1, device))
+        extra[scenario] = (statistics.median(other), statistics.median(base))
 
     w = env.world
     physics = _graph_or_eager(w.simulate, device)
@@ -142,6 +164,7 @@ def bench_one(num_envs: int, device: torch.device, steps: int, warmup: int, repe
 
     res = {
         "num_envs": num_envs,
+        "scenario": scenarios[0],
         "substeps": w.cfg.substeps,
         "solver": w.cfg.solver,
         "env_step_ms": t_env * 1e3,
@@ -153,6 +176,9 @@ def bench_one(num_envs: int, device: torch.device, steps: int, warmup: int, repe
         "raw_kernel_steps_per_s": num_envs / t_raw,
         "env_vs_raw": t_env / t_raw,
     }
+    if extra:
+        res["scenario_step_ms"] = {k: v[0] * 1e3 for k, v in extra.items()}
+        res["scenario_vs_first"] = {k: v[0] / v[1] for k, v in extra.items()}
     return res
 
 
@@ -163,17 +189,19 @@ def device_name(device: torch.device) -> str:
 
 
 def run_benchmark(counts: list[int], device: torch.device, steps: int = 200, warmup: int = 20, repeats: int = 3,
-                  log=print) -> dict:
+                  log=print, scenarios: tuple[str, ...] = ("mdp",)) -> dict:
     """:func:`bench_one` for each env count; returns the result dict (device, versions, rows)."""
     wp.config.quiet = True
     rows = []
     for n in counts:
-        rows.append(bench_one(n, device, steps, warmup, repeats))
+        rows.append(bench_one(n, device, steps, warmup, repeats, tuple(scenarios)))
         r = rows[-1]
         log(f"{n:>7} envs: env {r['env_steps_per_s'] / 1e6:8.3f} M/s ({r['env_step_ms']:.3f} ms)  "
             f"physics {r['physics_ms']:.3f} ms  collide {r['collide_ms']:.3f} ms  raw {r['raw_kernel_ms']:.4f} ms")
+        for k, ratio in r.get("scenario_vs_first", {}).items():
+            log(f"{'':>7}       {k}: {r['scenario_step_ms'][k]:.3f} ms = {ratio:.3f} x {scenarios[0]}")
     return {"device": device_name(device), "torch": torch.__version__, "warp": wp.__version__, "steps": steps,
-            "repeats": repeats, "results": rows}
+            "repeats": repeats, "scenarios": list(scenarios), "results": rows}
 
 
 def markdown(result: dict) -> str:
@@ -184,4 +212,11 @@ def markdown(result: dict) -> str:
         lines.append(f"| {r['num_envs']} | {r['env_step_ms']:.3f} | {r['env_steps_per_s']:.3g} | {r['physics_ms']:.3f} "
                      f"| {r['collide_ms']:.3f} | {r['raw_kernel_ms']:.4f} | {r['raw_kernel_steps_per_s']:.3g} | "
                      f"{r['env_vs_raw']:.0f}x |")
+    extra = [k for k in result.get("scenarios", [])[1:]]
+    if extra:
+        lines += ["", f"| envs | scenario | env step [ms] | vs {result['scenarios'][0]} |", "|---:|---|---:|---:|"]
+        for r in result["results"]:
+            for k in extra:
+                lines.append(f"| {r['num_envs']} | `{k}` | {r['scenario_step_ms'][k]:.3f} | "
+                             f"{r['scenario_vs_first'][k]:.3f} |")
     return "\n".join(lines)

@@ -31,14 +31,17 @@ import warp as wp
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
+from uav_warp.dynamics import DynamicsCfg
 from uav_warp.events import make_event_geometry
 from uav_warp.params import HuskyParams, QuadrotorParams, default_husky, default_quadrotor
-from uav_warp.sensors import SensorCfg, corrupt_kernel, make_sensor_params, sensor_reset_kernel
+from uav_warp.rng import STREAM_RESET, STREAM_SENSOR, env_streams
+from uav_warp.sensors import SensorCfg, corrupt_kernel, delay_kernel, make_sensor_params, sensor_reset_kernel
 from uav_warp.trajectories import make_trajectory_set
+from uav_warp.wind import WindCfg
 from uav_warp.world import SimCfg, World
 
 from . import landing_kernels as K
-from .observations import CRITIC_DIM, OBS_DIM, critic_layout, policy_layout, sensor_groups
+from .observations import OBS_DIM, critic_layout, policy_layout, sensor_groups
 
 YAW_TERMS = ("yaw_rate", "yaw_angle")
 OBS_FRAMES = ("world", "heading")
@@ -58,6 +61,14 @@ class LandingEnvCfg:
     quadrotor: QuadrotorParams = field(default_factory=default_quadrotor)
     husky: HuskyParams = field(default_factory=default_husky)
     sensors: SensorCfg = field(default_factory=SensorCfg)
+    """Corruption of the ``policy`` group (flicker, noise, sensor rates, latency); set by the scenario."""
+    dynamics: DynamicsCfg = field(default_factory=DynamicsCfg)
+    """Per-env airframe randomisation (:mod:`uav_warp.dynamics`); off unless the scenario turns it on."""
+    wind: WindCfg = field(default_factory=WindCfg)
+    """Mean wind and gusts (:mod:`uav_warp.wind`); still air unless the scenario sets it."""
+    privileged_dynamics: bool = False
+    """Append the drawn airframe scales, the air velocity and the observation delay to the ``critic`` group
+    (``tasks.observations.DYNAMICS_SPECS``); the ``policy`` group never sees them."""
 
     trajectory_set: str = "train"
     """``"train"``: the 30-trajectory library; ``"heldout"``: ``heldout_count`` evaluation trajectories
@@ -146,6 +157,8 @@ class LandingEnvCfg:
             raise ValueError(f"log_decay must be in [0, 1) (got {self.log_decay})")
         self.sim.validate()
         self.sensors.validate(1.0 / self.sim.dt)
+        self.dynamics.validate(self.quadrotor)
+        self.wind.validate()
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -169,7 +182,8 @@ class LandingEnv(VecEnv):
         q, h = cfg.quadrotor, cfg.husky
         self.trajectories = make_trajectory_set(cfg.trajectory_set, cfg.heldout_count, cfg.heldout_seed, h.max_speed)
         self._traj = self.trajectories.to_device(self.wp_device)
-        self.world = World(cfg.num_envs, self.wp_device, self._traj, q, h, cfg.sim)
+        self.world = World(cfg.num_envs, self.wp_device, self._traj, q, h, cfg.sim, dynamics=cfg.dynamics,
+                           wind=cfg.wind, seed=cfg.seed)
         self._geo = make_event_geometry(q, h, landing_radius=cfg.landing_radius)
         self._params = self._make_params()
         self._sensor_params = make_sensor_params(cfg.sensors, cfg.sim.dt, cfg.seed)
@@ -233,12 +247,21 @@ class LandingEnv(VecEnv):
         self._log_out = z(len(K.LOG_KEYS))
         self._clean = z(n, OBS_DIM)
         self._policy = z(n, OBS_DIM)
-        self._critic = z(n, CRITIC_DIM)
+        self._critic = z(n, self.obs_layouts["critic"].dim)
         self._time_since_valid = z(n)
         groups = sensor_groups(self.obs_layouts["policy"])
         self._sensor_group = wp.array(np.asarray(groups, dtype=np.int32), dtype=wp.int32, device=dev)
         self._sensor_rate = z(n, max(groups) + 1)
         self._sensor_phase = z(n, max(groups) + 1)
+        sc = self.cfg.sensors
+        self._sensor_flicker = wp.full(n, sc.flicker_p, dtype=float, device=dev)
+        self._sensor_noise = wp.full(n, sc.noise_s, dtype=float, device=dev)
+        depth = sc.max_latency_steps(self.cfg.sim.dt) + 1
+        self._obs_delay = z(n, dtype=wp.int32)
+        self._delay_count = z(n, dtype=wp.int32)
+        self._delay_head = z(n, dtype=wp.int32)
+        self._delay_ring = z(n, depth, OBS_DIM) if depth > 1 else None
+        self._measured = z(n, OBS_DIM) if depth > 1 else self._policy
         self._spawn_pose = z(n, dtype=wp.transform)
         self._spawn_lin_vel = z(n, dtype=wp.vec3)
         self._spawn_ang_vel = z(n, dtype=wp.vec3)
@@ -247,10 +270,9 @@ class LandingEnv(VecEnv):
         self._spawn_theta = z(n)
         self._sensor_held = z(n, OBS_DIM)
         self._step_count = z(1, dtype=wp.int64)
-        seeds = np.arange(n, dtype=np.uint64)
         # independent per-env streams for resets and for sensor corruption
-        self._rng_reset = wp.array(_hash_seeds(self.cfg.seed, 1, seeds), dtype=wp.uint32, device=dev)
-        self._rng_sensor = wp.array(_hash_seeds(self.cfg.seed, 2, seeds), dtype=wp.uint32, device=dev)
+        self._rng_reset = env_streams(self.cfg.seed, STREAM_RESET, n, dev)
+        self._rng_sensor = env_streams(self.cfg.seed, STREAM_SENSOR, n, dev)
 
         t = wp.to_torch
         self._ep_len_t = t(self._ep_len)
@@ -276,17 +298,24 @@ class LandingEnv(VecEnv):
                      self._spawn_t0, self._spawn_theta)
         wp.launch(sensor_reset_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
             self._sensor_params, self._reset_mask, self._rng_sensor, self._sensor_rate, self._sensor_phase,
-            self._time_since_valid])
+            self._time_since_valid, self._sensor_flicker, self._sensor_noise, self._obs_delay, self._delay_count])
         self._events()
         s = w.state_0
         wp.launch(K.clean_obs_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
             self._params, self._geo, self._deck, s.body_q, s.body_qd, w.drone_body, self._frame_yaw, self._clean])
         wp.launch(corrupt_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
-            self._sensor_params, self._clean, self._sensor_group, self._step_count, self._rng_sensor, self._sensor_rate,
-            self._sensor_phase, self._sensor_held, self._policy, self._time_since_valid])
+            self._sensor_params, self._clean, self._sensor_group, self._step_count, self._sensor_flicker,
+            self._sensor_noise, self._rng_sensor, self._sensor_rate, self._sensor_phase, self._sensor_held,
+            self._measured, self._time_since_valid])
+        if self._delay_ring is not None:
+            wp.launch(delay_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
+                self._measured, self._obs_delay, self._delay_ring, self._delay_head, self._delay_count, self._policy])
         wp.launch(K.critic_obs_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
             self._params, self._clean, self._flags, self._deck, w.thrust, self._time_since_valid, self._frame_yaw,
             self._critic])
+        if self.cfg.privileged_dynamics:
+            wp.launch(K.privileged_dynamics_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
+                self._params, w.dyn_scale, w.air_vel, self._obs_delay, self._frame_yaw, self._critic])
 
     def _events(self) -> None:
         self.world.eval_events(self._geo, self._flags, self._deck)
@@ -413,6 +442,9 @@ class LandingEnv(VecEnv):
             st = getattr(self.world, name)
             for k in ("body_q", "body_qd", "body_f", "joint_q", "joint_qd"):
                 out[f"world.{name}.{k}"] = getattr(st, k)
+        if self.cfg.dynamics.enabled:  # the drawn airframes live in the model
+            for k in ("body_mass", "body_inv_mass", "body_inertia", "body_inv_inertia", "body_com"):
+                out[f"world.model.{k}"] = getattr(self.world.model, k)
         return out
 
     def state_dict(self) -> dict:
@@ -445,14 +477,3 @@ class LandingEnv(VecEnv):
         self._reset_and_observe()
         return self.get_observations()
 
-
-def _hash_seeds(seed: int, stream: int, idx: np.ndarray) -> np.ndarray:
-    """Well-mixed 32-bit seeds for envs ``idx`` (uint64) of random stream ``stream`` (splitmix64 finaliser)."""
-    with np.errstate(over="ignore"):
-        x = idx * np.uint64(0x9E3779B97F4A7C15) + np.uint64((seed * 0x632BE59BD9B4E019 + stream) % 2**64)
-        x ^= x >> np.uint64(30)
-        x *= np.uint64(0xBF58476D1CE4E5B9)
-        x ^= x >> np.uint64(27)
-        x *= np.uint64(0x94D049BB133111EB)
-        x ^= x >> np.uint64(31)
-    return (x & np.uint64(0xFFFFFFFF)).astype(np.uint32)

@@ -13,8 +13,9 @@ from uav_warp.events import (EVENT_GROUND, EVENT_LANDED, EVENT_NONFINITE, EVENT_
                              deck_heading, deck_point_velocity, deck_position, deck_velocity, deck_yaw_rate)
 from uav_warp.trajectories import PHASE_WINDOW
 
-from .observations import (OFS_ANG_VEL, OFS_DECK_VEL, OFS_DECK_YAW_RATE, OFS_ON_DECK, OFS_ON_GROUND, OFS_POS,
-                           OFS_QUAT, OFS_THRUST, OFS_TIME_SINCE_VALID, OFS_VEL, STATE_SPECS)
+from .observations import (OFS_AIR_VEL, OFS_AIRFRAME, OFS_ANG_VEL, OFS_DECK_VEL, OFS_DECK_YAW_RATE, OFS_OBS_LATENCY,
+                           OFS_ON_DECK, OFS_ON_GROUND, OFS_POS, OFS_QUAT, OFS_THRUST, OFS_TIME_SINCE_VALID, OFS_VEL,
+                           STATE_SPECS)
 
 STATE_DIM = wp.constant(sum(spec[1] for spec in STATE_SPECS))
 
@@ -377,6 +378,26 @@ def critic_obs_kernel(
     critic[e, OFS_ON_DECK] = wp.where((f & EVENT_ON_DECK) != 0, 1.0, 0.0)
     critic[e, OFS_ON_GROUND] = wp.where((f & EVENT_GROUND) != 0, 1.0, 0.0)
     critic[e, OFS_TIME_SINCE_VALID] = time_since_valid[e]
+
+
+@wp.kernel
+def privileged_dynamics_kernel(
+    p: TaskParams,
+    dyn_scale: wp.array2d[float],
+    air_vel: wp.array[wp.vec3],
+    delay: wp.array[wp.int32],
+    frame_yaw: wp.array[float],
+    critic: wp.array2d[float],
+):
+    """The critic's privileged dynamics terms (``tasks.observations.DYNAMICS_SPECS``): drawn airframe scales - 1,
+    the air velocity (observation frame, scaled) and the policy group's delay [s]."""
+    e = wp.tid()
+    for i in range(dyn_scale.shape[1]):
+        critic[e, OFS_AIRFRAME + i] = dyn_scale[e, i] - 1.0
+    w = wp.quat_rotate(world_to_obs_frame(frame_yaw[e]), air_vel[e])
+    for i in range(3):
+        critic[e, OFS_AIR_VEL + i] = w[i] * p.scale_vel
+    critic[e, OFS_OBS_LATENCY] = float(delay[e]) * p.dt
 
 
 @wp.kernel

@@ -36,6 +36,13 @@ PRIVILEGED_SPECS = (
 )
 """What the ``critic`` group adds after the clean 13-vector."""
 
+DYNAMICS_SPECS = (
+    ("airframe_scale", 8, "-", "1", 1.0, "drawn airframe scales minus 1 (uav_warp.dynamics.DYN_COLUMNS)"),
+    ("air_vel", 3, "obs", "m/s", "obs_scale_vel", "air (wind) velocity, mean + gust"),
+    ("obs_latency", 1, "-", "s", 1.0, "delay of the policy observations"),
+)
+"""What the ``critic`` group adds last when ``LandingEnvCfg.privileged_dynamics`` is on."""
+
 
 def _resolve(specs, cfg) -> list[tuple]:
     """Specs with the scales of ``cfg`` (a ``LandingEnvCfg``); ``cfg=None`` gives scale 1 (offsets only)."""
@@ -57,14 +64,17 @@ def policy_layout(cfg) -> ObsLayout:
 
 
 def critic_layout(cfg) -> ObsLayout:
-    """The ``critic`` group's layout for a ``LandingEnvCfg`` (its observation scales)."""
-    return ObsLayout.from_specs("critic", _resolve(STATE_SPECS + PRIVILEGED_SPECS, cfg))
+    """The ``critic`` group's layout for a ``LandingEnvCfg`` (its observation scales; with
+    ``privileged_dynamics``, :data:`DYNAMICS_SPECS` appended)."""
+    extra = DYNAMICS_SPECS if cfg is not None and cfg.privileged_dynamics else ()
+    return ObsLayout.from_specs("critic", _resolve(STATE_SPECS + PRIVILEGED_SPECS + extra, cfg))
 
 
 _POLICY = ObsLayout.from_specs("policy", _resolve(STATE_SPECS, None))
-_CRITIC = ObsLayout.from_specs("critic", _resolve(STATE_SPECS + PRIVILEGED_SPECS, None))
+_CRITIC = ObsLayout.from_specs("critic", _resolve(STATE_SPECS + PRIVILEGED_SPECS + DYNAMICS_SPECS, None))
 OBS_DIM = _POLICY.dim
-CRITIC_DIM = _CRITIC.dim
+CRITIC_DIM = _CRITIC["time_since_valid"].stop
+"""Size of the critic group without the privileged dynamics."""
 
 # Offsets for the kernels (sizes do not depend on the configuration).
 OFS_POS = wp.constant(_POLICY["target_rel_pos"].start)
@@ -77,6 +87,9 @@ OFS_THRUST = wp.constant(_CRITIC["rotor_thrust"].start)
 OFS_ON_DECK = wp.constant(_CRITIC["on_deck"].start)
 OFS_ON_GROUND = wp.constant(_CRITIC["on_ground"].start)
 OFS_TIME_SINCE_VALID = wp.constant(_CRITIC["time_since_valid"].start)
+OFS_AIRFRAME = wp.constant(_CRITIC["airframe_scale"].start)
+OFS_AIR_VEL = wp.constant(_CRITIC["air_vel"].start)
+OFS_OBS_LATENCY = wp.constant(_CRITIC["obs_latency"].start)
 
 SENSOR_GROUP_OF_TERM = {"target_rel_pos": 0, "lin_vel": 1, "ang_vel": 2, "quat": 3}
 """Which sensor (relative position, velocity, gyro, attitude) produces each policy term: the sensor-rate
@@ -91,5 +104,5 @@ def sensor_groups(layout: ObsLayout) -> list[int]:
     return out
 
 
-__all__ = ["CRITIC_DIM", "OBS_DIM", "PRIVILEGED_SPECS", "STATE_SPECS", "critic_layout", "policy_layout",
+__all__ = ["CRITIC_DIM", "DYNAMICS_SPECS", "OBS_DIM", "PRIVILEGED_SPECS", "STATE_SPECS", "critic_layout", "policy_layout",
            "sensor_groups"]

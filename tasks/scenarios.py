@@ -1,22 +1,45 @@
-"""Named partial-observability scenarios and ``make_env``.
+"""Named scenarios — sensor faults, airframe and wind — and ``make_env``.
 
-Scenario names: ``mdp`` (clean), ``flicker_<p>`` (p in [0, 1)), ``noise_<s>`` (s >= 0) and
-``flicker_<p>_noise_<s>``, e.g. ``flicker_0.3``, ``noise_0.25``, ``flicker_0.1_noise_0.2``, each with
-optional modifiers: ``_rates`` (per-episode sensor rates in [10, 60] Hz with sample-and-hold),
-``_sync`` (all envs flicker on the same steps) and ``_ramp<N>`` (noise ramped up over N control steps),
-e.g. ``flicker_0.3_rates``, ``noise_0.2_ramp1000000``, ``mdp_rates``.
-``SCENARIOS`` lists the ten rows of the reference results table (Table 2), ``ABLATION_SCENARIOS`` the three
-rows of its ablation; :data:`SCENARIO_GROUPS` names both for :func:`expand_scenarios`.
+A scenario name is a base followed by ``_``-separated terms (any order, each at most once)::
+
+    name := base ("_" term)*          base := "mdp" | "robust" | term
+    term := "flicker_" P | "noise_" S | "wind_" V | "mass_" M | "latency_" T "ms"
+          | "dr" | "rates" | "sync" | "ramp" N
+
+* ``flicker_<p>``: each step zeroes the whole policy vector with probability p in [0, 1);
+* ``noise_<s>``: proportional Gaussian noise of ratio s >= 0;
+* ``rates``: per-episode sensor rates in [10, 60] Hz with sample-and-hold; ``sync``: all envs flicker on the same
+  steps; ``ramp<N>``: the noise ramps up over N control steps;
+* ``latency_<ms>ms``: the policy observations arrive ms later (rounded to control steps), e.g. ``latency_40ms``;
+* ``wind_<v>``: a mean wind of v m/s (random direction) with gusts of 0.2 v standard deviation
+  (:mod:`uav_warp.wind`), e.g. ``wind_5``;
+* ``mass_<m>``: the airframe's mass and inertia are m times nominal (a mass error the controller does not know),
+  e.g. ``mass_1.3``;
+* ``dr``: dynamics randomisation with the default ranges of :class:`uav_warp.dynamics.DynamicsCfg`.
+
+Values of ``wind``, ``mass`` and ``latency`` may be ranges ``<lo>-<hi>`` drawn per env and episode (``wind_0-8``,
+``mass_0.7-1.3``, ``latency_0-80ms``; a wind range gusts with 0.2 * hi). ``robust`` is the training
+distribution of the one-policy recipe: per env and episode, flicker p ~ U[0, 0.5], noise s ~ U[0, 0.25], sensor
+rates U[10, 100] Hz; terms after it add to it (``robust_dr_wind_0-5_latency_0-40ms``).
+
+Examples: ``mdp``, ``flicker_0.3``, ``noise_0.25``, ``flicker_0.1_noise_0.2``, ``flicker_0.3_rates``, ``mdp_dr``,
+``flicker_0.3_wind_5``, ``noise_0.2_latency_40ms``. :data:`SCENARIOS` lists the ten rows of the reference results
+table (Table 2), :data:`ABLATION_SCENARIOS` the three rows of its ablation, :data:`ROBUSTNESS_SCENARIOS` the
+wind, mass and latency sweeps; :data:`SCENARIO_GROUPS` names them for :func:`expand_scenarios`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import re
+from dataclasses import dataclass, field
 
 import torch
 
 from uav_warp.config import ConfigError, apply_overrides
+from uav_warp.dynamics import DynamicsCfg
 from uav_warp.sensors import SensorCfg
+from uav_warp.wind import WindCfg
 
 from .landing import LandingEnv, LandingEnvCfg
 
@@ -33,47 +56,127 @@ SCENARIOS = (
     "flicker_0.1_noise_0.25",
 )
 ABLATION_SCENARIOS = ("flicker_0.3", "noise_0.25", "flicker_0.1_noise_0.25")
-SCENARIO_GROUPS = {"table2": SCENARIOS, "ablation": ABLATION_SCENARIOS}
+WIND_SWEEP = ("wind_0", "wind_2", "wind_4", "wind_6", "wind_8")
+MASS_SWEEP = ("mass_0.7", "mass_0.8", "mass_0.9", "mass_1.0", "mass_1.1", "mass_1.2", "mass_1.3")
+LATENCY_SWEEP = ("latency_0ms", "latency_20ms", "latency_40ms", "latency_60ms", "latency_80ms")
+ROBUSTNESS_SCENARIOS = WIND_SWEEP + MASS_SWEEP + LATENCY_SWEEP
+SCENARIO_GROUPS = {"table2": SCENARIOS, "ablation": ABLATION_SCENARIOS, "robustness": ROBUSTNESS_SCENARIOS,
+                   "robustness_wind": WIND_SWEEP, "robustness_mass": MASS_SWEEP, "robustness_latency": LATENCY_SWEEP}
 """Names that expand to several scenarios (``--scenarios table2``)."""
 
-_NUM = r"(\d+(?:\.\d*)?|\.\d+)"
-_PATTERN = re.compile(rf"^(?:flicker_{_NUM})?(?:_?noise_{_NUM})?$")
-_MODIFIER = re.compile(r"_(rates|sync|ramp\d+)$")
-_FORMS = ("mdp, flicker_<p> (0 <= p < 1), noise_<s> (s >= 0), flicker_<p>_noise_<s>; optional suffixes "
-          "_rates, _sync, _ramp<steps>")
+ROBUST_SENSORS = SensorCfg(flicker_p_range=(0.0, 0.5), noise_s_range=(0.0, 0.25), sensor_rates=True,
+                           rate_range=(10.0, 100.0))
+"""The sensor part of the ``robust`` base: per-env flicker, noise and sensor rates."""
+GUST_RATIO = 0.2
+"""Gust standard deviation per m/s of mean wind in ``wind_<v>``."""
+
+_FORMS = ("base ('mdp', 'robust' or a term) then '_'-separated terms: flicker_<p> (0 <= p < 1), noise_<s> (s >= 0), "
+          "wind_<v> [m/s], mass_<scale>, latency_<ms>ms, dr, rates, sync, ramp<steps>; wind/mass/latency take "
+          "<lo>-<hi> ranges; e.g. flicker_0.3, flicker_0.1_noise_0.2, mdp_dr, flicker_0.3_wind_5, "
+          "noise_0.2_latency_40ms")
+_NUM = r"(?:\d+(?:\.\d*)?|\.\d+)"
+_VALUE = re.compile(rf"^({_NUM})$")
+_RANGE = re.compile(rf"^({_NUM})(?:-({_NUM}))?$")
+_VALUED = ("flicker", "noise", "wind", "mass", "latency")
+
+
+@dataclass
+class ScenarioCfg:
+    """What a scenario name sets in :class:`LandingEnvCfg`: the sensor model, the airframe draw and the wind."""
+
+    sensors: SensorCfg = field(default_factory=SensorCfg)
+    dynamics: DynamicsCfg = field(default_factory=DynamicsCfg)
+    wind: WindCfg = field(default_factory=WindCfg)
+
+
+def _bad(full: str, why: str = "") -> ValueError:
+    return ValueError(f"unknown scenario {full!r}{': ' + why if why else ''}; valid forms: {_FORMS}")
+
+
+def _range(full: str, key: str, text: str, unit: str = "") -> tuple[float, float]:
+    if unit:
+        if not text.endswith(unit):
+            raise _bad(full, f"{key} needs a value in {unit}, e.g. {key}_40{unit}")
+        text = text[: -len(unit)]
+    m = _RANGE.match(text)
+    if m is None:
+        raise _bad(full, f"{key}_{text}{unit} is not a number or a <lo>-<hi> range")
+    lo = float(m.group(1))
+    hi = float(m.group(2)) if m.group(2) is not None else lo
+    if hi < lo:
+        raise _bad(full, f"{key} range {lo}-{hi} has max < min")
+    return lo, hi
+
+
+def scenario_cfg(name: str) -> ScenarioCfg:
+    """The :class:`ScenarioCfg` of a scenario name; raises ``ValueError`` naming the valid forms."""
+    if not isinstance(name, str) or not name:
+        raise _bad(str(name))
+    tokens = name.split("_")
+    sensors: dict = {}
+    out = ScenarioCfg()
+    seen: set[str] = set()
+    i = 0
+    if tokens[0] in ("mdp", "robust"):
+        if tokens[0] == "robust":
+            sensors.update({f.name: getattr(ROBUST_SENSORS, f.name) for f in dataclasses.fields(SensorCfg)
+                            if getattr(ROBUST_SENSORS, f.name) != getattr(SensorCfg(), f.name)})
+        i = 1
+    while i < len(tokens):
+        tok = tokens[i]
+        key = "ramp" if re.fullmatch(r"ramp\d+", tok) else tok
+        if key in seen:
+            raise _bad(name, f"{key} given twice")
+        seen.add(key)
+        if tok in _VALUED:
+            if i + 1 >= len(tokens):
+                raise _bad(name, f"{tok} needs a value")
+            text = tokens[i + 1]
+            i += 2
+            if tok in ("flicker", "noise"):
+                if _VALUE.match(text) is None:
+                    raise _bad(name, f"{tok}_{text} is not a number")
+                field_name = "flicker_p" if tok == "flicker" else "noise_s"
+                sensors[field_name] = float(text)
+                sensors[field_name + "_range"] = None  # a fixed value replaces robust's range
+            elif tok == "wind":
+                lo, hi = _range(name, tok, text)
+                out.wind = WindCfg(speed=(lo, hi), gust_std=GUST_RATIO * hi)
+            elif tok == "mass":
+                lo, hi = _range(name, tok, text)
+                out.dynamics = DynamicsCfg.fixed(lo) if lo == hi else dataclasses.replace(
+                    DynamicsCfg.fixed(1.0), mass_scale=(lo, hi), inertia_scale=(lo, hi))
+            else:
+                sensors["latency_ms"] = _range(name, tok, text, unit="ms")
+            continue
+        i += 1
+        if tok == "dr":
+            if "mass" in seen:
+                raise _bad(name, "dr and mass_<m> both set the airframe")
+            out.dynamics = DynamicsCfg(enabled=True)
+        elif tok == "rates":
+            sensors["sensor_rates"] = True
+        elif tok == "sync":
+            sensors["flicker_sync"] = True
+        elif key == "ramp":
+            sensors["noise_ramp_steps"] = int(tok[4:])
+        else:
+            raise _bad(name, f"{tok!r} is not a term")
+    if "mass" in seen and "dr" in seen:
+        raise _bad(name, "dr and mass_<m> both set the airframe")
+    out.sensors = SensorCfg(**sensors)
+    try:
+        out.sensors.validate()
+        out.dynamics.validate()
+        out.wind.validate()
+    except ValueError as err:
+        raise ValueError(f"scenario {name!r}: {err}; valid forms: {_FORMS}") from None
+    return out
 
 
 def scenario_sensor_cfg(name: str) -> SensorCfg:
-    """The ``SensorCfg`` of a scenario name; raises ``ValueError`` listing the valid forms."""
-    mods: dict = {}
-    base = name
-    while (mm := _MODIFIER.search(base)) is not None:
-        tok = mm.group(1)
-        if tok == "rates":
-            mods["sensor_rates"] = True
-        elif tok == "sync":
-            mods["flicker_sync"] = True
-        else:
-            mods["noise_ramp_steps"] = int(tok[4:])
-        base = base[: mm.start()]
-    if base == "mdp":
-        return SensorCfg(**mods)
-    cfg = _base_sensor_cfg(base, name)
-    return SensorCfg(flicker_p=cfg.flicker_p, noise_s=cfg.noise_s, **mods)
-
-
-def _base_sensor_cfg(name: str, full: str) -> SensorCfg:
-    m = _PATTERN.match(name)
-    if not name or m is None or (m.group(1) is None and m.group(2) is None) or name.startswith("_"):
-        raise ValueError(f"unknown scenario {full!r}; valid forms: {_FORMS}")
-    p = float(m.group(1)) if m.group(1) is not None else 0.0
-    s = float(m.group(2)) if m.group(2) is not None else 0.0
-    cfg = SensorCfg(flicker_p=p, noise_s=s)
-    try:
-        cfg.validate()
-    except ValueError as err:
-        raise ValueError(f"scenario {full!r}: {err}; valid forms: {_FORMS}") from None
-    return cfg
+    """The ``SensorCfg`` of a scenario name (:func:`scenario_cfg`'s sensor part)."""
+    return scenario_cfg(name).sensors
 
 
 def expand_scenarios(text: str) -> list[str]:
@@ -82,7 +185,7 @@ def expand_scenarios(text: str) -> list[str]:
     out: list[str] = []
     for name in (s.strip() for s in text.split(",")):
         for n in SCENARIO_GROUPS.get(name, (name,) if name else ()):
-            scenario_sensor_cfg(n)
+            scenario_cfg(n)
             if n not in out:
                 out.append(n)
     return out
@@ -98,15 +201,18 @@ def make_env(scenario: str = "mdp", num_envs: int = 4096, device: str | None = N
 
     ``overrides`` are :class:`LandingEnvCfg` fields (e.g. ``episode_length_s=10.0``, ``trajectory_set="heldout"``);
     nested configurations take a dict of their own fields or an instance (``sim={"solver": "mujoco"}``,
-    ``quadrotor={"mass": 2.2}``, ``sensors={"sensor_rates": True}`` — merged onto the scenario's sensors).
+    ``quadrotor={"mass": 2.2}``, ``sensors={"sensor_rates": True}`` — ``sensors``, ``dynamics`` and ``wind`` dicts
+    are merged onto what the scenario sets).
     A wrong name or type raises ``ValueError`` naming the option and the expected type; an out-of-range value
     raises ``ValueError`` naming the field and its range.
     """
     if not isinstance(scenario, str):
         raise ConfigError(f"scenario: expected str, got {scenario!r} ({type(scenario).__name__})")
-    sensors = scenario_sensor_cfg(scenario)
-    if isinstance(overrides.get("sensors"), dict):
-        sensors = apply_overrides(sensors, overrides.pop("sensors"), prefix="sensors.")
-    overrides.setdefault("sensors", sensors)
+    sc = scenario_cfg(scenario)
+    for key in ("sensors", "dynamics", "wind"):
+        base = getattr(sc, key)
+        if isinstance(overrides.get(key), dict):
+            base = apply_overrides(base, overrides.pop(key), prefix=f"{key}.")
+        overrides.setdefault(key, base)
     cfg = apply_overrides(LandingEnvCfg(), {"num_envs": num_envs, "seed": seed, "scenario": scenario, **overrides})
     return LandingEnv(cfg, device=device or default_device())

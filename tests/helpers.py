@@ -8,9 +8,10 @@ from uav_warp.params import default_husky, default_quadrotor
 from uav_warp.trajectories import training_library
 from uav_warp.world import SimCfg, World
 
-def make_world(num_envs=2, quad=None, sim=None, traj_ids=None):
+def make_world(num_envs=2, quad=None, sim=None, traj_ids=None, dynamics=None, wind=None, seed=0):
     quad = quad or default_quadrotor()
-    w = World(num_envs, "cpu", training_library().to_device("cpu"), quad, default_husky(), sim or SimCfg())
+    w = World(num_envs, "cpu", training_library().to_device("cpu"), quad, default_husky(), sim or SimCfg(),
+              dynamics=dynamics, wind=wind, seed=seed)
     if traj_ids is not None:
         w.traj_id.assign(np.asarray(traj_ids, dtype=np.int32))
         w.write_platform(advance=False)
@@ -52,3 +53,14 @@ def run(world, steps):
     for _ in range(steps):
         world.simulate()
     wp.synchronize()
+
+
+def reset_all(world, pos=(0.0, 0.0, 5.0)):
+    """Start a new episode in every env of ``world`` with the UAV at rest, level, at ``pos`` (world frame) [m]:
+    draws the airframe and the wind where those are on."""
+    n, dev = world.num_envs, world.device
+    pose = np.tile(np.asarray([*pos, 0.0, 0.0, 0.0, 1.0], np.float32), (n, 1))
+    zeros = wp.zeros(n, dtype=wp.vec3, device=dev)
+    world.reset_envs(wp.ones(n, dtype=wp.bool, device=dev), wp.array(pose, dtype=wp.transform, device=dev), zeros,
+                     wp.zeros(n, dtype=wp.vec3, device=dev), wp.zeros(n, dtype=wp.int32, device=dev),
+                     wp.zeros(n, dtype=float, device=dev), wp.zeros(n, dtype=float, device=dev))

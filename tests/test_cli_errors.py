@@ -94,6 +94,7 @@ CASES = [
     (benchmark, ["--steps", "0"], "--steps"),
     (benchmark, ["--repeats", "0"], "--repeats"),
     (benchmark, ["--device", "gpu"], "--device"),
+    (benchmark, ["--scenarios", "windy"], "--scenarios"),
     (export_usd, ["--out", "{bad}/usd", "--quadrotor", "{bad}/none.toml"], "--quadrotor"),
     (export_usd, ["--out", "{bad}/usd", "--quadrotor", "{bad}/bad.toml"], "--quadrotor"),
 ]

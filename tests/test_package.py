@@ -20,7 +20,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("uav_warp", "tasks", "rl")
 SCRIPTS = ("uav-warp-train", "uav-warp-play", "uav-warp-pick", "uav-warp-tables", "uav-warp-benchmark",
-           "uav-warp-export-usd")
+           "uav-warp-export-usd", "uav-warp-soak", "uav-warp-export-policy", "uav-warp-robustness")
 
 
 @pytest.fixture(scope="module")

@@ -8,10 +8,14 @@ Per rotor i (body FLU frame, see :class:`uav_warp.params.QuadrotorParams` for nu
   the result stays in [0, T_max] because T_cmd does.
 * force ``T_i`` along body +z at the rotor hub ``r_i``; reaction torque ``-spin_i * (k_m/k_f) * T_i`` about
   body +z.
-* linear drag ``F_b = -diag(c) v_b`` and angular drag ``tau_b = -c_w omega_b`` (body frame).
+* linear drag ``F_b = -diag(c) (v_b - w_b)`` on the air-relative velocity (``w``: wind, :mod:`uav_warp.wind`) and
+  angular drag ``tau_b = -c_w omega_b`` (body frame).
+
+``T_max``, the motor lags, ``c`` and the centre of mass are per-env arrays (:mod:`uav_warp.dynamics` draws them
+when dynamics randomisation is on); torques are about the env's centre of mass.
 
 The kernel writes one world-frame wrench per drone into ``state.body_f`` as Newton's
-``spatial_vector(force, torque)`` (linear first; torque about the COM, which is the body origin).
+``spatial_vector(force, torque)`` (linear first; torque about the COM, the body origin unless offset).
 """
 
 from __future__ import annotations
@@ -73,23 +77,26 @@ def motor_lag(thrust: float, cmd: float, lag_up: float, lag_down: float) -> floa
 
 
 @wp.func
-def step_motors(m: RotorModel, actions: wp.array2d[float], thrust: wp.array2d[float], e: int) -> wp.vec4:
-    """Advance env e's four motors one substep towards their commands; store and return the thrusts [N]."""
+def step_motors(actions: wp.array2d[float], thrust: wp.array2d[float], e: int, thrust_max: wp.vec4, lag_up: float,
+                lag_down: float) -> wp.vec4:
+    """Advance env e's four motors one substep towards their commands (rotor i: maximum ``thrust_max[i]`` [N]);
+    store and return the thrusts [N]."""
     t = wp.vec4()
     for i in range(4):
-        ti = motor_lag(thrust[e, i], action_to_thrust(actions[e, i], m.thrust_max), m.lag_up, m.lag_down)
+        ti = motor_lag(thrust[e, i], action_to_thrust(actions[e, i], thrust_max[i]), lag_up, lag_down)
         thrust[e, i] = ti
         t[i] = ti
     return t
 
 
 @wp.func
-def rotor_wrench_body(m: RotorModel, t: wp.vec4):
-    """Total thrust force and torque of the four rotors in the body frame (force [N], torque [N m])."""
+def rotor_wrench_body(m: RotorModel, t: wp.vec4, com: wp.vec3):
+    """Total thrust force and torque about the centre of mass ``com`` (body frame, relative to the body origin)
+    of the four rotors, in the body frame (force [N], torque [N m])."""
     ez = wp.vec3(0.0, 0.0, 1.0)
     force = ez * (t[0] + t[1] + t[2] + t[3])
-    torque = wp.cross(m.r1, ez * t[0]) + wp.cross(m.r2, ez * t[1]) + wp.cross(m.r3, ez * t[2])
-    torque = torque + wp.cross(m.r4, ez * t[3])
+    torque = wp.cross(m.r1 - com, ez * t[0]) + wp.cross(m.r2 - com, ez * t[1]) + wp.cross(m.r3 - com, ez * t[2])
+    torque = torque + wp.cross(m.r4 - com, ez * t[3])
     yaw = -m.moment_ratio * (m.spin[0] * t[0] + m.spin[1] * t[1] + m.spin[2] * t[2] + m.spin[3] * t[3])
     return force, torque + ez * yaw
 
@@ -99,22 +106,33 @@ def rotor_kernel(
     model: RotorModel,
     actions: wp.array2d[float],
     thrust: wp.array2d[float],
+    thrust_max: wp.array2d[float],
+    motor_lags: wp.array2d[float],
+    drag: wp.array[wp.vec3],
+    com: wp.array[wp.vec3],
+    air_vel: wp.array[wp.vec3],
     body_q: wp.array[wp.transform],
     body_qd: wp.array[wp.spatial_vector],
     drone_body: wp.array[wp.int32],
     body_f: wp.array[wp.spatial_vector],
 ):
     """One substep of the rotor model for every env: update ``thrust`` (N, 4) [N] in place and write the
-    drone's world-frame wrench into ``body_f``."""
+    drone's world-frame wrench into ``body_f``.
+
+    Per env: ``thrust_max`` (N, 4) [N], ``motor_lags`` (N, 2) per-substep rise / fall factors, linear ``drag``
+    (N,) [N s/m] per body axis, centre of mass ``com`` (N,) (body frame) [m] and the air velocity ``air_vel``
+    (N,) (world frame) [m/s] — the nominal airframe in still air unless dynamics randomisation or wind is on."""
     e = wp.tid()
     b = drone_body[e]
-    f_b, tau_b = rotor_wrench_body(model, step_motors(model, actions, thrust, e))
+    tm = wp.vec4(thrust_max[e, 0], thrust_max[e, 1], thrust_max[e, 2], thrust_max[e, 3])
+    f_b, tau_b = rotor_wrench_body(model, step_motors(actions, thrust, e, tm, motor_lags[e, 0], motor_lags[e, 1]),
+                                   com[e])
 
     q = wp.transform_get_rotation(body_q[b])
-    v_w = wp.spatial_top(body_qd[b])
+    v_w = wp.spatial_top(body_qd[b]) - air_vel[e]
     w_w = wp.spatial_bottom(body_qd[b])
     v_b = wp.quat_rotate_inv(q, v_w)
     w_b = wp.quat_rotate_inv(q, w_w)
-    f_b = f_b - wp.cw_mul(model.drag_linear, v_b)
+    f_b = f_b - wp.cw_mul(drag[e], v_b)
     tau_b = tau_b - model.drag_angular * w_b
     body_f[b] = wp.spatial_vector(wp.quat_rotate(q, f_b), wp.quat_rotate(q, tau_b))

@@ -12,7 +12,13 @@ Applied on the device to the clean, scaled 13-vector every control step, with pe
    ``o + s * |o| * n``, ``n ~ N(0, 1)``; ``s = noise_s``, optionally ramped linearly from 0 over the first
    ``noise_ramp_steps`` control steps of the env's life (a curriculum over training);
 3. flicker: with probability ``flicker_p`` the whole 13-vector is zeroed for this step — independently
-   per env, or for all envs at once (``flicker_sync``).
+   per env, or for all envs at once (``flicker_sync``);
+4. latency (optional): the policy receives the vector measured ``k`` control steps earlier, ``k`` drawn per
+   episode from ``latency_ms`` and rounded to whole control steps; in the first ``k`` steps of an episode it
+   receives the oldest measurement of the episode (the first one).
+
+``flicker_p`` and ``noise_s`` are the same for every env, or — with ``flicker_p_range`` / ``noise_s_range`` —
+drawn per env and episode, uniformly in the range (the training distribution of the robust policy).
 
 It also keeps ``time_since_valid`` [s]: the time since the env last received an unflickered
 observation (a privileged critic input). The kernels work on any vector length and sensor count: the
@@ -41,6 +47,16 @@ class SensorCfg:
     """Per-episode random sensor rates with sample-and-hold (False: every group samples every step)."""
     rate_range: tuple[float, float] = (10.0, 60.0)
     """Range of the per-group sampling rates [Hz]; must not exceed the control rate."""
+    flicker_p_range: tuple[float, float] | None = None
+    """If set, each env draws its flicker probability per episode uniformly in this range (``flicker_p`` unused)."""
+    noise_s_range: tuple[float, float] | None = None
+    """If set, each env draws its noise ratio per episode uniformly in this range (``noise_s`` unused)."""
+    latency_ms: tuple[float, float] = (0.0, 0.0)
+    """Range of the per-episode observation delay [ms], rounded to whole control steps ((0, 0): none)."""
+
+    def max_latency_steps(self, dt: float) -> int:
+        """The longest delay in control steps of period ``dt`` [s] (the depth of the delay buffer - 1)."""
+        return int(round(self.latency_ms[1] * 1e-3 / dt))
 
     def validate(self, control_rate: float | None = None) -> None:
         if not (0.0 <= self.flicker_p < 1.0):
@@ -54,6 +70,12 @@ class SensorCfg:
             raise ValueError(f"SensorCfg.rate_range must satisfy 0 < min <= max Hz (got {self.rate_range})")
         if control_rate is not None and hi > control_rate + 1e-9:
             raise ValueError(f"SensorCfg.rate_range max must be <= the control rate {control_rate} Hz (got {hi})")
+        if self.flicker_p_range is not None and not (0.0 <= self.flicker_p_range[0] <= self.flicker_p_range[1] < 1.0):
+            raise ValueError(f"SensorCfg.flicker_p_range must satisfy 0 <= min <= max < 1 (got {self.flicker_p_range})")
+        if self.noise_s_range is not None and not (0.0 <= self.noise_s_range[0] <= self.noise_s_range[1] <= 10.0):
+            raise ValueError(f"SensorCfg.noise_s_range must satisfy 0 <= min <= max <= 10 (got {self.noise_s_range})")
+        if not (0.0 <= self.latency_ms[0] <= self.latency_ms[1] <= 1000.0):
+            raise ValueError(f"SensorCfg.latency_ms must satisfy 0 <= min <= max <= 1000 ms (got {self.latency_ms})")
 
 
 @wp.struct
@@ -67,6 +89,15 @@ class SensorParams:
     rate_max: float
     dt: float
     sync_seed: int
+    flicker_random: int
+    flicker_lo: float
+    flicker_hi: float
+    noise_random: int
+    noise_lo: float
+    noise_hi: float
+    latency: int
+    latency_lo: float  # [control steps]
+    latency_hi: float
 
 
 def make_sensor_params(cfg: SensorCfg, dt: float, seed: int) -> SensorParams:
@@ -80,13 +111,22 @@ def make_sensor_params(cfg: SensorCfg, dt: float, seed: int) -> SensorParams:
     p.rate_min, p.rate_max = cfg.rate_range
     p.dt = dt
     p.sync_seed = int(seed) * 7919 + 17
+    p.flicker_random = int(cfg.flicker_p_range is not None)
+    p.flicker_lo, p.flicker_hi = cfg.flicker_p_range or (cfg.flicker_p, cfg.flicker_p)
+    p.noise_random = int(cfg.noise_s_range is not None)
+    p.noise_lo, p.noise_hi = cfg.noise_s_range or (cfg.noise_s, cfg.noise_s)
+    p.latency = int(cfg.max_latency_steps(dt) > 0)
+    p.latency_lo, p.latency_hi = (ms * 1e-3 / dt for ms in cfg.latency_ms)
     return p
 
 
 @wp.kernel
 def sensor_reset_kernel(p: SensorParams, reset_mask: wp.array[wp.bool], rng: wp.array[wp.uint32],
-                        rate: wp.array2d[float], phase: wp.array2d[float], time_since_valid: wp.array[float]):
-    """Draw the per-sensor rates [Hz] of the envs that start an episode; sample every sensor next step."""
+                        rate: wp.array2d[float], phase: wp.array2d[float], time_since_valid: wp.array[float],
+                        flicker: wp.array[float], noise: wp.array[float], delay: wp.array[wp.int32],
+                        delay_count: wp.array[wp.int32]):
+    """Draw the per-sensor rates [Hz] of the envs that start an episode (sample every sensor next step) and, where
+    randomised, their flicker probability, noise ratio and delay [control steps]; empty their delay buffers."""
     e = wp.tid()
     if not reset_mask[e]:
         return
@@ -98,6 +138,13 @@ def sensor_reset_kernel(p: SensorParams, reset_mask: wp.array[wp.bool], rng: wp.
         rate[e, g] = r
         phase[e, g] = 1.0
     time_since_valid[e] = 0.0
+    if p.flicker_random != 0:
+        flicker[e] = wp.randf(s, p.flicker_lo, p.flicker_hi)
+    if p.noise_random != 0:
+        noise[e] = wp.randf(s, p.noise_lo, p.noise_hi)
+    if p.latency != 0:
+        delay[e] = wp.int32(wp.round(wp.randf(s, p.latency_lo, p.latency_hi)))
+        delay_count[e] = 0
     rng[e] = s
 
 
@@ -107,6 +154,8 @@ def corrupt_kernel(
     clean: wp.array2d[float],
     group_of: wp.array[wp.int32],
     step_count: wp.array[wp.int64],
+    flicker: wp.array[float],
+    noise: wp.array[float],
     rng: wp.array[wp.uint32],
     rate: wp.array2d[float],
     phase: wp.array2d[float],
@@ -114,16 +163,18 @@ def corrupt_kernel(
     policy: wp.array2d[float],
     time_since_valid: wp.array[float],
 ):
-    """policy[e] = corrupted clean[e]; advances the env's random stream, sample phases and flicker clock.
+    """policy[e] = corrupted clean[e] (before any delay); advances the env's random stream, sample phases and
+    flicker clock.
 
-    ``group_of[i]``: the sensor (column of ``rate`` / ``phase``) that produces element ``i``."""
+    ``group_of[i]``: the sensor (column of ``rate`` / ``phase``) that produces element ``i``; ``flicker`` /
+    ``noise`` (N,): the env's flicker probability and noise ratio."""
     e = wp.tid()
     s = rng[e]
     step = step_count[0]
     dim = clean.shape[1]
-    ratio = p.noise_s
+    ratio = noise[e]
     if p.noise_ramp_steps > 0:
-        ratio = p.noise_s * wp.min(1.0, float(step) / float(p.noise_ramp_steps))
+        ratio = noise[e] * wp.min(1.0, float(step) / float(p.noise_ramp_steps))
     for i in range(dim):
         if p.sensor_rates == 0 or phase[e, group_of[i]] >= 1.0:  # this sensor samples now
             o = clean[e, i]
@@ -136,12 +187,13 @@ def corrupt_kernel(
             ph = ph - wp.floor(ph)
         phase[e, g] = ph + rate[e, g] * p.dt
     flick = False
-    if p.flicker_p > 0.0:
+    fp = flicker[e]
+    if fp > 0.0:
         if p.flicker_sync != 0:
             g_state = wp.rand_init(p.sync_seed, wp.int32(step % wp.int64(2147483647)))
-            flick = wp.randf(g_state) < p.flicker_p
+            flick = wp.randf(g_state) < fp
         else:
-            flick = wp.randf(s) < p.flicker_p
+            flick = wp.randf(s) < fp
     for i in range(dim):
         policy[e, i] = wp.where(flick, 0.0, held[e, i])
     if flick:
@@ -149,3 +201,22 @@ def corrupt_kernel(
     else:
         time_since_valid[e] = 0.0
     rng[e] = s
+
+
+@wp.kernel
+def delay_kernel(measured: wp.array2d[float], delay: wp.array[wp.int32], ring: wp.array3d[float],
+                 head: wp.array[wp.int32], count: wp.array[wp.int32], policy: wp.array2d[float]):
+    """Push this step's measured vector into the env's delay ring (N, K + 1, D) and output the one measured
+    ``delay[e]`` steps ago (the oldest of the episode while fewer are held)."""
+    e = wp.tid()
+    depth = ring.shape[1]
+    h = head[e]
+    for i in range(measured.shape[1]):
+        ring[e, h, i] = measured[e, i]
+    c = count[e]
+    back = wp.min(delay[e], c)
+    src = (h - back + depth) % depth
+    for i in range(measured.shape[1]):
+        policy[e, i] = ring[e, src, i]
+    head[e] = (h + 1) % depth
+    count[e] = wp.min(c + 1, depth - 1)

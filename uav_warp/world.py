@@ -23,10 +23,13 @@ import newton
 import numpy as np
 import warp as wp
 
+from .dynamics import DynamicsCfg, draw_dynamics_kernel, make_dynamics_params, nominal_rows
 from .events import EventGeometry, events_kernel
 from .params import HuskyParams, QuadrotorParams
+from .rng import STREAM_DYNAMICS, STREAM_WIND, env_streams
 from .rotors import make_rotor_model, rotor_kernel
 from .trajectories import TrajectoryArrays, platform_state
+from .wind import WindCfg, make_wind_params, wind_reset_kernel, wind_step_kernel
 
 SOLVERS = ("xpbd", "mujoco")
 
@@ -136,7 +139,7 @@ def reset_envs_kernel(
     new_traj_id: wp.array[wp.int32],
     new_t0: wp.array[float],
     new_theta: wp.array[float],
-    hover_thrust: float,
+    hover_thrust: wp.array[float],
     drone_body: wp.array[wp.int32],
     drone_q: wp.array[wp.int32],
     drone_qd: wp.array[wp.int32],
@@ -152,7 +155,7 @@ def reset_envs_kernel(
     joint_qd: wp.array[float],
 ):
     """Start a new episode in the envs flagged in ``mask``: UAV state, platform trajectory, env time 0, rotors at
-    hover thrust; flag their worlds for ``solver.reset``."""
+    the env's hover thrust; flag their worlds for ``solver.reset``."""
     e = wp.tid()
     world_mask[e] = mask[e]
     if not mask[e]:
@@ -164,7 +167,7 @@ def reset_envs_kernel(
     theta[e] = new_theta[e]
     env_time[e] = 0.0
     for i in range(4):
-        thrust[e, i] = hover_thrust
+        thrust[e, i] = hover_thrust[e]
 
 
 @wp.kernel
@@ -196,6 +199,13 @@ class World:
     Per-env arrays (device): ``actions`` (N, 4) rotor commands in [-1, 1]; ``thrust`` (N, 4) actual rotor
     thrusts [N]; ``traj_id``, ``t0`` [s], ``theta`` [rad]: the platform's trajectory, start phase and
     rotation; ``env_time`` (N,) time since the env's last reset [s].
+
+    The airframe of each env: ``rotor_thrust_max`` (N, 4) [N], ``motor_lag`` (N, 2) (per-substep rise and fall
+    factors), ``drag`` (N,) vec3 [N s/m], ``com`` (N,) vec3 body-frame centre of mass [m], ``hover_thrust`` (N,)
+    [N] and ``dyn_scale`` (N, 8) (the drawn scales, :data:`uav_warp.dynamics.DYN_COLUMNS`): the nominal airframe,
+    or drawn at every reset when ``dynamics.enabled`` (mass and inertia then also in the Newton model). The air:
+    ``wind_mean``, ``wind_gust`` and ``air_vel`` (N,) vec3, world frame [m/s]: zero, or the wind model of
+    :mod:`uav_warp.wind` when ``wind.enabled``, advanced every substep.
     """
 
     def __init__(
@@ -206,6 +216,9 @@ class World:
         quad: QuadrotorParams,
         husky: HuskyParams,
         cfg: SimCfg | None = None,
+        dynamics: DynamicsCfg | None = None,
+        wind: WindCfg | None = None,
+        seed: int = 0,
     ):
         if num_envs < 1:
             raise ValueError(f"num_envs must be >= 1 (got {num_envs})")
@@ -216,6 +229,10 @@ class World:
         self.quad = quad
         self.husky = husky
         self.traj = trajectories
+        self.dynamics = dynamics or DynamicsCfg()
+        self.dynamics.validate(quad)
+        self.wind = wind or WindCfg()
+        self.wind.validate()
 
         self.model = self._build_model()
         self._index_bodies()
@@ -240,7 +257,25 @@ class World:
         self.world_mask = wp.zeros(n + 1, dtype=wp.bool, device=dev)
         """Worlds reset this step (length N + 1, last entry = global world), for ``solver.reset``."""
         self._all_envs = wp.ones(n, dtype=wp.bool, device=dev)
+        self._alloc_airframe(seed)
         self.write_platform(advance=False)
+
+    def _alloc_airframe(self, seed: int) -> None:
+        n, dev = self.num_envs, self.device
+        rows = nominal_rows(self.quad, self.cfg.substep_dt, n)
+        self.rotor_thrust_max = wp.array(rows["thrust_max"], dtype=float, device=dev)
+        self.motor_lag = wp.array(rows["motor_lag"], dtype=float, device=dev)
+        self.drag = wp.array(rows["drag"], dtype=wp.vec3, device=dev)
+        self.com = wp.array(rows["com"], dtype=wp.vec3, device=dev)
+        self.hover_thrust = wp.array(rows["hover_thrust"], dtype=float, device=dev)
+        self.dyn_scale = wp.array(rows["dyn_scale"], dtype=float, device=dev)
+        self.wind_mean = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self.wind_gust = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self.air_vel = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self.rng_dynamics = env_streams(seed, STREAM_DYNAMICS, n, dev)
+        self.rng_wind = env_streams(seed, STREAM_WIND, n, dev)
+        self._dyn_params = make_dynamics_params(self.dynamics, self.quad, self.cfg.substep_dt)
+        self._wind_params = make_wind_params(self.wind, self.cfg.substep_dt)
 
     # -- construction -------------------------------------------------------------------------------
 
@@ -341,11 +376,14 @@ class World:
         """Enqueue one control period of physics (``substeps`` substeps); capture-safe."""
         for k in range(self.cfg.substeps):
             self.write_platform(advance=True)
+            if self.wind.enabled:
+                wp.launch(wind_step_kernel, dim=self.num_envs, device=self.device, inputs=[
+                    self._wind_params, self.rng_wind, self.wind_mean, self.wind_gust, self.air_vel])
             wp.launch(
                 rotor_kernel,
                 dim=self.num_envs,
-                inputs=[self.rotor_model, self.actions, self.thrust, self.state_0.body_q, self.state_0.body_qd,
-                        self.drone_body],
+                inputs=[self.rotor_model, self.actions, self.thrust, self.rotor_thrust_max, self.motor_lag, self.drag,
+                        self.com, self.air_vel, self.state_0.body_q, self.state_0.body_qd, self.drone_body],
                 outputs=[self.state_0.body_f],
                 device=self.device,
             )
@@ -361,12 +399,23 @@ class World:
 
         Per env (N,) device arrays, read where ``mask``: the UAV ``pose`` (transform: body origin position, quaternion
         xyzw; world frame), ``lin_vel`` / ``ang_vel`` (COM linear and angular velocity, world frame), and the platform's
-        trajectory ``traj_id``, start phase ``t0`` [s] and rotation ``theta`` [rad]. The env time restarts at 0, the
-        rotors at hover thrust, the platform is placed at its pose for time 0 and the solver re-reads these worlds.
+        trajectory ``traj_id``, start phase ``t0`` [s] and rotation ``theta`` [rad]. With dynamics randomisation or
+        wind on, these envs draw a new airframe / wind first. The env time restarts at 0, the rotors at the env's
+        hover thrust, the platform is placed at its pose for time 0 and the solver re-reads these worlds.
         """
         s = self.state_0
+        if self.dynamics.enabled:
+            m = self.model
+            wp.launch(draw_dynamics_kernel, dim=self.num_envs, device=self.device, inputs=[
+                self._dyn_params, mask, self.rng_dynamics, self.drone_body, self.rotor_thrust_max, self.motor_lag,
+                self.drag, self.com, self.hover_thrust, self.dyn_scale, m.body_mass, m.body_inv_mass, m.body_inertia,
+                m.body_inv_inertia, m.body_com])
+            self.solver.notify_model_changed(newton.ModelFlags.BODY_INERTIAL_PROPERTIES)
+        if self.wind.enabled:
+            wp.launch(wind_reset_kernel, dim=self.num_envs, device=self.device, inputs=[
+                self._wind_params, mask, self.rng_wind, self.wind_mean, self.wind_gust, self.air_vel])
         wp.launch(reset_envs_kernel, dim=self.num_envs, device=self.device, inputs=[
-            mask, pose, lin_vel, ang_vel, traj_id, t0, theta, self.quad.hover_thrust,
+            mask, pose, lin_vel, ang_vel, traj_id, t0, theta, self.hover_thrust,
             self.drone_body, self.drone_q, self.drone_qd, self.traj_id, self.t0, self.theta, self.env_time,
             self.thrust, self.world_mask, s.body_q, s.body_qd, s.joint_q, s.joint_qd])
         self.write_platform(advance=False, mask=mask)  # the others are in place since simulate()

@@ -1,6 +1,7 @@
 """``uav-warp-benchmark`` / ``python tools/benchmark.py``: simulator throughput vs the number of envs.
 
     uav-warp-benchmark --num_envs 1024,4096,16384,65536 --out docs/benchmarks_h100.json
+    uav-warp-benchmark --num_envs 4096,65536 --scenarios mdp,robust_dr_wind_0-8_latency_0-80ms   # model overhead
 
 See :mod:`tasks.benchmark` for what is timed.
 """
@@ -14,6 +15,7 @@ import torch
 
 from rl.cli.common import CliParser, int_list, resolve_device, run
 from tasks.benchmark import markdown, run_benchmark
+from tasks.scenarios import expand_scenarios
 from uav_warp.atomic import write_text
 
 
@@ -24,6 +26,9 @@ def build_parser() -> CliParser:
     ap.add_argument("--warmup", type=int, default=20, help="untimed steps first (default 20)")
     ap.add_argument("--repeats", type=int, default=3, help="timed runs; the median is reported (default 3)")
     ap.add_argument("--device", default="auto", help="cpu, cuda[:i] or auto (default)")
+    ap.add_argument("--scenarios", default="mdp",
+                    help="comma-separated scenarios; the env step of each after the first is also timed and compared "
+                         "with the first (default mdp)")
     ap.add_argument("--out", default=None, help="write the results as JSON here")
     return ap
 
@@ -36,10 +41,17 @@ def main(argv=None) -> dict:
         device = torch.device(resolve_device(args.device))
     except ValueError as e:
         ap.error(str(e))
+    try:
+        scenarios = expand_scenarios(args.scenarios)
+    except ValueError as e:
+        ap.error(f"--scenarios: {e}")
+    if not scenarios:
+        ap.error("--scenarios: give at least one scenario")
     for name, low in (("steps", 1), ("warmup", 0), ("repeats", 1)):
         if getattr(args, name) < low:
             ap.error(f"--{name} must be >= {low} (got {getattr(args, name)})")
-    result = run_benchmark(counts, device, args.steps, args.warmup, args.repeats, log=lambda m: print(m, flush=True))
+    result = run_benchmark(counts, device, args.steps, args.warmup, args.repeats, log=lambda m: print(m, flush=True),
+                           scenarios=tuple(scenarios))
     result["command"] = "uav-warp-benchmark " + " ".join(argv if argv is not None else sys.argv[1:])
     print(f"\ndevice: {result['device']}")
     print(markdown(result))

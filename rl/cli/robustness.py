@@ -1,0 +1,91 @@
+"""``uav-warp-robustness`` / ``python tools/robustness.py``: success and safe-landing rates versus wind, mass error
+and latency, for policies and the Lee-EKF baseline on the same held-out trials.
+
+    uav-warp-robustness --policy rpo_full=checkpoints/rpo_full_mdp.pt --policy ppo=checkpoints/ppo_mdp.pt \\
+        --lee_ekf gated --trials 100 --seed 1 --device cpu --out docs/robustness
+
+Writes ``robustness.json``, ``robustness.md`` and ``robustness.png`` into ``--out``; ``--merge a.json b.json``
+joins runs of the same trials (e.g. one per controller, run in parallel) instead of evaluating.
+See :mod:`rl.robustness`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+
+from rl.cli.common import CliParser, parse_overrides, resolve_device, run
+from rl.evaluate import EVAL_FIELDS
+from rl.robustness import SWEEPS, markdown, merge, parse_controllers, plot, run_robustness
+from tasks import LandingEnvCfg
+from uav_warp.atomic import write_text
+from uav_warp.config import apply_overrides
+
+
+def build_parser() -> CliParser:
+    p = CliParser(prog="uav-warp-robustness", description="Success and safe landings versus wind, mass and latency.")
+    p.add_argument("--policy", action="append", default=[], metavar="LABEL=CHECKPOINT",
+                   help="a policy to evaluate (repeatable)")
+    p.add_argument("--lee_ekf", action="append", default=[], metavar="MODE",
+                   help="the Lee-EKF baseline in mode naive or gated (repeatable)")
+    p.add_argument("--sweeps", default=",".join(SWEEPS), help=f"comma-separated sweeps of {', '.join(SWEEPS)}")
+    p.add_argument("--trials", type=int, default=100, help="held-out trials per point (default 100)")
+    p.add_argument("--seed", type=int, default=1, help="trial seed (default 1)")
+    p.add_argument("--device", default="auto", help="cpu, cuda[:i] or auto (default)")
+    p.add_argument("--env", nargs="+", default=[], metavar="KEY=VALUE",
+                   help="env overrides for every point (not the fields the sweep sets), e.g. episode_length_s=10")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--merge", nargs="+", default=None, metavar="JSON",
+                   help="merge these robustness.json files into --out instead of evaluating")
+    return p
+
+
+def main(argv=None) -> dict:
+    p = build_parser()
+    a = p.parse_args(argv)
+    if a.merge:
+        try:
+            result = merge([json.load(open(f)) for f in a.merge])
+        except (OSError, ValueError, KeyError) as e:
+            p.error(f"--merge: {e}")
+    else:
+        if a.trials < 1:
+            p.error(f"--trials must be >= 1 (got {a.trials})")
+        sweeps = [s.strip() for s in a.sweeps.split(",") if s.strip()]
+        bad = [s for s in sweeps if s not in SWEEPS]
+        if bad or not sweeps:
+            p.error(f"--sweeps: unknown {bad or 'empty list'}; valid: {', '.join(SWEEPS)}")
+        try:
+            controllers = parse_controllers(a.policy, a.lee_ekf)
+            device = resolve_device(a.device)
+        except ValueError as e:
+            p.error(str(e))
+        for _, ckpt in controllers.values():
+            if ckpt is not None and not os.path.isfile(ckpt):
+                p.error(f"--policy: no checkpoint file {ckpt!r}")
+        overrides = parse_overrides(a.env, "--env", p)
+        fixed = sorted(set(overrides) & set(EVAL_FIELDS))
+        if fixed:
+            p.error(f"--env {', '.join(fixed)}: set by the sweep itself")
+        try:
+            apply_overrides(LandingEnvCfg(), overrides).validate()
+        except ValueError as e:
+            p.error(f"--env {e}")
+        result = run_robustness(controllers, sweeps, a.trials, a.seed, device, env_overrides=overrides,
+                                log=lambda m: print(m, flush=True))
+        result["command"] = "uav-warp-robustness " + " ".join(argv if argv is not None else sys.argv[1:])
+    write_text(os.path.join(a.out, "robustness.json"), json.dumps(result, indent=1) + "\n")
+    md = markdown(result)
+    write_text(os.path.join(a.out, "robustness.md"), md)
+    plot(result, os.path.join(a.out, "robustness.png"))
+    print(md)
+    return result
+
+
+def entry() -> None:
+    run(main)
+
+
+if __name__ == "__main__":
+    entry()

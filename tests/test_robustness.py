@@ -1,0 +1,53 @@
+"""The robustness sweeps: scenario values, the CLI's outputs, merging and its errors."""
+
+import json
+
+import pytest
+
+from rl.cli import robustness as cli
+from rl.robustness import SWEEPS, sweep_value
+from tasks import expand_scenarios
+
+
+def test_sweep_scenarios_and_values():
+    assert expand_scenarios("robustness") == [s for k in ("wind", "mass", "latency") for s in SWEEPS[k][0]]
+    assert [sweep_value("wind", s) for s in SWEEPS["wind"][0]] == [0, 2, 4, 6, 8]
+    assert [sweep_value("mass", s) for s in SWEEPS["mass"][0]] == [-30, -20, -10, 0, 10, 20, 30]
+    assert [sweep_value("latency", s) for s in SWEEPS["latency"][0]] == [0, 20, 40, 60, 80]
+
+
+def test_cli_writes_tables_and_curves_and_merges(tmp_path, capsys):
+    short = ["--trials", "3", "--device", "cpu", "--sweeps", "mass", "--env", "episode_length_s=0.3"]
+    a = cli.main(["--lee_ekf", "gated", "--out", str(tmp_path / "a")] + short)
+    b = cli.main(["--policy", "rpo_full=checkpoints/rpo_full_mdp.pt", "--out", str(tmp_path / "b")] + short)
+    for r, label in ((a, "lee_ekf_gated"), (b, "rpo_full")):
+        pts = r["sweeps"]["mass"][label]
+        assert [p["x"] for p in pts] == [-30, -20, -10, 0, 10, 20, 30]
+        assert all(0.0 <= p["success_rate"] <= 1.0 and 0.0 <= p["safe_landing_rate"] <= p["success_rate"]
+                   for p in pts)
+    m = cli.main(["--merge", str(tmp_path / "a" / "robustness.json"), str(tmp_path / "b" / "robustness.json"),
+                  "--out", str(tmp_path / "m")])
+    assert set(m["sweeps"]["mass"]) == {"lee_ekf_gated", "rpo_full"}
+    assert json.loads((tmp_path / "m" / "robustness.json").read_text())["sweeps"] == m["sweeps"]
+    md = (tmp_path / "m" / "robustness.md").read_text()
+    assert "| lee_ekf_gated | rpo_full |" in md and md.count("\n| ") == 8
+    assert (tmp_path / "m" / "robustness.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("argv, option", [
+    (["--out", "x"], "--policy"),
+    (["--policy", "nolabel", "--out", "x"], "--policy"),
+    (["--policy", "a=missing.pt", "--out", "x"], "--policy"),
+    (["--lee_ekf", "smart", "--out", "x"], "--lee_ekf"),
+    (["--lee_ekf", "gated", "--sweeps", "rain", "--out", "x"], "--sweeps"),
+    (["--lee_ekf", "gated", "--trials", "0", "--out", "x"], "--trials"),
+    (["--lee_ekf", "gated", "--env", "wind.speed=[1,2]", "--out", "x"], "--env"),
+    (["--lee_ekf", "gated", "--env", "spawn_radius=-1", "--out", "x"], "--env"),
+    (["--merge", "missing.json", "--out", "x"], "--merge"),
+])
+def test_cli_errors_name_the_option(argv, option, capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main(argv)
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and option in err, err
