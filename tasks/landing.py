@@ -44,8 +44,54 @@ from . import landing_kernels as K
 from .observations import OBS_DIM, critic_layout, policy_layout, sensor_groups
 
 YAW_TERMS = ("yaw_rate", "yaw_angle")
+REWARDS = ("paper", "soft_landing")
 OBS_FRAMES = ("world", "heading")
 TILT_TERMS = ("tilt", "pitch")
+
+
+@dataclass
+class LandDetectCfg:
+    """The flight stack's landing detector (docs/task.md section 5): the UAV counts as settled once it has been on the
+    deck, moving slower than ``settle_speed`` relative to it, for ``settle_time`` without a break; with
+    ``enabled`` the motors are then cut (zero-thrust command) for the rest of the episode, as an autopilot disarms
+    after touchdown. Off in the paper's task."""
+
+    enabled: bool = False
+    """Cut the motors once settled (False: the detector only times the rest, for the soft-landing reward)."""
+    settle_time: float = 1.0
+    """Time on the deck below ``settle_speed`` before the detector fires [s]."""
+    settle_speed: float = 0.25
+    """Largest speed relative to the deck that counts as resting [m/s]."""
+
+    def validate(self) -> None:
+        if not (0.05 <= self.settle_time <= 10.0):
+            raise ValueError(f"LandDetectCfg.settle_time must be in [0.05, 10] s (got {self.settle_time})")
+        if not (0.0 < self.settle_speed <= 2.0):
+            raise ValueError(f"LandDetectCfg.settle_speed must be in (0, 2] m/s (got {self.settle_speed})")
+
+
+@dataclass
+class SoftLandingRewardCfg:
+    """Terms the ``"soft_landing"`` reward adds to the paper's per-step reward (each at most once per episode)."""
+
+    touchdown_penalty: float = 100.0
+    """Penalty per m/s of speed relative to the deck above ``safe_touchdown_speed`` at the first deck contact."""
+    safe_landing_bonus: float = 200.0
+    """Bonus when the land detector fires after a safe first contact (within ``safe_touchdown_speed`` and
+    ``safe_touchdown_tilt``, landed, no break from the deck) — the reward of the safe-landing metric itself."""
+
+    def validate(self) -> None:
+        if not (0.0 <= self.touchdown_penalty <= 1e4 and 0.0 <= self.safe_landing_bonus <= 1e4):
+            raise ValueError("SoftLandingRewardCfg.touchdown_penalty and safe_landing_bonus must be in [0, 1e4] "
+                             f"(got {self.touchdown_penalty}, {self.safe_landing_bonus})")
+
+
+TASKS: dict[str, dict] = {
+    "paper": {},
+    "soft_landing": {"reward": "soft_landing", "land_detect": {"enabled": True}},
+}
+"""Named task variants as ``LandingEnvCfg`` overrides: ``paper`` (the reference task: Table 2) and ``soft_landing``
+(the soft-landing reward with the land detector and motor cut-off; docs/task.md section 4)."""
 
 
 @dataclass
@@ -97,6 +143,12 @@ class LandingEnvCfg:
     """Safe landing: the largest tilt (angle of the body z axis from vertical) at the first deck contact [rad].
     A safe landing also lands (``landing_radius``) and stays in contact with the deck, inside its footprint, from
     the first contact to the end of the episode."""
+    reward: str = "paper"
+    """``"paper"`` (default; the reference reward, section 4 of docs/task.md, that Table 2 uses) or
+    ``"soft_landing"`` (the paper's reward plus the :class:`SoftLandingRewardCfg` terms)."""
+    soft_landing: SoftLandingRewardCfg = field(default_factory=SoftLandingRewardCfg)
+    land_detect: LandDetectCfg = field(default_factory=LandDetectCfg)
+    """Landing detector and motor cut-off (off by default)."""
     yaw_term: str = "yaw_rate"
     """Reward yaw term: ``"yaw_rate"`` (default; body yaw rate — the deck is symmetric enough that any
     heading lands, so only spinning is penalised) or ``"yaw_angle"`` (heading error to the Husky)."""
@@ -133,6 +185,10 @@ class LandingEnvCfg:
             raise ValueError(f"yaw_term must be one of {YAW_TERMS} (got {self.yaw_term!r})")
         if self.obs_frame not in OBS_FRAMES:
             raise ValueError(f"obs_frame must be one of {OBS_FRAMES} (got {self.obs_frame!r})")
+        if self.reward not in REWARDS:
+            raise ValueError(f"reward must be one of {REWARDS} (got {self.reward!r})")
+        self.soft_landing.validate()
+        self.land_detect.validate()
         if self.tilt_term not in TILT_TERMS:
             raise ValueError(f"tilt_term must be one of {TILT_TERMS} (got {self.tilt_term!r})")
         if self.trajectory_set not in ("train", "heldout"):
@@ -223,6 +279,12 @@ class LandingEnv(VecEnv):
         p.heading_frame = OBS_FRAMES.index(c.obs_frame)
         p.safe_speed = c.safe_touchdown_speed
         p.safe_tilt = c.safe_touchdown_tilt
+        p.reward_mode = REWARDS.index(c.reward)
+        p.touchdown_penalty = c.soft_landing.touchdown_penalty
+        p.safe_landing_bonus = c.soft_landing.safe_landing_bonus
+        p.land_detect = int(c.land_detect.enabled)
+        p.settle_time = c.land_detect.settle_time
+        p.settle_speed = c.land_detect.settle_speed
         return p
 
     def _alloc(self) -> None:
@@ -233,6 +295,7 @@ class LandingEnv(VecEnv):
         self._ep_len = z(n, dtype=wp.int32)
         self._latch = z(n, dtype=wp.int32)
         self._latch_vals = z(n, 4)
+        self._rest_time = z(n)
         self._reward = z(n)
         self._terminated = z(n, dtype=wp.bool)
         self._time_out = z(n, dtype=wp.bool)
@@ -293,7 +356,7 @@ class LandingEnv(VecEnv):
         wp.launch(K.reset_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
             self._params, self._reset_mask, self._rng_reset, self._traj.count, self._spawn_pose,
             self._spawn_lin_vel, self._spawn_ang_vel, self._spawn_traj, self._spawn_t0, self._spawn_theta,
-            self._ep_len, self._latch, self._frame_yaw])
+            self._ep_len, self._latch, self._rest_time, self._frame_yaw])
         w.reset_envs(self._reset_mask, self._spawn_pose, self._spawn_lin_vel, self._spawn_ang_vel, self._spawn_traj,
                      self._spawn_t0, self._spawn_theta)
         wp.launch(sensor_reset_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
@@ -323,7 +386,8 @@ class LandingEnv(VecEnv):
     def _step_device(self) -> None:
         w = self.world
         wp.launch(K.action_guard_kernel, dim=self.num_envs, device=self.wp_device,
-                  inputs=[self.cfg.quadrotor.hover_action, w.actions, self._action_fault])
+                  inputs=[self.cfg.quadrotor.hover_action, int(self.cfg.land_detect.enabled), self._latch, w.actions,
+                          self._action_fault])
         w.simulate()
         self._events()
         self._log_step.zero_()
@@ -331,7 +395,8 @@ class LandingEnv(VecEnv):
         wp.launch(K.step_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
             self._params, self._geo, self._flags, self._action_fault, self._deck, w.env_time, s.body_q, s.body_qd,
             w.drone_body,
-            self._ep_len, self._latch, self._latch_vals, self._reward, self._terminated, self._time_out,
+            self._ep_len, self._latch, self._latch_vals, self._rest_time, self._reward, self._terminated,
+            self._time_out,
             self._done, self._reset_mask, self._record, self._log_step])
         wp.launch(K.log_kernel, dim=1, device=self.wp_device, inputs=[
             self.cfg.log_decay, self._log_step, self._log_ema, self._nonfinite_total, self._step_count,

@@ -29,6 +29,11 @@ TILT_PITCH = wp.constant(1)
 LATCH_TOUCHED = wp.constant(1)
 LATCH_LANDED = wp.constant(2)
 LATCH_LEFT_DECK = wp.constant(4)  # off the deck again after the first contact
+LATCH_SETTLED = wp.constant(8)  # rested on the deck for the land detector's settle time (motors cut if enabled)
+
+# reward selectors (LandingEnvCfg.reward)
+REWARD_PAPER = wp.constant(0)
+REWARD_SOFT = wp.constant(1)
 
 # columns of the per-episode record written when an episode ends
 REC_LANDED = wp.constant(0)
@@ -89,6 +94,12 @@ class TaskParams:
     heading_frame: int
     safe_speed: float
     safe_tilt: float
+    reward_mode: int
+    touchdown_penalty: float
+    safe_landing_bonus: float
+    land_detect: int
+    settle_time: float
+    settle_speed: float
 
 
 @wp.func
@@ -131,10 +142,12 @@ def landing_reward(d: wp.vec3, omega_b: wp.vec3, q: wp.quat, deck_heading: float
 
 
 @wp.kernel
-def action_guard_kernel(hover_action: float, actions: wp.array2d[float], action_fault: wp.array[wp.int32]):
+def action_guard_kernel(hover_action: float, cut_off: int, latch: wp.array[wp.int32], actions: wp.array2d[float],
+                        action_fault: wp.array[wp.int32]):
     """Flag the envs whose action row holds NaN or inf (``action_fault[e] = 1``) and give their rotors the hover
     command for this last step of the episode, so that the physics stays finite; :func:`step_kernel` ends and
-    counts these episodes."""
+    counts these episodes. With ``cut_off``, an env whose land detector has fired (``LATCH_SETTLED``) is disarmed:
+    its rotors get the zero-thrust command whatever the policy sends."""
     e = wp.tid()
     ok = bool(True)
     for i in range(actions.shape[1]):
@@ -143,6 +156,9 @@ def action_guard_kernel(hover_action: float, actions: wp.array2d[float], action_
     if not ok:
         for i in range(actions.shape[1]):
             actions[e, i] = hover_action
+    elif cut_off != 0 and (latch[e] & LATCH_SETTLED) != 0:
+        for i in range(actions.shape[1]):
+            actions[e, i] = -1.0
 
 
 @wp.kernel
@@ -159,6 +175,7 @@ def step_kernel(
     episode_length: wp.array[wp.int32],
     latch: wp.array[wp.int32],
     latch_vals: wp.array2d[float],
+    rest_time: wp.array[float],
     reward: wp.array[float],
     terminated: wp.array[wp.bool],
     time_out: wp.array[wp.bool],
@@ -167,7 +184,14 @@ def step_kernel(
     record: wp.array2d[float],
     log_step: wp.array[float],
 ):
-    """After the physics: reward, terminations, episode latches, and the record of ended episodes."""
+    """After the physics: reward, terminations, episode latches, the land detector, and the record of ended
+    episodes.
+
+    Land detector: ``rest_time`` counts the time on the deck at a speed relative to the deck below
+    ``settle_speed``; at ``settle_time`` it latches ``LATCH_SETTLED`` (the motors are cut from the next step on
+    when ``land_detect``). The soft-landing reward adds, once each, ``-touchdown_penalty * max(0, v_td - safe_speed)``
+    at the first deck contact and ``+safe_landing_bonus`` when the detector fires after a first contact within the
+    safe speed and tilt without a break from the deck."""
     e = wp.tid()
     f = flags[e]
     ep = episode_length[e] + 1
@@ -191,18 +215,31 @@ def step_kernel(
         rew = landing_reward(d, omega_b, q, deck_heading(deck, e), p.yaw_term, p.tilt_term)
         lt = latch[e]
         on_deck = (f & EVENT_ON_DECK) != 0
+        rel_speed = float(0.0)
+        if on_deck:
+            vd = deck_point_velocity(deck_pos, deck_velocity(deck, e), deck_yaw_rate(deck, e), pos)
+            rel_speed = wp.length(wp.spatial_top(v) - vd)
         if (lt & LATCH_TOUCHED) != 0 and not on_deck:
             lt = lt | LATCH_LEFT_DECK
         if on_deck and (lt & LATCH_TOUCHED) == 0:
             lt = lt | LATCH_TOUCHED
-            vd = deck_point_velocity(deck_pos, deck_velocity(deck, e), deck_yaw_rate(deck, e), pos)
-            latch_vals[e, 0] = wp.length(wp.spatial_top(v) - vd)
+            latch_vals[e, 0] = rel_speed
             up = wp.quat_rotate(q, wp.vec3(0.0, 0.0, 1.0))
             latch_vals[e, 3] = wp.acos(wp.clamp(up[2], -1.0, 1.0))
+            if p.reward_mode == REWARD_SOFT:
+                rew = rew - p.touchdown_penalty * wp.max(0.0, rel_speed - p.safe_speed)
         if (f & EVENT_LANDED) != 0 and (lt & LATCH_LANDED) == 0:
             lt = lt | LATCH_LANDED
             latch_vals[e, 1] = env_time[e]
             latch_vals[e, 2] = dist
+        rt = wp.where(on_deck and rel_speed < p.settle_speed, rest_time[e] + p.dt, 0.0)
+        rest_time[e] = rt
+        if rt >= p.settle_time - 1.0e-6 and (lt & LATCH_SETTLED) == 0:
+            lt = lt | LATCH_SETTLED
+            first_safe = ((lt & LATCH_LANDED) != 0 and (lt & LATCH_LEFT_DECK) == 0 and latch_vals[e, 0] <= p.safe_speed
+                          and latch_vals[e, 3] <= p.safe_tilt)
+            if p.reward_mode == REWARD_SOFT and first_safe:
+                rew = rew + p.safe_landing_bonus
         latch[e] = lt
     reward[e] = wp.where(bad_action, 0.0, rew)
 
@@ -275,6 +312,7 @@ def reset_kernel(
     spawn_theta: wp.array[float],
     episode_length: wp.array[wp.int32],
     latch: wp.array[wp.int32],
+    rest_time: wp.array[float],
     frame_yaw: wp.array[float],
 ):
     """Draw the start of a new episode for the envs flagged in ``reset_mask`` (the reset distribution of
@@ -304,6 +342,7 @@ def reset_kernel(
     spawn_ang_vel[e] = av
     episode_length[e] = 0
     latch[e] = 0
+    rest_time[e] = 0.0
     rng[e] = s
 
 

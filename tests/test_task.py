@@ -276,3 +276,42 @@ def test_safe_landing_counts_a_soft_landing_and_not_a_touch_and_go_or_a_hard_one
     assert rec["touchdown_tilt"][0] < 0.05
     assert extras["log"]["safe_landing_rate"].item() == pytest.approx(1 / 3)
     assert extras["log"]["success_rate"].item() == pytest.approx(1.0)
+
+
+def test_soft_landing_reward_terms_and_the_motor_cut_off():
+    """The same scripted episodes under the paper's reward and under ``soft_landing`` with the land detector: a soft
+    touchdown that rests (bonus when the detector fires after 1 s, then its motors are cut though the policy still
+    commands thrust) and a hard one at 1.5 m/s (the touchdown penalty, no bonus)."""
+    def build(**kw):
+        env = make_env("mdp", num_envs=2, device="cpu", seed=4, episode_length_s=2.0, **kw)
+        husky, hv = (x.numpy() for x in env.world.platform_state())
+        tgt = deck_target(env).numpy()
+        vel = hv[:, :3].copy()
+        vel[1, 2] -= 1.5
+        env.world.set_drone_state([0, 1], [tgt[0] + (0, 0, 0.002), tgt[1] + (0, 0, 0.06)], husky[:, 3:7], vel)
+        env.world.thrust.zero_()
+        return env
+
+    soft = build(reward="soft_landing", land_detect={"enabled": True})
+    paper = build()
+    act = torch.tensor([[-0.6] * 4, [-1.0] * 4])
+    diffs, thrust = [], []
+    for _ in range(199):
+        _, r_soft, done, _ = soft.step(act.clone())
+        _, r_paper, _, _ = paper.step(act.clone())
+        diffs.append(r_soft - r_paper)
+        thrust.append(soft.world.thrust.numpy()[0].sum())
+        assert not done.any()
+    diffs = torch.stack(diffs)
+    settle = int(round(soft.cfg.land_detect.settle_time / soft.cfg.sim.dt)) - 1  # step index the detector fires
+    assert diffs[settle, 0].item() == pytest.approx(200.0, abs=1e-3)
+    assert torch.all(diffs[:settle, 0] == 0)
+    touch = int(torch.nonzero(diffs[:, 1])[0])
+    _, _, done, _ = soft.step(act.clone())
+    assert done.all()
+    rec = soft.last_episode
+    assert rec["safe_landing"].tolist() == [True, False]
+    assert diffs[touch, 1].item() == pytest.approx(-100.0 * (rec["touchdown_speed"][1].item() - 0.5), rel=1e-4)
+    assert torch.count_nonzero(diffs[touch + 1: settle, 1]) == 0
+    assert thrust[settle - 5] > 1.0 and thrust[-1] < 1e-3  # -0.6 commands thrust until the cut-off, then nothing
+    assert rec["stayed_on_deck"][0]

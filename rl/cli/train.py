@@ -5,6 +5,7 @@ Examples::
     uav-warp-train                                          # rpo_full, mdp, 4096 envs, 500 iterations
     uav-warp-train --algo ppo --num_envs 1024 --max_iterations 200 --run_name baseline
     uav-warp-train --scenario flicker_0.3 --init_from checkpoints/rpo_full_mdp.pt
+    uav-warp-train --scenario robust --task soft_landing          # one policy for every sensor fault, soft landings
     uav-warp-train --resume logs/rpo_full/mdp/<run>/model_250.pt
     uav-warp-train --algo rpo --env spawn_radius=2.0 sim.solver=mujoco --agent algorithm.rpo_alpha=0.3
     torchrun --nproc_per_node=2 tools/train.py --distributed --num_envs 4096   # one env batch per GPU (NCCL)
@@ -22,6 +23,7 @@ from rl.cli.common import CliParser, parse_overrides, resolve_device, run
 from rl.configs import ALGOS, DEFAULT_ALGO, make_agent_cfg
 from rl.training import TrainError, TrainOptions, check_resumable, distributed_setup, train
 from tasks import LandingEnvCfg, scenario_sensor_cfg
+from tasks.landing import TASKS
 from uav_warp.config import apply_overrides
 
 LOGGERS = ("tensorboard", "wandb")
@@ -32,6 +34,9 @@ def build_parser() -> CliParser:
     p.add_argument("--num_envs", type=int, default=4096, help="parallel environments (default 4096)")
     p.add_argument("--algo", default=DEFAULT_ALGO, help=f"one of {', '.join(ALGOS)} (default {DEFAULT_ALGO})")
     p.add_argument("--scenario", default="mdp", help="observation scenario, e.g. mdp, flicker_0.3, noise_0.2")
+    p.add_argument("--task", default="paper",
+                   help=f"task variant: {', '.join(TASKS)} (default paper: the reference reward, no land detector); "
+                        "--env overrides apply on top")
     p.add_argument("--max_iterations", type=int, default=500, help="learning iterations (default 500)")
     p.add_argument("--seed", type=int, default=0, help="seed of torch, numpy and the env (default 0)")
     p.add_argument("--device", default="auto", help="cpu, cuda[:i] or auto (default: cuda:0 if available)")
@@ -79,11 +84,13 @@ def parse_args(argv: list[str] | None = None) -> TrainOptions:
         scenario_sensor_cfg(a.scenario)
     except ValueError as e:
         parser.error(f"--scenario: {e}")
-    env_overrides = parse_overrides(a.env, "--env", parser)
+    if a.task not in TASKS:
+        parser.error(f"--task {a.task!r} is unknown; valid: {', '.join(TASKS)}")
+    env_overrides = _merge(TASKS[a.task], parse_overrides(a.env, "--env", parser))
     if a.episode_length_s is not None:
         env_overrides["episode_length_s"] = a.episode_length_s
     try:
-        apply_overrides(LandingEnvCfg(), env_overrides)
+        apply_overrides(LandingEnvCfg(), env_overrides).validate()
     except ValueError as e:
         parser.error(f"--env {e}")
     agent_overrides = parse_overrides(a.agent, "--agent", parser)
@@ -115,6 +122,14 @@ def parse_args(argv: list[str] | None = None) -> TrainOptions:
                         seed=seed, device=device, run_name=a.run_name, log_dir=a.log_dir, init_from=a.init_from,
                         resume=a.resume, logger=a.logger, env_overrides=env_overrides,
                         agent_overrides=agent_overrides, dist=dist)
+
+
+def _merge(base: dict, top: dict) -> dict:
+    """Nested dict ``top`` over ``base`` (a nested key in ``top`` changes only that key)."""
+    out = dict(base)
+    for k, v in top.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
