@@ -88,10 +88,11 @@ class SoftLandingRewardCfg:
 
 TASKS: dict[str, dict] = {
     "paper": {},
-    "soft_landing": {"reward": "soft_landing", "land_detect": {"enabled": True}},
+    "soft_landing": {"reward": "soft_landing", "land_detect": {"enabled": True}, "privileged_critic": True},
 }
 """Named task variants as ``LandingEnvCfg`` overrides: ``paper`` (the reference task: Table 2) and ``soft_landing``
-(the soft-landing reward with the land detector and motor cut-off; docs/task.md section 4)."""
+(the soft-landing reward with the land detector and motor cut-off, and the episode's conditions in the critic;
+docs/task.md section 4)."""
 
 
 @dataclass
@@ -112,9 +113,9 @@ class LandingEnvCfg:
     """Per-env airframe randomisation (:mod:`uav_warp.dynamics`); off unless the scenario turns it on."""
     wind: WindCfg = field(default_factory=WindCfg)
     """Mean wind and gusts (:mod:`uav_warp.wind`); still air unless the scenario sets it."""
-    privileged_dynamics: bool = False
-    """Append the drawn airframe scales, the air velocity and the observation delay to the ``critic`` group
-    (``tasks.observations.DYNAMICS_SPECS``); the ``policy`` group never sees them."""
+    privileged_critic: bool = False
+    """Append the episode's drawn conditions — airframe scales, air velocity, observation delay, sensor fault levels
+    — to the ``critic`` group (``tasks.observations.CONDITION_SPECS``); the ``policy`` group never sees them."""
 
     trajectory_set: str = "train"
     """``"train"``: the 30-trajectory library; ``"heldout"``: ``heldout_count`` evaluation trajectories
@@ -376,9 +377,10 @@ class LandingEnv(VecEnv):
         wp.launch(K.critic_obs_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
             self._params, self._clean, self._flags, self._deck, w.thrust, self._time_since_valid, self._frame_yaw,
             self._critic])
-        if self.cfg.privileged_dynamics:
-            wp.launch(K.privileged_dynamics_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
-                self._params, w.dyn_scale, w.air_vel, self._obs_delay, self._frame_yaw, self._critic])
+        if self.cfg.privileged_critic:
+            wp.launch(K.privileged_conditions_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
+                self._params, w.dyn_scale, w.air_vel, self._obs_delay, self._sensor_flicker, self._sensor_noise,
+                self._sensor_rate, self._frame_yaw, self._critic])
 
     def _events(self) -> None:
         self.world.eval_events(self._geo, self._flags, self._deck)

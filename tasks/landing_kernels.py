@@ -14,7 +14,7 @@ from uav_warp.events import (EVENT_GROUND, EVENT_LANDED, EVENT_NONFINITE, EVENT_
 from uav_warp.trajectories import PHASE_WINDOW
 
 from .observations import (OFS_AIR_VEL, OFS_AIRFRAME, OFS_ANG_VEL, OFS_DECK_VEL, OFS_DECK_YAW_RATE, OFS_OBS_LATENCY,
-                           OFS_ON_DECK, OFS_ON_GROUND, OFS_POS, OFS_QUAT, OFS_THRUST, OFS_TIME_SINCE_VALID, OFS_VEL,
+                           OFS_ON_DECK, OFS_SENSOR_FAULTS, OFS_ON_GROUND, OFS_POS, OFS_QUAT, OFS_THRUST, OFS_TIME_SINCE_VALID, OFS_VEL,
                            STATE_SPECS)
 
 STATE_DIM = wp.constant(sum(spec[1] for spec in STATE_SPECS))
@@ -420,16 +420,20 @@ def critic_obs_kernel(
 
 
 @wp.kernel
-def privileged_dynamics_kernel(
+def privileged_conditions_kernel(
     p: TaskParams,
     dyn_scale: wp.array2d[float],
     air_vel: wp.array[wp.vec3],
     delay: wp.array[wp.int32],
+    flicker: wp.array[float],
+    noise: wp.array[float],
+    sensor_rate: wp.array2d[float],
     frame_yaw: wp.array[float],
     critic: wp.array2d[float],
 ):
-    """The critic's privileged dynamics terms (``tasks.observations.DYNAMICS_SPECS``): drawn airframe scales - 1,
-    the air velocity (observation frame, scaled) and the policy group's delay [s]."""
+    """The critic's privileged episode conditions (``tasks.observations.CONDITION_SPECS``): drawn airframe scales
+    - 1, the air velocity (observation frame, scaled), the policy group's delay [s], the flicker probability, the
+    noise ratio and the sensor rates as fractions of the control rate."""
     e = wp.tid()
     for i in range(dyn_scale.shape[1]):
         critic[e, OFS_AIRFRAME + i] = dyn_scale[e, i] - 1.0
@@ -437,6 +441,10 @@ def privileged_dynamics_kernel(
     for i in range(3):
         critic[e, OFS_AIR_VEL + i] = w[i] * p.scale_vel
     critic[e, OFS_OBS_LATENCY] = float(delay[e]) * p.dt
+    critic[e, OFS_SENSOR_FAULTS] = flicker[e]
+    critic[e, OFS_SENSOR_FAULTS + 1] = noise[e]
+    for g in range(sensor_rate.shape[1]):
+        critic[e, OFS_SENSOR_FAULTS + 2 + g] = sensor_rate[e, g] * p.dt
 
 
 @wp.kernel

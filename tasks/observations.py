@@ -36,12 +36,15 @@ PRIVILEGED_SPECS = (
 )
 """What the ``critic`` group adds after the clean 13-vector."""
 
-DYNAMICS_SPECS = (
+CONDITION_SPECS = (
     ("airframe_scale", 8, "-", "1", 1.0, "drawn airframe scales minus 1 (uav_warp.dynamics.DYN_COLUMNS)"),
     ("air_vel", 3, "obs", "m/s", "obs_scale_vel", "air (wind) velocity, mean + gust"),
     ("obs_latency", 1, "-", "s", 1.0, "delay of the policy observations"),
+    ("sensor_faults", 6, "-", "1", 1.0,
+     "this episode's flicker probability, noise ratio and the four sensor rates / control rate"),
 )
-"""What the ``critic`` group adds last when ``LandingEnvCfg.privileged_dynamics`` is on."""
+"""What the ``critic`` group adds last when ``LandingEnvCfg.privileged_critic`` is on: the episode's drawn
+conditions."""
 
 
 def _resolve(specs, cfg) -> list[tuple]:
@@ -65,16 +68,16 @@ def policy_layout(cfg) -> ObsLayout:
 
 def critic_layout(cfg) -> ObsLayout:
     """The ``critic`` group's layout for a ``LandingEnvCfg`` (its observation scales; with
-    ``privileged_dynamics``, :data:`DYNAMICS_SPECS` appended)."""
-    extra = DYNAMICS_SPECS if cfg is not None and cfg.privileged_dynamics else ()
+    ``privileged_critic``, :data:`CONDITION_SPECS` appended)."""
+    extra = CONDITION_SPECS if cfg is not None and cfg.privileged_critic else ()
     return ObsLayout.from_specs("critic", _resolve(STATE_SPECS + PRIVILEGED_SPECS + extra, cfg))
 
 
 _POLICY = ObsLayout.from_specs("policy", _resolve(STATE_SPECS, None))
-_CRITIC = ObsLayout.from_specs("critic", _resolve(STATE_SPECS + PRIVILEGED_SPECS + DYNAMICS_SPECS, None))
+_CRITIC = ObsLayout.from_specs("critic", _resolve(STATE_SPECS + PRIVILEGED_SPECS + CONDITION_SPECS, None))
 OBS_DIM = _POLICY.dim
 CRITIC_DIM = _CRITIC["time_since_valid"].stop
-"""Size of the critic group without the privileged dynamics."""
+"""Size of the critic group without the privileged conditions."""
 
 # Offsets for the kernels (sizes do not depend on the configuration).
 OFS_POS = wp.constant(_POLICY["target_rel_pos"].start)
@@ -90,6 +93,7 @@ OFS_TIME_SINCE_VALID = wp.constant(_CRITIC["time_since_valid"].start)
 OFS_AIRFRAME = wp.constant(_CRITIC["airframe_scale"].start)
 OFS_AIR_VEL = wp.constant(_CRITIC["air_vel"].start)
 OFS_OBS_LATENCY = wp.constant(_CRITIC["obs_latency"].start)
+OFS_SENSOR_FAULTS = wp.constant(_CRITIC["sensor_faults"].start)
 
 SENSOR_GROUP_OF_TERM = {"target_rel_pos": 0, "lin_vel": 1, "ang_vel": 2, "quat": 3}
 """Which sensor (relative position, velocity, gyro, attitude) produces each policy term: the sensor-rate
@@ -104,5 +108,5 @@ def sensor_groups(layout: ObsLayout) -> list[int]:
     return out
 
 
-__all__ = ["CRITIC_DIM", "DYNAMICS_SPECS", "OBS_DIM", "PRIVILEGED_SPECS", "STATE_SPECS", "critic_layout", "policy_layout",
+__all__ = ["CONDITION_SPECS", "CRITIC_DIM", "OBS_DIM", "PRIVILEGED_SPECS", "STATE_SPECS", "critic_layout", "policy_layout",
            "sensor_groups"]

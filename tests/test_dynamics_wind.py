@@ -166,7 +166,7 @@ def test_latency_delays_the_policy_group_exactly():
 
 
 def test_latency_composes_with_flicker_and_is_drawn_per_episode():
-    env = make_env("flicker_0.3_latency_0-80ms", num_envs=256, device="cpu", seed=4, privileged_dynamics=True)
+    env = make_env("flicker_0.3_latency_0-80ms", num_envs=256, device="cpu", seed=4, privileged_critic=True)
     lat = env.get_observations()["critic"][:, env.obs_layouts["critic"]["obs_latency"].start]
     steps = torch.round(lat / env.cfg.sim.dt)
     assert steps.min() == 0 and steps.max() == 8 and len(torch.unique(steps)) == 9
@@ -185,22 +185,27 @@ def test_robust_scenario_draws_fault_levels_per_env():
     assert np.corrcoef(per_env, f)[0, 1] > 0.9  # each env flickers at its own drawn rate
 
 
-def test_privileged_dynamics_in_the_critic_only():
-    env = make_env("mdp_dr_wind_4", num_envs=16, device="cpu", seed=1, privileged_dynamics=True)
+def test_privileged_conditions_in_the_critic_only():
+    env = make_env("robust_dr_wind_4", num_envs=16, device="cpu", seed=1, privileged_critic=True)
     lay = env.obs_layouts["critic"]
     obs = env.get_observations()
-    assert obs["policy"].shape == (16, 13) and obs["critic"].shape == (16, lay.dim) and lay.dim == 23 + 12
+    assert obs["policy"].shape == (16, 13) and obs["critic"].shape == (16, lay.dim) and lay.dim == 23 + 18
     c = obs["critic"]
     torch.testing.assert_close(c[:, lay["airframe_scale"].slice], wp.to_torch(env.world.dyn_scale) - 1.0)
+    faults = c[:, lay["sensor_faults"].slice]
+    torch.testing.assert_close(faults[:, 0], wp.to_torch(env._sensor_flicker))
+    torch.testing.assert_close(faults[:, 1], wp.to_torch(env._sensor_noise))
+    torch.testing.assert_close(faults[:, 2:], wp.to_torch(env._sensor_rate) * env.cfg.sim.dt)
+    assert 0.1 <= faults[:, 2:].min() and faults[:, 2:].max() <= 1.0  # 10-100 Hz at 100 Hz control
     air = torch.linalg.norm(c[:, lay["air_vel"].slice], dim=1) / env.cfg.obs_scale_vel
     assert (air - 4.0).abs().max() < 5.0  # the mean wind plus a gust of 0.8 m/s std per axis
-    plain = make_env("mdp_dr_wind_4", num_envs=16, device="cpu", seed=1)
+    plain = make_env("robust_dr_wind_4", num_envs=16, device="cpu", seed=1)
     assert plain.get_observations()["critic"].shape == (16, 23)
 
 
 def test_randomised_scenarios_step_finite_with_graph_capture_on_cpu():
     env = make_env("robust_dr_wind_0-8_latency_0-40ms", num_envs=32, device="cpu", seed=3,
-                   sim={"use_cuda_graph": True}, episode_length_s=0.5, privileged_dynamics=True)
+                   sim={"use_cuda_graph": True}, episode_length_s=0.5, privileged_critic=True)
     act = torch.zeros(32, 4)
     ends = 0
     for _ in range(120):
