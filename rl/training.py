@@ -169,10 +169,25 @@ def _init_from(runner, path: str) -> None:
         print(f"[train] --init_from: loaded actor from {path}; critic left fresh ({' '.join(str(e).split())[:200]})")
 
 
-def train(args: TrainOptions):
-    """Run one training; returns ``(summary, runner)`` (``summary`` is None on ranks other than 0)."""
+def make_runner(args: TrainOptions, log_dir: str | None, logger_cfg: Any = "tensorboard"):
+    """The env, agent config and :class:`rl.runner.LandingRunner` of a run (``log_dir=None``: no log writer);
+    returns ``(runner, env, agent_cfg)``. The actor's initial mean is the env's hover command unless overridden."""
     from rl.runner import LandingRunner
 
+    overrides = args.agent_overrides
+    agent_cfg = make_agent_cfg(args.algo, **overrides)
+    agent_cfg.update(max_iterations=args.max_iterations, seed=args.seed, run_name=args.run_name, logger=logger_cfg)
+    env = make_training_env(args)
+    dist_over = overrides.get("actor", {}).get("distribution_cfg", {})
+    q = getattr(env.cfg, "quadrotor", None)
+    if q is not None and "init_mean" not in dist_over and "init_mean" in agent_cfg["actor"].get("distribution_cfg", {}):
+        agent_cfg["actor"]["distribution_cfg"]["init_mean"] = q.hover_action
+    stats_env = LandingStatsEnv(env, agent_cfg["num_steps_per_env"])
+    return LandingRunner(stats_env, agent_cfg, log_dir=log_dir, device=args.device), env, agent_cfg
+
+
+def train(args: TrainOptions):
+    """Run one training; returns ``(summary, runner)`` (``summary`` is None on ranks other than 0)."""
     if args.resume:
         check_resumable(args.resume, args.device)
     seed_everything(args.seed)
@@ -182,17 +197,7 @@ def train(args: TrainOptions):
     logger_cfg: Any = "tensorboard"
     if args.logger == "wandb":
         logger_cfg = {"class_name": "WandbLogWriter", "project_name": WANDB_PROJECT}
-    overrides = args.agent_overrides
-    agent_cfg = make_agent_cfg(args.algo, **overrides)
-    agent_cfg.update(max_iterations=args.max_iterations, seed=args.seed, run_name=args.run_name, logger=logger_cfg)
-
-    env = make_training_env(args)
-    dist_over = overrides.get("actor", {}).get("distribution_cfg", {})
-    q = getattr(env.cfg, "quadrotor", None)
-    if q is not None and "init_mean" not in dist_over and "init_mean" in agent_cfg["actor"].get("distribution_cfg", {}):
-        agent_cfg["actor"]["distribution_cfg"]["init_mean"] = q.hover_action
-    stats_env = LandingStatsEnv(env, agent_cfg["num_steps_per_env"])
-    runner = LandingRunner(stats_env, agent_cfg, log_dir=log_dir, device=args.device)
+    runner, env, agent_cfg = make_runner(args, log_dir, logger_cfg)
     runner.add_git_repo_to_log(os.path.dirname(os.path.abspath(__file__)))  # recorded if run from a checkout
 
     if args.resume:
@@ -247,6 +252,7 @@ def train(args: TrainOptions):
         infos={"algo": args.algo, "scenario": args.scenario, "seed": args.seed},
     )
 
+    stats_env = runner.env
     env_steps = stats_env._steps * env.num_envs * dist["world_size"]
     stats = stats_env.summary(last=10)
     final = stats["final"]
@@ -259,7 +265,7 @@ def train(args: TrainOptions):
         "seed": args.seed,
         "init_from": args.init_from,
         "resume": args.resume,
-        "agent_overrides": overrides,
+        "agent_overrides": args.agent_overrides,
         "obs_frame": env_cfg.get("obs_frame"),
         "iterations": updates["n"],
         "last_iteration": runner.current_learning_iteration,

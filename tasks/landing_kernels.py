@@ -13,9 +13,9 @@ from uav_warp.events import (EVENT_GROUND, EVENT_LANDED, EVENT_NONFINITE, EVENT_
                              deck_heading, deck_point_velocity, deck_position, deck_velocity, deck_yaw_rate)
 from uav_warp.trajectories import PHASE_WINDOW
 
-from .observations import (OFS_AIR_VEL, OFS_AIRFRAME, OFS_ANG_VEL, OFS_DECK_VEL, OFS_DECK_YAW_RATE, OFS_OBS_LATENCY,
-                           OFS_ON_DECK, OFS_SENSOR_FAULTS, OFS_ON_GROUND, OFS_POS, OFS_QUAT, OFS_THRUST, OFS_TIME_SINCE_VALID, OFS_VEL,
-                           STATE_SPECS)
+from .observations import (OFS_AIR_VEL, OFS_AIRFRAME, OFS_ANG_VEL, OFS_DECK_VEL, OFS_DECK_YAW_RATE,
+                           OFS_OBS_LATENCY, OFS_ON_DECK, OFS_ON_GROUND, OFS_POS, OFS_QUAT, OFS_SENSOR_FAULTS,
+                           OFS_THRUST, OFS_TIME_SINCE_VALID, OFS_VEL, STATE_SPECS)
 
 STATE_DIM = wp.constant(sum(spec[1] for spec in STATE_SPECS))
 

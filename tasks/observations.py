@@ -108,5 +108,5 @@ def sensor_groups(layout: ObsLayout) -> list[int]:
     return out
 
 
-__all__ = ["CONDITION_SPECS", "CRITIC_DIM", "OBS_DIM", "PRIVILEGED_SPECS", "STATE_SPECS", "critic_layout", "policy_layout",
-           "sensor_groups"]
+__all__ = ["CONDITION_SPECS", "CRITIC_DIM", "OBS_DIM", "PRIVILEGED_SPECS", "STATE_SPECS", "critic_layout",
+           "policy_layout", "sensor_groups"]

@@ -98,6 +98,8 @@ CASES = [
     (benchmark, ["--repeats", "0"], "--repeats"),
     (benchmark, ["--device", "gpu"], "--device"),
     (benchmark, ["--scenarios", "windy"], "--scenarios"),
+    (benchmark, ["--train", "--algos", "sac"], "--algos"),
+    (benchmark, ["--train", "--iterations", "0"], "--iterations"),
     (export_usd, ["--out", "{bad}/usd", "--quadrotor", "{bad}/none.toml"], "--quadrotor"),
     (export_usd, ["--out", "{bad}/usd", "--quadrotor", "{bad}/bad.toml"], "--quadrotor"),
 ]

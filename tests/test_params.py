@@ -55,3 +55,16 @@ def test_benchmark_tool_runs_on_cpu(tmp_path):
     assert res["results"][0]["env_vs_raw"] > 1
     assert row["scenario_step_ms"]["mdp_dr_wind_5_latency_40ms"] > 0
     assert row["scenario_vs_first"]["mdp_dr_wind_5_latency_40ms"] > 0
+
+
+def test_training_profile_splits_an_iteration(tmp_path):
+    from rl.cli.benchmark import main
+
+    out = tmp_path / "train.json"
+    res = main(["--train", "--algos", "rpo_full", "--num_envs", "16", "--iterations", "1", "--device", "cpu",
+                "--out", str(out)])
+    (row,) = json.loads(out.read_text())["rows"]
+    parts = ("env_step", "inference", "storage", "returns", "minibatch", "forward_backward", "optimizer", "logging")
+    assert all(row[f"{p}_ms"] >= 0 for p in parts) and row["env_step_ms"] > 0 and row["forward_backward_ms"] > 0
+    assert abs(sum(row[f"{p}_ms"] for p in parts) - row["total_ms"]) < 1e-6 * row["total_ms"] + 1e-9
+    assert abs(sum(row["share"].values()) - 1) < 1e-9 and res["rows"][0]["num_steps_per_env"] == 16

@@ -70,9 +70,9 @@ class DynamicsCfg:
         if quad is not None and self.enabled:
             twr = 4.0 * quad.thrust_max * self.thrust_scale[0] / (quad.weight * self.mass_scale[1])
             if twr <= 1.1:
-                raise ValueError(f"DynamicsCfg: the heaviest airframe (mass_scale {self.mass_scale[1]}) with the weakest "
-                                 f"rotors (thrust_scale {self.thrust_scale[0]}) has thrust-to-weight {twr:.2f}; it "
-                                 "must be > 1.1")
+                raise ValueError(f"DynamicsCfg: the heaviest airframe (mass_scale {self.mass_scale[1]}) with the "
+                                 f"weakest rotors (thrust_scale {self.thrust_scale[0]}) has thrust-to-weight "
+                                 f"{twr:.2f}; it must be > 1.1")
 
     @classmethod
     def fixed(cls, mass_scale: float = 1.0) -> DynamicsCfg:

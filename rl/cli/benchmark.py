@@ -1,9 +1,11 @@
-"""``uav-warp-benchmark`` / ``python tools/benchmark.py``: simulator throughput vs the number of envs.
+"""``uav-warp-benchmark`` / ``python tools/benchmark.py``: simulator throughput vs the number of envs, or (``--train``)
+where a training iteration's time goes.
 
     uav-warp-benchmark --num_envs 1024,4096,16384,65536 --out docs/benchmarks_h100.json
     uav-warp-benchmark --num_envs 4096,65536 --scenarios mdp,robust_dr_wind_0-8_latency_0-80ms   # model overhead
+    uav-warp-benchmark --train --algos ppo,rpo_full --num_envs 4096,16384 --out docs/benchmarks/train_profile.json
 
-See :mod:`tasks.benchmark` for what is timed.
+See :mod:`tasks.benchmark` (simulator) and :mod:`rl.profile` (``--train``) for what is timed.
 """
 
 from __future__ import annotations
@@ -21,7 +23,15 @@ from uav_warp.atomic import write_text
 
 def build_parser() -> CliParser:
     ap = CliParser(prog="uav-warp-benchmark", description="Simulator throughput vs the number of envs.")
-    ap.add_argument("--num_envs", default="1024,4096,16384,65536", help="comma-separated env counts")
+    ap.add_argument("--num_envs", default=None,
+                    help="comma-separated env counts (default 1024,4096,16384,65536; with --train 4096,16384)")
+    ap.add_argument("--train", action="store_true",
+                    help="profile training iterations (env step, inference, storage, returns, mini-batches, "
+                         "forward/backward, optimizer, logging) instead of the simulator")
+    ap.add_argument("--algos", default="ppo,rpo_full", help="with --train: comma-separated algos (default ppo,rpo_full)")
+    ap.add_argument("--iterations", type=int, default=3,
+                    help="with --train: timed iterations after one warm-up iteration; the median is reported "
+                         "(default 3)")
     ap.add_argument("--steps", type=int, default=200, help="control steps per timed run (default 200)")
     ap.add_argument("--warmup", type=int, default=20, help="untimed steps first (default 20)")
     ap.add_argument("--repeats", type=int, default=3, help="timed runs; the median is reported (default 3)")
@@ -37,7 +47,7 @@ def main(argv=None) -> dict:
     ap = build_parser()
     args = ap.parse_args(argv)
     try:
-        counts = int_list(args.num_envs, "--num_envs")
+        counts = int_list(args.num_envs or ("4096,16384" if args.train else "1024,4096,16384,65536"), "--num_envs")
         device = torch.device(resolve_device(args.device))
     except ValueError as e:
         ap.error(str(e))
@@ -47,6 +57,8 @@ def main(argv=None) -> dict:
         ap.error(f"--scenarios: {e}")
     if not scenarios:
         ap.error("--scenarios: give at least one scenario")
+    if args.train:
+        return _train_profile(ap, args, counts, device, argv)
     for name, low in (("steps", 1), ("warmup", 0), ("repeats", 1)):
         if getattr(args, name) < low:
             ap.error(f"--{name} must be >= {low} (got {getattr(args, name)})")
@@ -55,6 +67,33 @@ def main(argv=None) -> dict:
     result["command"] = "uav-warp-benchmark " + " ".join(argv if argv is not None else sys.argv[1:])
     print(f"\ndevice: {result['device']}")
     print(markdown(result))
+    if args.out:
+        write_text(args.out, json.dumps(result, indent=2))
+    return result
+
+
+def _train_profile(ap, args, counts, device, argv) -> dict:
+    from rl.configs import ALGOS
+    from rl.profile import markdown as profile_markdown
+    from rl.profile import profile_training
+
+    algos = [a.strip() for a in args.algos.split(",") if a.strip()]
+    bad = [a for a in algos if a not in ALGOS]
+    if bad or not algos:
+        ap.error(f"--algos: unknown {bad or 'empty list'}; valid: {', '.join(ALGOS)}")
+    if args.iterations < 1:
+        ap.error(f"--iterations must be >= 1 (got {args.iterations})")
+    rows = []
+    for algo in algos:
+        for n in counts:
+            rows.append(profile_training(algo, n, str(device), iterations=args.iterations))
+            print(f"{algo} {n} envs: {rows[-1]['total_ms']:.0f} ms per iteration", flush=True)
+    from tasks.benchmark import device_name
+
+    result = {"device": device_name(device), "torch": torch.__version__, "iterations": args.iterations, "rows": rows,
+              "command": "uav-warp-benchmark " + " ".join(argv if argv is not None else sys.argv[1:])}
+    print(f"\ndevice: {result['device']}")
+    print(profile_markdown(rows))
     if args.out:
         write_text(args.out, json.dumps(result, indent=2))
     return result

@@ -1,0 +1,147 @@
+"""Where a training iteration's time goes: one rsl_rl ``OnPolicyRunner`` iteration split into its parts.
+
+:func:`profile_training` builds the same runner as ``uav-warp-train`` (:func:`rl.training.make_runner`, no log
+writer) and runs ``iterations`` timed learning iterations after ``warmup`` untimed ones. Each iteration is the
+body of ``OnPolicyRunner.learn`` with a timer around every part:
+
+* ``env_step``: ``env.step`` (physics, reward, resets, observations) for ``num_steps_per_env`` steps;
+* ``inference``: ``alg.act`` — the policy and value forward passes of the rollout;
+* ``storage``: ``alg.process_env_step`` and the logger's per-step bookkeeping;
+* ``returns``: ``alg.compute_returns`` (GAE);
+* ``minibatch``: building the update's mini-batches (for recurrent models rsl_rl's trajectory padding);
+* ``optimizer``: ``optimizer.step`` (gradient clipping is inside ``forward_backward``);
+* ``forward_backward``: the rest of ``alg.update`` — re-evaluating the mini-batches, the losses, ``backward``;
+* ``logging``: ``logger.log``.
+
+On CUDA every timer synchronises the device, which costs a little time of its own; the ``total`` column is the
+sum, and ``env_steps_per_s`` is ``num_envs * num_steps_per_env / total``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import statistics
+import time
+from typing import Any
+
+import torch
+
+PARTS = ("env_step", "inference", "storage", "returns", "minibatch", "forward_backward", "optimizer", "logging")
+
+
+class _Clock:
+    def __init__(self, device: torch.device):
+        self.device = device
+        self.t = dict.fromkeys(PARTS, 0.0)
+
+    def sync(self) -> None:
+        if self.device.type == "cuda":
+            torch.cuda.synchronize(self.device)
+
+    @contextlib.contextmanager
+    def part(self, name: str):
+        self.sync()
+        t0 = time.perf_counter()
+        yield
+        self.sync()
+        self.t[name] += time.perf_counter() - t0
+
+
+def _timed_generator(gen, clock: _Clock):
+    """Yield the mini-batches of ``gen`` with the time spent producing them on ``clock``'s ``minibatch``."""
+    while True:
+        with clock.part("minibatch"):
+            try:
+                batch = next(gen)
+            except StopIteration:
+                return
+        yield batch
+
+
+def _iteration(runner, obs, clock: _Clock):
+    """One learning iteration of ``runner`` (the body of ``OnPolicyRunner.learn``), timed part by part."""
+    alg, env = runner.alg, runner.env
+    with torch.inference_mode():
+        for _ in range(runner.cfg["num_steps_per_env"]):
+            with clock.part("inference"):
+                actions = alg.act(obs)
+            with clock.part("env_step"):
+                obs, rewards, dones, extras = env.step(actions.to(env.device))
+            with clock.part("storage"):
+                obs, rewards, dones = obs.to(runner.device), rewards.to(runner.device), dones.to(runner.device)
+                alg.process_env_step(obs, rewards, dones, extras)
+                runner.logger.process_env_step(rewards, dones, extras, None)
+        with clock.part("returns"):
+            alg.compute_returns(obs)
+    update_t0 = dict(clock.t)
+    clock.sync()
+    t0 = time.perf_counter()
+    loss_dict = alg.update()
+    clock.sync()
+    spent = time.perf_counter() - t0
+    inner = sum(clock.t[k] - update_t0[k] for k in ("minibatch", "optimizer"))
+    clock.t["forward_backward"] += spent - inner
+    with clock.part("logging"), contextlib.redirect_stdout(io.StringIO()):
+        runner.logger.log(it=runner.current_learning_iteration, start_it=0, total_it=1, collect_time=1.0,
+                          learn_time=1.0, loss_dict=loss_dict, learning_rate=alg.learning_rate,
+                          action_std=alg.get_policy().output_std, rnd_weight=None)
+    runner.current_learning_iteration += 1
+    return obs
+
+
+def profile_training(algo: str, num_envs: int, device: str, iterations: int = 3, warmup: int = 1,
+                     scenario: str = "mdp", seed: int = 0) -> dict[str, Any]:
+    """Median seconds per part of a learning iteration of ``algo`` at ``num_envs`` envs (see the module
+    docstring); returns a row with ``<part>_ms``, ``total_ms``, ``env_steps_per_s`` and the share of each part."""
+    from rl.training import TrainOptions, make_runner
+
+    opts = TrainOptions(num_envs=num_envs, algo=algo, scenario=scenario, max_iterations=iterations + warmup,
+                        seed=seed, device=device)
+    with contextlib.redirect_stdout(io.StringIO()):  # the runner prints its models
+        runner, env, agent_cfg = make_runner(opts, log_dir=None)
+    dev = torch.device(device)
+    clock = _Clock(dev)
+    alg = runner.alg
+    for name in ("recurrent_mini_batch_generator", "mini_batch_generator"):
+        original = getattr(alg.storage, name)
+        setattr(alg.storage, name, lambda *a, _f=original, **k: _timed_generator(_f(*a, **k), clock))
+    step = alg.optimizer.step
+
+    def timed_step(*a, **k):
+        with clock.part("optimizer"):
+            return step(*a, **k)
+
+    alg.optimizer.step = timed_step
+    obs = runner.env.get_observations().to(runner.device)
+    alg.train_mode()
+    runs = []
+    for i in range(warmup + iterations):
+        clock.t = dict.fromkeys(PARTS, 0.0)
+        obs = _iteration(runner, obs, clock)
+        if i >= warmup:
+            runs.append(dict(clock.t))
+    med = {k: statistics.median(r[k] for r in runs) for k in PARTS}
+    total = sum(med.values())
+    steps = num_envs * agent_cfg["num_steps_per_env"]
+    row: dict[str, Any] = {"algo": algo, "num_envs": num_envs, "num_steps_per_env": agent_cfg["num_steps_per_env"],
+                           "iterations": iterations}
+    row.update({f"{k}_ms": 1e3 * v for k, v in med.items()})
+    row["total_ms"] = 1e3 * total
+    row["env_steps_per_s"] = steps / total
+    row["share"] = {k: med[k] / total for k in PARTS}
+    return row
+
+
+def markdown(rows: list[dict[str, Any]]) -> str:
+    """The profile rows as a Markdown table (ms per iteration, and the share of the iteration)."""
+    head = "| algo | envs | " + " | ".join(PARTS) + " | total [ms] | env-steps/s |"
+    lines = [head, "|---|---:|" + "---:|" * (len(PARTS) + 2)]
+    for r in rows:
+        cells = [f"{r[f'{k}_ms']:.0f} ({100 * r['share'][k]:.0f} %)" for k in PARTS]
+        lines.append(f"| {r['algo']} | {r['num_envs']} | " + " | ".join(cells) +
+                     f" | {r['total_ms']:.0f} | {r['env_steps_per_s']:.3g} |")
+    return "\n".join(lines) + "\n"
+
+
+__all__ = ["PARTS", "markdown", "profile_training"]
