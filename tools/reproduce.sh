@@ -4,12 +4,17 @@
 #
 #   bash tools/reproduce.sh                      # the reference recipe on a GPU (4096 envs, 500 + 500 its)
 #   NUM_ENVS=64 ITERS=2 FT_ITERS=1 TRIALS=8 SCENARIOS="flicker_0.3" ABLATION=0 bash tools/reproduce.sh  # smoke
+#   ROBUST_ONLY=1 bash tools/reproduce.sh        # only the one-policy recipe (below)
 #
 # Environment knobs: OUT (default logs/reproduce), NUM_ENVS, ITERS (MDP iterations), FT_ITERS
 # (fine-tuning iterations), TRIALS, SEED (training seed), EVAL_SEED (held-out trial seed), SCENARIOS
 # (POMDP rows; default the nine non-mdp rows of the reference table), ABLATION (1: also the ablation
 # algorithms on the three ablation scenarios), DEVICE (default auto), PICK (N > 0: each fine-tuning's row is
 # its best saved checkpoint on N validation trials of seed 11, tools/pick_checkpoint.py; default 0: the last).
+# ROBUST (default 1): also the one-policy recipe — rpo_full and ppo trained from scratch on the `robust` scenario
+# with `--task soft_landing` (ROBUST_ITERS iterations, default 500), rpo_full with each of ROBUST_SEEDS (default
+# "0 1 2"), ppo with the first; every one evaluated on all Table-2 rows with EVAL_SEED and EVAL_SEED2 (default 2)
+# and the rpo_full seeds' spread tabulated (python -m rl.spread). ROBUST_ONLY=1 runs only that part.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-logs/reproduce}
@@ -22,6 +27,11 @@ EVAL_SEED=${EVAL_SEED:-1}
 DEVICE=${DEVICE:-auto}
 PICK=${PICK:-0}
 ABLATION=${ABLATION:-1}
+ROBUST=${ROBUST:-1}
+ROBUST_ONLY=${ROBUST_ONLY:-0}
+ROBUST_ITERS=${ROBUST_ITERS:-500}
+ROBUST_SEEDS=${ROBUST_SEEDS:-"0 1 2"}
+EVAL_SEED2=${EVAL_SEED2:-2}
 export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
 rows() { python -c "import tasks; print(' '.join(n for n in tasks.$1 if n != 'mdp'))" 2>/dev/null; }
 SCENARIOS=${SCENARIOS:-$(rows SCENARIOS)}
@@ -45,6 +55,24 @@ evaluate() {  # algo scenario
   python tools/play.py --checkpoint "$OUT/checkpoints/$1_$2.pt" --scenarios "$2" --trials "$TRIALS" \
     --seed "$EVAL_SEED" --device "$DEVICE" --out "$OUT/play/$1_$2"
 }
+
+robust() {  # algo seed
+  local name="$1_robust_s$2"
+  python tools/train.py --num_envs "$NUM_ENVS" --algo "$1" --scenario robust --task soft_landing \
+    --max_iterations "$ROBUST_ITERS" --seed "$2" --device "$DEVICE" --log_dir "$OUT/logs/$name"
+  cp "$OUT/logs/$name/policy_small.pt" "$OUT/checkpoints/$name.pt"
+  for s in "$EVAL_SEED" "$EVAL_SEED2"; do
+    python tools/play.py --checkpoint "$OUT/checkpoints/$name.pt" --scenarios table2 --trials "$TRIALS" \
+      --seed "$s" --device "$DEVICE" --out "$OUT/play/${name}_seed$s"
+  done
+}
+if [ "$ROBUST" = 1 ] || [ "$ROBUST_ONLY" = 1 ]; then
+  first=""
+  for s in $ROBUST_SEEDS; do robust rpo_full "$s"; first=${first:-$s}; done
+  robust ppo "$first"
+  python -m rl.spread --out "$OUT/robust_spread.md" "$OUT"/play/rpo_full_robust_s*_seed"$EVAL_SEED"/play.json
+  [ "$ROBUST_ONLY" = 1 ] && exit 0
+fi
 
 algos=(rpo_full ppo)
 [ "$ABLATION" = 1 ] && algos+=(rpo rpo_critic rpo_lstm)
