@@ -213,3 +213,18 @@ def test_randomised_scenarios_step_finite_with_graph_capture_on_cpu():
         ends += int(dones.sum())
         assert torch.isfinite(obs["policy"]).all() and torch.isfinite(obs["critic"]).all() and torch.isfinite(rew).all()
     assert ends >= 32  # every env reset at least once under the graph, drawing new airframes and winds
+
+
+def test_unit_mass_scale_is_the_nominal_airframe_bit_for_bit():
+    """``mass_1.0`` goes through the randomisation path yet flies exactly as the nominal airframe (``mdp``)."""
+    a = make_env("mdp", num_envs=8, device="cpu", seed=3)
+    b = make_env("mass_1.0", num_envs=8, device="cpu", seed=3)
+    assert b.cfg.dynamics.enabled and not a.cfg.dynamics.enabled
+    for name in ("rotor_thrust_max", "motor_lag", "drag", "com", "hover_thrust"):
+        np.testing.assert_array_equal(getattr(a.world, name).numpy(), getattr(b.world, name).numpy(), err_msg=name)
+    gen = torch.Generator().manual_seed(0)
+    for _ in range(60):
+        act = torch.rand(8, 4, generator=gen) * 2 - 1
+        oa, ra, _, _ = a.step(act)
+        ob, rb, _, _ = b.step(act)
+        assert torch.equal(oa["policy"], ob["policy"]) and torch.equal(ra, rb)

@@ -106,6 +106,9 @@ class DynamicsParams:
     drag: wp.vec3  # nominal [N s/m]
     substep_dt: float  # [s]
     gravity: float  # [m/s^2]
+    lag_up: float  # nominal per-substep motor factors and hover thrust, as the host computes them
+    lag_down: float
+    hover_thrust: float  # [N]
 
 
 def make_dynamics_params(cfg: DynamicsCfg, quad: QuadrotorParams, substep_dt: float) -> DynamicsParams:
@@ -123,6 +126,9 @@ def make_dynamics_params(cfg: DynamicsCfg, quad: QuadrotorParams, substep_dt: fl
     p.drag = wp.vec3(*quad.drag_linear)
     p.substep_dt = substep_dt
     p.gravity = GRAVITY
+    nominal = nominal_rows(quad, substep_dt, 1)
+    p.lag_up, p.lag_down = (float(x) for x in nominal["motor_lag"][0])
+    p.hover_thrust = float(nominal["hover_thrust"][0])
     return p
 
 
@@ -183,12 +189,13 @@ def draw_dynamics_kernel(
     dyn_scale[e, 1] = si
     dyn_scale[e, 6] = stau
     dyn_scale[e, 7] = sd
-    motor_lag[e, 0] = 1.0 - wp.exp(-p.substep_dt / (p.tau_up * stau))
-    motor_lag[e, 1] = 1.0 - wp.exp(-p.substep_dt / (p.tau_down * stau))
+    # a scale of exactly 1 keeps the host's nominal constants bit for bit (mass_1.0 flies as the nominal airframe)
+    motor_lag[e, 0] = wp.where(stau == 1.0, p.lag_up, 1.0 - wp.exp(-p.substep_dt / (p.tau_up * stau)))
+    motor_lag[e, 1] = wp.where(stau == 1.0, p.lag_down, 1.0 - wp.exp(-p.substep_dt / (p.tau_down * stau)))
     drag[e] = p.drag * sd
     com[e] = c
     m = p.mass * sm
-    hover_thrust[e] = wp.min(0.25 * m * p.gravity, weakest)
+    hover_thrust[e] = wp.min(wp.where(sm == 1.0, p.hover_thrust, 0.25 * m * p.gravity), weakest)
 
     b = drone_body[e]
     body_mass[b] = m
