@@ -1,6 +1,6 @@
 """Named scenarios — sensor faults, airframe and wind — and ``make_env``.
 
-A scenario name is a base followed by ``_``-separated terms (any order, each at most once)::
+A scenario name is a base and then ``_``-separated terms (any order, each at most once)::
 
     name := base ("_" term)*          base := "mdp" | "robust" | term
     term := "flicker_" P | "noise_" S | "wind_" V | "mass_" M | "latency_" T "ms"
