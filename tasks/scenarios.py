@@ -119,8 +119,7 @@ def scenario_cfg(name: str) -> ScenarioCfg:
     i = 0
     if tokens[0] in ("mdp", "robust"):
         if tokens[0] == "robust":
-            sensors.update({f.name: getattr(ROBUST_SENSORS, f.name) for f in dataclasses.fields(SensorCfg)
-                            if getattr(ROBUST_SENSORS, f.name) != getattr(SensorCfg(), f.name)})
+            sensors.update(dataclasses.asdict(ROBUST_SENSORS))
         i = 1
     while i < len(tokens):
         tok = tokens[i]
@@ -151,8 +150,6 @@ def scenario_cfg(name: str) -> ScenarioCfg:
             continue
         i += 1
         if tok == "dr":
-            if "mass" in seen:
-                raise _bad(name, "dr and mass_<m> both set the airframe")
             out.dynamics = DynamicsCfg(enabled=True)
         elif tok == "rates":
             sensors["sensor_rates"] = True

@@ -19,13 +19,13 @@ maximum). A draw whose four rotors could not lift the drawn mass is a configurat
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 import warp as wp
 
 from .params import GRAVITY, QuadrotorParams
+from .rotors import make_rotor_model
 
 DYN_COLUMNS = ("mass_scale", "inertia_scale", "thrust_scale_1", "thrust_scale_2", "thrust_scale_3", "thrust_scale_4",
                "motor_tau_scale", "drag_scale")
@@ -137,7 +137,8 @@ def nominal_rows(quad: QuadrotorParams, substep_dt: float, num_envs: int) -> dic
     randomisation is off): ``thrust_max`` (N, 4) [N], ``motor_lag`` (N, 2) (1 - exp(-h / tau_up), ... / tau_down)
     per substep h, ``drag`` (N, 3) [N s/m], ``com`` (N, 3) [m], ``hover_thrust`` (N,) [N], ``dyn_scale`` (N, 8)."""
     n = num_envs
-    lag = (1.0 - math.exp(-substep_dt / quad.tau_up), 1.0 - math.exp(-substep_dt / quad.tau_down))
+    rotor = make_rotor_model(quad, substep_dt)
+    lag = (rotor.lag_up, rotor.lag_down)
     return {
         "thrust_max": np.full((n, 4), quad.thrust_max, np.float32),
         "motor_lag": np.tile(np.asarray(lag, np.float32), (n, 1)),

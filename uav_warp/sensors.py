@@ -80,9 +80,7 @@ class SensorCfg:
 
 @wp.struct
 class SensorParams:
-    flicker_p: float
     flicker_sync: int
-    noise_s: float
     noise_ramp_steps: int
     sensor_rates: int
     rate_min: float
@@ -103,9 +101,7 @@ class SensorParams:
 def make_sensor_params(cfg: SensorCfg, dt: float, seed: int) -> SensorParams:
     cfg.validate(1.0 / dt)
     p = SensorParams()
-    p.flicker_p = cfg.flicker_p
     p.flicker_sync = int(cfg.flicker_sync)
-    p.noise_s = cfg.noise_s
     p.noise_ramp_steps = cfg.noise_ramp_steps
     p.sensor_rates = int(cfg.sensor_rates)
     p.rate_min, p.rate_max = cfg.rate_range

@@ -28,7 +28,8 @@ def build_parser() -> CliParser:
     ap.add_argument("--train", action="store_true",
                     help="profile training iterations (env step, inference, storage, returns, mini-batches, "
                          "forward/backward, optimizer, logging) instead of the simulator")
-    ap.add_argument("--algos", default="ppo,rpo_full", help="with --train: comma-separated algos (default ppo,rpo_full)")
+    ap.add_argument("--algos", default="ppo,rpo_full",
+                    help="with --train: comma-separated algos (default ppo,rpo_full)")
     ap.add_argument("--iterations", type=int, default=3,
                     help="with --train: timed iterations after one warm-up iteration; the median is reported "
                          "(default 3)")

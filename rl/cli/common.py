@@ -47,6 +47,27 @@ def parse_overrides(items: list[str], option: str, parser: argparse.ArgumentPars
     return out
 
 
+def parse_eval_overrides(items: list[str], parser: argparse.ArgumentParser, owner: str,
+                         extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    """``--env`` of an evaluation program: :func:`parse_overrides`, refusing the fields the evaluation sets itself
+    (``rl.evaluate.EVAL_FIELDS``; ``owner`` says who sets them), plus ``extra``, checked against ``LandingEnvCfg``;
+    a bad item exits naming ``--env``."""
+    from rl.evaluate import EVAL_FIELDS
+    from tasks import LandingEnvCfg
+    from uav_warp.config import apply_overrides
+
+    overrides = parse_overrides(items, "--env", parser)
+    fixed = sorted(set(overrides) & set(EVAL_FIELDS))
+    if fixed:
+        parser.error(f"--env {', '.join(fixed)}: set by {owner}")
+    overrides.update(extra or {})
+    try:
+        apply_overrides(LandingEnvCfg(), overrides).validate()
+    except ValueError as e:
+        parser.error(f"--env {e}")
+    return overrides
+
+
 def resolve_device(device: str, option: str = "--device") -> str:
     """``auto`` -> ``cuda:0`` if CUDA is available else ``cpu``; an explicit device is checked (``ValueError``
     naming ``option`` and the visible devices)."""

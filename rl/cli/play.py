@@ -21,11 +21,10 @@ import time
 from typing import Any
 
 from rl.checkpoint import CheckpointError, load_checkpoint
-from rl.cli.common import CliParser, parse_overrides, resolve_device, run
-from rl.evaluate import CONTROLLERS, EVAL_FIELDS, check_usd, evaluate
-from tasks import SCENARIO_GROUPS, LandingEnvCfg, expand_scenarios
+from rl.cli.common import CliParser, parse_eval_overrides, resolve_device, run
+from rl.evaluate import CONTROLLERS, check_usd, evaluate
+from tasks import SCENARIO_GROUPS, expand_scenarios
 from tasks.evaluation import failure_table, markdown_table, write_outputs
-from uav_warp.config import apply_overrides
 
 
 def build_parser() -> CliParser:
@@ -72,16 +71,9 @@ def parse_args(argv: list[str] | None = None):
         parser.error("--scenarios is empty")
     if args.episode_length_s is not None and not args.episode_length_s > 0:
         parser.error(f"--episode_length_s must be > 0 (got {args.episode_length_s})")
-    args.env_overrides = parse_overrides(args.env, "--env", parser)
-    fixed = sorted(set(args.env_overrides) & set(EVAL_FIELDS))
-    if fixed:
-        parser.error(f"--env {', '.join(fixed)}: set by the evaluation itself (use --trials, --seed and --scenarios)")
-    if args.episode_length_s is not None:
-        args.env_overrides["episode_length_s"] = args.episode_length_s
-    try:
-        apply_overrides(LandingEnvCfg(), args.env_overrides).validate()
-    except ValueError as e:
-        parser.error(f"--env {e}")
+    extra = {} if args.episode_length_s is None else {"episode_length_s": args.episode_length_s}
+    args.env_overrides = parse_eval_overrides(
+        args.env, parser, "the evaluation itself (use --trials, --seed and --scenarios)", extra)
     try:
         check_usd(args.usd, args.usd_envs)
         args.device = resolve_device(args.device)

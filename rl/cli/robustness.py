@@ -15,12 +15,9 @@ import json
 import os
 import sys
 
-from rl.cli.common import CliParser, parse_overrides, resolve_device, run
-from rl.evaluate import EVAL_FIELDS
+from rl.cli.common import CliParser, parse_eval_overrides, resolve_device, run
 from rl.robustness import SWEEPS, markdown, merge, parse_controllers, plot, run_robustness
-from tasks import LandingEnvCfg
 from uav_warp.atomic import write_text
-from uav_warp.config import apply_overrides
 
 
 def build_parser() -> CliParser:
@@ -64,14 +61,7 @@ def main(argv=None) -> dict:
         for _, ckpt in controllers.values():
             if ckpt is not None and not os.path.isfile(ckpt):
                 p.error(f"--policy: no checkpoint file {ckpt!r}")
-        overrides = parse_overrides(a.env, "--env", p)
-        fixed = sorted(set(overrides) & set(EVAL_FIELDS))
-        if fixed:
-            p.error(f"--env {', '.join(fixed)}: set by the sweep itself")
-        try:
-            apply_overrides(LandingEnvCfg(), overrides).validate()
-        except ValueError as e:
-            p.error(f"--env {e}")
+        overrides = parse_eval_overrides(a.env, p, "the sweep itself")
         result = run_robustness(controllers, sweeps, a.trials, a.seed, device, env_overrides=overrides,
                                 log=lambda m: print(m, flush=True))
         result["command"] = "uav-warp-robustness " + " ".join(argv if argv is not None else sys.argv[1:])
