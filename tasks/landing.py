@@ -58,6 +58,10 @@ class LandDetectCfg:
 
     enabled: bool = False
     """Cut the motors once settled (False: the detector only times the rest, for the soft-landing reward)."""
+    end_episode: bool = False
+    """End the episode (terminated, no bootstrap) when the detector fires: the trial is over once the UAV has
+    settled, and counts as having stayed on the deck. With the soft-landing reward the episode's remaining reward
+    is then paid at once as ``SoftLandingRewardCfg.rest_bonus`` (if landed)."""
     settle_time: float = 1.0
     """Time on the deck below ``settle_speed`` before the detector fires [s]."""
     settle_speed: float = 0.25
@@ -80,10 +84,20 @@ class SoftLandingRewardCfg:
     """Bonus when the land detector fires after a safe first contact (within ``safe_touchdown_speed`` and
     ``safe_touchdown_tilt``, landed, no break from the deck) — the reward of the safe-landing metric itself."""
 
+    approach_speed_penalty: float = 0.0
+    """Per-step penalty per m/s of UAV speed relative to the deck point below it, weighted by ``r_dist``
+    (1 at the target, 0.5 at 1 m): ``-approach_speed_penalty * r_dist * |v - v_deck|``. It asks the policy to
+    match the deck's motion as it closes in, so that it touches down slowly and can come to rest."""
+    rest_bonus: float = 400.0
+    """(``land_detect.end_episode`` only) Paid when the detector ends the episode of a landed UAV: the per-step
+    reward it gives up by ending, ``R_max / (1 - gamma) = 4 / (1 - 0.99)`` for the default agent. Without it
+    ending the episode would make hovering over the deck worth more than landing."""
+
     def validate(self) -> None:
-        if not (0.0 <= self.touchdown_penalty <= 1e4 and 0.0 <= self.safe_landing_bonus <= 1e4):
-            raise ValueError("SoftLandingRewardCfg.touchdown_penalty and safe_landing_bonus must be in [0, 1e4] "
-                             f"(got {self.touchdown_penalty}, {self.safe_landing_bonus})")
+        for name in ("touchdown_penalty", "safe_landing_bonus", "approach_speed_penalty", "rest_bonus"):
+            v = getattr(self, name)
+            if not (0.0 <= v <= 1e4):
+                raise ValueError(f"SoftLandingRewardCfg.{name} must be in [0, 1e4] (got {v})")
 
 
 TASKS: dict[str, dict] = {
@@ -284,6 +298,9 @@ class LandingEnv(VecEnv):
         p.touchdown_penalty = c.soft_landing.touchdown_penalty
         p.safe_landing_bonus = c.soft_landing.safe_landing_bonus
         p.land_detect = int(c.land_detect.enabled)
+        p.land_end = int(c.land_detect.end_episode)
+        p.rest_bonus = c.soft_landing.rest_bonus
+        p.approach_speed_penalty = c.soft_landing.approach_speed_penalty
         p.settle_time = c.land_detect.settle_time
         p.settle_speed = c.land_detect.settle_speed
         return p

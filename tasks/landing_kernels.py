@@ -98,6 +98,9 @@ class TaskParams:
     touchdown_penalty: float
     safe_landing_bonus: float
     land_detect: int
+    land_end: int
+    rest_bonus: float
+    approach_speed_penalty: float
     settle_time: float
     settle_speed: float
 
@@ -189,9 +192,10 @@ def step_kernel(
 
     Land detector: ``rest_time`` counts the time on the deck at a speed relative to the deck below
     ``settle_speed``; at ``settle_time`` it latches ``LATCH_SETTLED`` (the motors are cut from the next step on
-    when ``land_detect``). The soft-landing reward adds, once each, ``-touchdown_penalty * max(0, v_td - safe_speed)``
+    when ``land_detect``; with ``land_end`` the episode ends there, terminated, and counts as stayed). The soft-landing
+    reward adds, once each, ``-touchdown_penalty * max(0, v_td - safe_speed)``
     at the first deck contact and ``+safe_landing_bonus`` when the detector fires after a first contact within the
-    safe speed and tilt without a break from the deck."""
+    safe speed and tilt without a break from the deck, and ``+rest_bonus`` when ``land_end`` ends a landed episode."""
     e = wp.tid()
     f = flags[e]
     ep = episode_length[e] + 1
@@ -206,6 +210,7 @@ def step_kernel(
     bad_action = action_fault[e] != 0
     dist = float(0.0)
     rew = float(0.0)
+    settled_end = False
     if not nonfinite:
         pos = wp.transform_get_translation(x)
         q = wp.transform_get_rotation(x)
@@ -215,10 +220,11 @@ def step_kernel(
         rew = landing_reward(d, omega_b, q, deck_heading(deck, e), p.yaw_term, p.tilt_term)
         lt = latch[e]
         on_deck = (f & EVENT_ON_DECK) != 0
-        rel_speed = float(0.0)
-        if on_deck:
-            vd = deck_point_velocity(deck_pos, deck_velocity(deck, e), deck_yaw_rate(deck, e), pos)
-            rel_speed = wp.length(wp.spatial_top(v) - vd)
+        vd = deck_point_velocity(deck_pos, deck_velocity(deck, e), deck_yaw_rate(deck, e), pos)
+        v_rel = wp.length(wp.spatial_top(v) - vd)
+        rel_speed = wp.where(on_deck, v_rel, 0.0)
+        if p.reward_mode == REWARD_SOFT:
+            rew = rew - p.approach_speed_penalty * v_rel / (1.0 + wp.dot(d, d))
         if (lt & LATCH_TOUCHED) != 0 and not on_deck:
             lt = lt | LATCH_LEFT_DECK
         if on_deck and (lt & LATCH_TOUCHED) == 0:
@@ -240,12 +246,16 @@ def step_kernel(
                           and latch_vals[e, 3] <= p.safe_tilt)
             if p.reward_mode == REWARD_SOFT and first_safe:
                 rew = rew + p.safe_landing_bonus
+            if p.land_end != 0:
+                settled_end = True
+                if p.reward_mode == REWARD_SOFT and (lt & LATCH_LANDED) != 0:
+                    rew = rew + p.rest_bonus
         latch[e] = lt
     reward[e] = wp.where(bad_action, 0.0, rew)
 
     crashed = (f & EVENT_GROUND) != 0
     oor = dist > p.out_of_range
-    term = nonfinite or crashed or oor or bad_action
+    term = nonfinite or crashed or oor or bad_action or settled_end
     trunc = (not term) and ep >= p.max_episode_length
     terminated[e] = term
     time_out[e] = trunc
@@ -257,7 +267,7 @@ def step_kernel(
         lt = latch[e]
         landed = (lt & LATCH_LANDED) != 0
         touched = (lt & LATCH_TOUCHED) != 0
-        stayed = landed and trunc and (f & EVENT_ON_DECK) != 0
+        stayed = landed and (trunc or settled_end) and (f & EVENT_ON_DECK) != 0
         safe = (stayed and (lt & LATCH_LEFT_DECK) == 0 and latch_vals[e, 0] <= p.safe_speed
                 and latch_vals[e, 3] <= p.safe_tilt)
         nan = wp.nan

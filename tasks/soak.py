@@ -12,6 +12,11 @@ and hover plus noise. After every step it checks that
 
 and that the resident memory does not grow while stepping (``step_growth_mib``). Calls with actions of the wrong
 dtype, shape or type are made too and must raise without changing the env.
+
+Both envs sort their contacts (``SimCfg.deterministic_contacts``): the solver sums each body's contact corrections
+in contact-buffer order, and unsorted that order depends on how many of the *other* envs' shape pairs overlap, so a
+faulty env's reset could change a healthy env's trajectory in the last bits (measured: 1 step in 2 M at 4096 envs
+with dynamics randomisation). The bit-identity check is a check of isolation, so it runs with the sort.
 """
 
 from __future__ import annotations
@@ -22,6 +27,8 @@ import time
 from dataclasses import asdict, dataclass, field
 
 import torch
+
+from uav_warp.world import SimCfg
 
 from .scenarios import make_env
 
@@ -121,8 +128,8 @@ def soak(num_envs: int = 256, steps: int = 800, scenarios=DEFAULT_SCENARIOS, dev
     faulty_envs[: max(1, int(round(fault_fraction * num_envs)))] = fault_fraction > 0
     faulty_envs = faulty_envs[torch.randperm(num_envs, generator=torch.Generator().manual_seed(seed)).to(dev)]
     for scenario in scenarios:
-        faulty = make_env(scenario, num_envs=num_envs, device=device, seed=seed, episode_length_s=4.0)
-        clean = make_env(scenario, num_envs=num_envs, device=device, seed=seed, episode_length_s=4.0)
+        faulty, clean = (make_env(scenario, num_envs=num_envs, device=device, seed=seed, episode_length_s=4.0,
+                                  sim=SimCfg(deterministic_contacts=True)) for _ in range(2))
         hover = faulty.cfg.quadrotor.hover_action
         gen = torch.Generator(device=dev).manual_seed(seed)
         touched = torch.zeros(num_envs, dtype=torch.bool, device=dev)

@@ -315,3 +315,55 @@ def test_soft_landing_reward_terms_and_the_motor_cut_off():
     assert torch.count_nonzero(diffs[touch + 1: settle, 1]) == 0
     assert thrust[settle - 5] > 1.0 and thrust[-1] < 1e-3  # -0.6 commands thrust until the cut-off, then nothing
     assert rec["stayed_on_deck"][0]
+
+
+def test_land_detector_can_end_the_episode_with_the_rest_bonus():
+    """``land_detect.end_episode``: the scripted soft touchdown ends, terminated (not a time-out), at the step the
+    detector fires, with the safe-landing bonus plus ``rest_bonus`` and counts as a safe landing that stayed; the
+    hard touchdown at 1.5 m/s gets the penalty and no safe bonus."""
+    env = make_env("mdp", num_envs=2, device="cpu", seed=4, episode_length_s=3.0, reward="soft_landing",
+                   land_detect={"enabled": True, "end_episode": True}, soft_landing={"rest_bonus": 300.0})
+    paper = make_env("mdp", num_envs=2, device="cpu", seed=4, episode_length_s=3.0)
+    for e in (env, paper):
+        husky, hv = (x.numpy() for x in e.world.platform_state())
+        tgt = deck_target(e).numpy()
+        vel = hv[:, :3].copy()
+        vel[1, 2] -= 1.5
+        e.world.set_drone_state([0, 1], [tgt[0] + (0, 0, 0.002), tgt[1] + (0, 0, 0.06)], husky[:, 3:7], vel)
+        e.world.thrust.zero_()
+    act = torch.tensor([[-0.6] * 4, [-1.0] * 4])
+    settle = int(round(env.cfg.land_detect.settle_time / env.cfg.sim.dt)) - 1
+    for i in range(settle + 1):
+        _, r, done, extras = env.step(act.clone())
+        _, r_paper, _, _ = paper.step(act.clone())
+        if i < settle:
+            assert not done[0]
+    assert done[0] and not extras["time_outs"][0]
+    assert (r - r_paper)[0].item() == pytest.approx(200.0 + 300.0, abs=1e-3)
+    rec = env.last_episode
+    assert rec["safe_landing"][0] and rec["stayed_on_deck"][0] and not rec["time_out"][0]
+    with pytest.raises(ValueError, match="rest_bonus"):
+        make_env("mdp", num_envs=2, device="cpu", soft_landing={"rest_bonus": -1.0})
+
+
+def test_approach_speed_penalty_is_the_deck_relative_speed_weighted_by_r_dist():
+    """``soft_landing.approach_speed_penalty`` k: on steps without deck contact the soft-landing reward is the
+    paper's minus ``k * |v - v_deck| / (1 + |d|^2)``, with v_deck the velocity of the deck point under the UAV."""
+    kw = dict(num_envs=16, device="cpu", seed=3)
+    soft = make_env("mdp", reward="soft_landing", soft_landing={"approach_speed_penalty": 2.0}, **kw)
+    paper = make_env("mdp", **kw)
+    for _ in range(5):
+        _, r_soft, _, _ = soft.step(hover(soft))
+        _, r_paper, _, _ = paper.step(hover(paper))
+    pose, twist = soft.world.drone_state()
+    _, h_twist = soft.world.platform_state()
+    deck_xy = soft.platform_state()[:, :2]
+    d = deck_target(soft) - pose[:, :3]
+    arm = pose[:, :2] - deck_xy
+    v_deck = h_twist[:, :3].clone()
+    v_deck[:, 0] -= h_twist[:, 5] * arm[:, 1]
+    v_deck[:, 1] += h_twist[:, 5] * arm[:, 0]
+    v_deck[:, 2] = 0.0
+    expected = -2.0 * (twist[:, :3] - v_deck).norm(dim=1) / (1 + (d * d).sum(1))
+    assert (expected < -0.01).all()
+    torch.testing.assert_close(r_soft - r_paper, expected, atol=2e-5, rtol=1e-4)

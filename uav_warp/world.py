@@ -52,6 +52,12 @@ class SimCfg:
     """Run collision detection every substep (True) or once per control period (cheaper)."""
     use_cuda_graph: bool | None = None
     """Capture the step as a CUDA graph; None = on CUDA devices only."""
+    deterministic_contacts: bool = False
+    """Sort the contacts after collision detection (``newton.CollisionPipeline(deterministic=True)``). The solver
+    accumulates each body's contact corrections in buffer order, and without the sort that order depends on the
+    other envs' contacts (narrow-phase work queues filled by atomics; on CUDA also on thread scheduling), so an env's
+    trajectory can differ in the last bits when other envs change. Sorted, every env's step depends on its own state
+    only, and CUDA runs repeat bit for bit."""
 
     def validate(self) -> None:
         if not (0 < self.dt <= 0.05):
@@ -243,7 +249,8 @@ class World:
         self.state_0 = self.model.state()
         self.state_1 = self.model.state()
         self.control = self.model.control()
-        self.pipeline = newton.CollisionPipeline(self.model, include_static_kinematic_pairs=False)
+        self.pipeline = newton.CollisionPipeline(self.model, include_static_kinematic_pairs=False,
+                                                 deterministic=self.cfg.deterministic_contacts)
         self.contacts = self.pipeline.contacts()
         self.rotor_model = make_rotor_model(quad, self.cfg.substep_dt)
 

@@ -34,7 +34,9 @@ FAILURE_MODES = ("crash_before_deck", "crash_after_deck", "out_of_range", "time_
                  "time_out_never_touched", "other")
 """How a trial that did not land ended: ground contact before / after its first deck contact, out of range, the
 time-out after touching the deck without ever being within the success radius of the target (off-target or
-bounced off), the time-out without any deck contact (hovering), or neither (non-finite state, unfinished)."""
+bounced off), the time-out without any deck contact (hovering), or neither (non-finite state, unfinished, or a
+land detector with ``end_episode`` ending the episode of a UAV that settled on the deck outside the success
+radius)."""
 
 
 def _flags(records: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
