@@ -102,11 +102,13 @@ class SoftLandingRewardCfg:
 
 TASKS: dict[str, dict] = {
     "paper": {},
-    "soft_landing": {"reward": "soft_landing", "land_detect": {"enabled": True}, "privileged_critic": True},
+    "soft_landing": {"reward": "soft_landing", "land_detect": {"enabled": True, "end_episode": True},
+                     "privileged_critic": True},
 }
 """Named task variants as ``LandingEnvCfg`` overrides: ``paper`` (the reference task: Table 2) and ``soft_landing``
-(the soft-landing reward with the land detector and motor cut-off, and the episode's conditions in the critic;
-docs/task.md section 4)."""
+(the soft-landing reward; the land detector cuts the motors and ends the episode; the episode's conditions in the
+critic; docs/task.md sections 4-5). ``end_episode`` was chosen over running on to the time-out on validation trials
+(seed 11): docs/results.md section 10."""
 
 
 @dataclass

@@ -192,10 +192,12 @@ def step_kernel(
 
     Land detector: ``rest_time`` counts the time on the deck at a speed relative to the deck below
     ``settle_speed``; at ``settle_time`` it latches ``LATCH_SETTLED`` (the motors are cut from the next step on
-    when ``land_detect``; with ``land_end`` the episode ends there, terminated, and counts as stayed). The soft-landing
-    reward adds, once each, ``-touchdown_penalty * max(0, v_td - safe_speed)``
-    at the first deck contact and ``+safe_landing_bonus`` when the detector fires after a first contact within the
-    safe speed and tilt without a break from the deck, and ``+rest_bonus`` when ``land_end`` ends a landed episode."""
+    when ``land_detect``; with ``land_end`` the episode ends there, terminated, and counts as stayed).
+
+    The soft-landing reward adds, every step, ``-approach_speed_penalty * |v - v_deck| / (1 + |d|^2)``, and once
+    each ``-touchdown_penalty * max(0, v_td - safe_speed)`` at the first deck contact, ``+safe_landing_bonus`` when
+    the detector fires after a first contact within the safe speed and tilt without a break from the deck, and
+    ``+rest_bonus`` when ``land_end`` ends a landed episode."""
     e = wp.tid()
     f = flags[e]
     ep = episode_length[e] + 1

@@ -94,6 +94,14 @@ def test_override_parsing():
                                               "sim": {"solver": "mujoco"}}
 
 
+def test_task_option_sets_the_variant_and_env_overrides_apply_on_top():
+    opts = train.parse_args(["--task", "soft_landing", "--env", "land_detect.end_episode=false"])
+    env = opts.env_overrides
+    assert env["reward"] == "soft_landing" and env["privileged_critic"] is True
+    assert env["land_detect"] == {"enabled": True, "end_episode": False}
+    assert train.parse_args([]).env_overrides == {}
+
+
 def test_wilson_interval():
     lo, hi = wilson_interval(99, 100)
     assert lo == pytest.approx(0.9455, abs=1e-3) and hi == pytest.approx(0.9982, abs=1e-3)
