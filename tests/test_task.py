@@ -278,22 +278,25 @@ def test_safe_landing_counts_a_soft_landing_and_not_a_touch_and_go_or_a_hard_one
     assert extras["log"]["success_rate"].item() == pytest.approx(1.0)
 
 
+def _two_touchdowns(episode_length_s: float, **kw):
+    """A 2-env ``mdp`` env (seed 4) whose UAVs start on the deck target: env 0 resting 2 mm above it, env 1 6 cm
+    above it descending at 1.5 m/s relative to the deck; rotors at zero thrust."""
+    env = make_env("mdp", num_envs=2, device="cpu", seed=4, episode_length_s=episode_length_s, **kw)
+    husky, hv = (x.numpy() for x in env.world.platform_state())
+    tgt = deck_target(env).numpy()
+    vel = hv[:, :3].copy()
+    vel[1, 2] -= 1.5
+    env.world.set_drone_state([0, 1], [tgt[0] + (0, 0, 0.002), tgt[1] + (0, 0, 0.06)], husky[:, 3:7], vel)
+    env.world.thrust.zero_()
+    return env
+
+
 def test_soft_landing_reward_terms_and_the_motor_cut_off():
     """The same scripted episodes under the paper's reward and under ``soft_landing`` with the land detector: a soft
     touchdown that rests (bonus when the detector fires after 1 s, then its motors are cut though the policy still
     commands thrust) and a hard one at 1.5 m/s (the touchdown penalty, no bonus)."""
-    def build(**kw):
-        env = make_env("mdp", num_envs=2, device="cpu", seed=4, episode_length_s=2.0, **kw)
-        husky, hv = (x.numpy() for x in env.world.platform_state())
-        tgt = deck_target(env).numpy()
-        vel = hv[:, :3].copy()
-        vel[1, 2] -= 1.5
-        env.world.set_drone_state([0, 1], [tgt[0] + (0, 0, 0.002), tgt[1] + (0, 0, 0.06)], husky[:, 3:7], vel)
-        env.world.thrust.zero_()
-        return env
-
-    soft = build(reward="soft_landing", land_detect={"enabled": True})
-    paper = build()
+    soft = _two_touchdowns(2.0, reward="soft_landing", land_detect={"enabled": True})
+    paper = _two_touchdowns(2.0)
     act = torch.tensor([[-0.6] * 4, [-1.0] * 4])
     diffs, thrust = [], []
     for _ in range(199):
@@ -319,18 +322,11 @@ def test_soft_landing_reward_terms_and_the_motor_cut_off():
 
 def test_land_detector_can_end_the_episode_with_the_rest_bonus():
     """``land_detect.end_episode``: the scripted soft touchdown ends, terminated (not a time-out), at the step the
-    detector fires, with the safe-landing bonus plus ``rest_bonus`` and counts as a safe landing that stayed; the
-    hard touchdown at 1.5 m/s gets the penalty and no safe bonus."""
-    env = make_env("mdp", num_envs=2, device="cpu", seed=4, episode_length_s=3.0, reward="soft_landing",
-                   land_detect={"enabled": True, "end_episode": True}, soft_landing={"rest_bonus": 300.0})
-    paper = make_env("mdp", num_envs=2, device="cpu", seed=4, episode_length_s=3.0)
-    for e in (env, paper):
-        husky, hv = (x.numpy() for x in e.world.platform_state())
-        tgt = deck_target(e).numpy()
-        vel = hv[:, :3].copy()
-        vel[1, 2] -= 1.5
-        e.world.set_drone_state([0, 1], [tgt[0] + (0, 0, 0.002), tgt[1] + (0, 0, 0.06)], husky[:, 3:7], vel)
-        e.world.thrust.zero_()
+    detector fires, with the safe-landing bonus plus ``rest_bonus``, and counts as a safe landing that stayed; a
+    negative ``rest_bonus`` is rejected by name."""
+    env = _two_touchdowns(3.0, reward="soft_landing", land_detect={"enabled": True, "end_episode": True},
+                          soft_landing={"rest_bonus": 300.0})
+    paper = _two_touchdowns(3.0)
     act = torch.tensor([[-0.6] * 4, [-1.0] * 4])
     settle = int(round(env.cfg.land_detect.settle_time / env.cfg.sim.dt)) - 1
     for i in range(settle + 1):
