@@ -53,6 +53,16 @@ def contract(checkpoint: dict, cfg: LandingEnvCfg, module) -> dict[str, Any]:
         shape = [module.num_layers, 1, module.hidden_size]
         state = {"names": module.input_names[1:], "shape": shape, "initial": "zeros",
                  "reset": "set to zeros at the start of every landing attempt (the policy was trained so)"}
+    land = cfg.land_detect
+    landing_detection = None
+    if land.enabled:
+        landing_detection = {
+            "settle_time_s": land.settle_time, "settle_speed_mps": land.settle_speed,
+            "rule": "the flight stack disarms (zero thrust) once the UAV has been on the deck, slower than "
+                    "settle_speed relative to it, for settle_time without a break; the policy was trained with "
+                    "this cut-off and does not hold the UAV down itself",
+            "episode_ends_at_disarm": land.end_episode,
+        }
     return {
         "format": CONTRACT_FORMAT,
         "checkpoint": {"path": checkpoint["path"], "sha256": _sha256(checkpoint["path"]),
@@ -84,6 +94,7 @@ def contract(checkpoint: dict, cfg: LandingEnvCfg, module) -> dict[str, Any]:
             "motor_time_constants_s": {"up": q.tau_up, "down": q.tau_down},
         },
         "control_rate_hz": 1.0 / cfg.sim.dt,
+        "landing_detection": landing_detection,
         "recurrent_state": state,
         "airframe": {"mass_kg": q.mass, "inertia_kg_m2": list(q.inertia), "arm_length_m": q.arm_length},
     }

@@ -79,6 +79,23 @@ def test_the_contract_names_the_layout_rate_and_thrust_map(exported):
     assert c["control_rate_hz"] == pytest.approx(100.0) and c["action"]["thrust_max_N"] == pytest.approx(14.7)
     assert c["observation"]["quaternion_order"].startswith("x, y, z, w") and c["observation"]["obs_frame"] == "heading"
     assert c["recurrent_state"]["shape"] == [1, 1, 128] and len(c["checkpoint"]["sha256"]) == 64
+    assert c["landing_detection"] is None  # the paper's task has no land detector
+
+
+def test_the_contract_states_the_land_detector_a_policy_was_trained_with(tmp_path):
+    from types import SimpleNamespace
+
+    from rl.export import contract
+    from tasks import LandingEnvCfg
+    from tasks.landing import LandDetectCfg
+
+    cfg = LandingEnvCfg(land_detect=LandDetectCfg(enabled=True, end_episode=True, settle_time=1.5))
+    ckpt = tmp_path / "p.pt"
+    ckpt.write_bytes(b"x")
+    module = SimpleNamespace(is_recurrent=False, input_names=["obs"], output_names=["actions"])
+    c = contract({"path": str(ckpt), "agent_cfg": {"algo": "rpo"}, "env_cfg": {}, "iter": 1}, cfg, module)
+    ld = c["landing_detection"]
+    assert ld["settle_time_s"] == 1.5 and ld["settle_speed_mps"] == 0.25 and ld["episode_ends_at_disarm"] is True
 
 
 def test_an_onnx_policy_flies_the_env_batched(exported):
