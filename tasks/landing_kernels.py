@@ -222,11 +222,14 @@ def step_kernel(
         rew = landing_reward(d, omega_b, q, deck_heading(deck, e), p.yaw_term, p.tilt_term)
         lt = latch[e]
         on_deck = (f & EVENT_ON_DECK) != 0
-        vd = deck_point_velocity(deck_pos, deck_velocity(deck, e), deck_yaw_rate(deck, e), pos)
-        v_rel = wp.length(wp.spatial_top(v) - vd)
-        rel_speed = wp.where(on_deck, v_rel, 0.0)
-        if p.reward_mode == REWARD_SOFT:
-            rew = rew - p.approach_speed_penalty * v_rel / (1.0 + wp.dot(d, d))
+        soft = p.reward_mode == REWARD_SOFT
+        rel_speed = float(0.0)  # speed relative to the deck point below: used on the deck and by the soft reward
+        if on_deck or soft:
+            vd = deck_point_velocity(deck_pos, deck_velocity(deck, e), deck_yaw_rate(deck, e), pos)
+            rel_speed = wp.length(wp.spatial_top(v) - vd)
+        if soft:
+            rew = rew - p.approach_speed_penalty * rel_speed / (1.0 + wp.dot(d, d))
+        rel_speed = wp.where(on_deck, rel_speed, 0.0)
         if (lt & LATCH_TOUCHED) != 0 and not on_deck:
             lt = lt | LATCH_LEFT_DECK
         if on_deck and (lt & LATCH_TOUCHED) == 0:
@@ -234,7 +237,7 @@ def step_kernel(
             latch_vals[e, 0] = rel_speed
             up = wp.quat_rotate(q, wp.vec3(0.0, 0.0, 1.0))
             latch_vals[e, 3] = wp.acos(wp.clamp(up[2], -1.0, 1.0))
-            if p.reward_mode == REWARD_SOFT:
+            if soft:
                 rew = rew - p.touchdown_penalty * wp.max(0.0, rel_speed - p.safe_speed)
         if (f & EVENT_LANDED) != 0 and (lt & LATCH_LANDED) == 0:
             lt = lt | LATCH_LANDED
@@ -246,11 +249,11 @@ def step_kernel(
             lt = lt | LATCH_SETTLED
             first_safe = ((lt & LATCH_LANDED) != 0 and (lt & LATCH_LEFT_DECK) == 0 and latch_vals[e, 0] <= p.safe_speed
                           and latch_vals[e, 3] <= p.safe_tilt)
-            if p.reward_mode == REWARD_SOFT and first_safe:
+            if soft and first_safe:
                 rew = rew + p.safe_landing_bonus
             if p.land_end != 0:
                 settled_end = True
-                if p.reward_mode == REWARD_SOFT and (lt & LATCH_LANDED) != 0:
+                if soft and (lt & LATCH_LANDED) != 0:
                     rew = rew + p.rest_bonus
         latch[e] = lt
     reward[e] = wp.where(bad_action, 0.0, rew)

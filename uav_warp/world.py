@@ -57,7 +57,8 @@ class SimCfg:
     accumulates each body's contact corrections in buffer order, and without the sort that order depends on the
     other envs' contacts (narrow-phase work queues filled by atomics; on CUDA also on thread scheduling), so an env's
     trajectory can differ in the last bits when other envs change. Sorted, every env's step depends on its own state
-    only, and CUDA runs repeat bit for bit."""
+    only. It does not make CUDA runs bit-exact: XPBD adds a body's contact corrections with atomics
+    (docs/reliability.md)."""
 
     def validate(self) -> None:
         if not (0 < self.dt <= 0.05):
