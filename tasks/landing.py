@@ -88,16 +88,28 @@ class SoftLandingRewardCfg:
     """Per-step penalty per m/s of UAV speed relative to the deck point below it, weighted by ``r_dist``
     (1 at the target, 0.5 at 1 m): ``-approach_speed_penalty * r_dist * |v - v_deck|``. It asks the policy to
     match the deck's motion as it closes in, so that it touches down slowly and can come to rest."""
+    speed_envelope_gain: float = 0.0
+    """Per-step factor on the paper's R for flying faster than a speed envelope that closes in on the deck:
+    ``R / (1 + speed_envelope_gain * max(0, |v - v_deck| - (safe_touchdown_speed + speed_envelope_slope * |d|)))``
+    [1 / (m/s)]; ``v_deck`` is the velocity of the deck point under the UAV, ``|d|`` the distance to the target [m].
+    A factor, not a penalty: the reward stays positive, so ending the episode early never pays."""
+    speed_envelope_slope: float = 1.0
+    """Growth of the allowed deck-relative speed with the distance to the target [(m/s) / m]: 0.5 m/s at the
+    target (``safe_touchdown_speed``), 1.5 m/s at 1 m with the default."""
     rest_bonus: float = 400.0
     """(``land_detect.end_episode`` only) Paid when the detector ends the episode of a landed UAV: the per-step
     reward it gives up by ending, ``R_max / (1 - gamma) = 4 / (1 - 0.99)`` for the default agent. Without it
     ending the episode would make hovering over the deck worth more than landing."""
 
     def validate(self) -> None:
-        for name in ("touchdown_penalty", "safe_landing_bonus", "approach_speed_penalty", "rest_bonus"):
+        for name in ("touchdown_penalty", "safe_landing_bonus", "approach_speed_penalty", "rest_bonus",
+                     "speed_envelope_gain"):
             v = getattr(self, name)
             if not (0.0 <= v <= 1e4):
                 raise ValueError(f"SoftLandingRewardCfg.{name} must be in [0, 1e4] (got {v})")
+        if not (0.0 <= self.speed_envelope_slope <= 100.0):
+            raise ValueError(f"SoftLandingRewardCfg.speed_envelope_slope must be in [0, 100] 1/s "
+                             f"(got {self.speed_envelope_slope})")
 
 
 TASKS: dict[str, dict] = {
@@ -303,6 +315,8 @@ class LandingEnv(VecEnv):
         p.land_end = int(c.land_detect.end_episode)
         p.rest_bonus = c.soft_landing.rest_bonus
         p.approach_speed_penalty = c.soft_landing.approach_speed_penalty
+        p.envelope_gain = c.soft_landing.speed_envelope_gain
+        p.envelope_slope = c.soft_landing.speed_envelope_slope
         p.settle_time = c.land_detect.settle_time
         p.settle_speed = c.land_detect.settle_speed
         return p

@@ -101,6 +101,8 @@ class TaskParams:
     land_end: int
     rest_bonus: float
     approach_speed_penalty: float
+    envelope_gain: float
+    envelope_slope: float
     settle_time: float
     settle_speed: float
 
@@ -194,7 +196,8 @@ def step_kernel(
     ``settle_speed``; at ``settle_time`` it latches ``LATCH_SETTLED`` (the motors are cut from the next step on
     when ``land_detect``; with ``land_end`` the episode ends there, terminated, and counts as stayed).
 
-    The soft-landing reward adds, every step, ``-approach_speed_penalty * |v - v_deck| / (1 + |d|^2)``, and once
+    The soft-landing reward divides R by ``1 + envelope_gain * max(0, |v - v_deck| - (safe_speed + envelope_slope
+    * |d|))`` and adds, every step, ``-approach_speed_penalty * |v - v_deck| / (1 + |d|^2)``, and once
     each ``-touchdown_penalty * max(0, v_td - safe_speed)`` at the first deck contact, ``+safe_landing_bonus`` when
     the detector fires after a first contact within the safe speed and tilt without a break from the deck, and
     ``+rest_bonus`` when ``land_end`` ends a landed episode."""
@@ -228,6 +231,8 @@ def step_kernel(
             vd = deck_point_velocity(deck_pos, deck_velocity(deck, e), deck_yaw_rate(deck, e), pos)
             rel_speed = wp.length(wp.spatial_top(v) - vd)
         if soft:
+            excess = wp.max(0.0, rel_speed - (p.safe_speed + p.envelope_slope * dist))
+            rew = rew / (1.0 + p.envelope_gain * excess)
             rew = rew - p.approach_speed_penalty * rel_speed / (1.0 + wp.dot(d, d))
         rel_speed = wp.where(on_deck, rel_speed, 0.0)
         if (lt & LATCH_TOUCHED) != 0 and not on_deck:

@@ -345,8 +345,30 @@ def test_land_detector_can_end_the_episode_with_the_rest_bonus():
 def test_approach_speed_penalty_is_the_deck_relative_speed_weighted_by_r_dist():
     """``soft_landing.approach_speed_penalty`` k: on steps without deck contact the soft-landing reward is the
     paper's minus ``k * |v - v_deck| / (1 + |d|^2)``, with v_deck the velocity of the deck point under the UAV."""
+    r_soft, r_paper, rel_speed, d = _soft_and_paper_rewards({"approach_speed_penalty": 2.0})
+    expected = -2.0 * rel_speed / (1 + (d * d).sum(1))
+    assert (expected < -0.01).all()
+    torch.testing.assert_close(r_soft - r_paper, expected, atol=2e-5, rtol=1e-4)
+
+
+def test_speed_envelope_divides_the_reward_by_the_excess_over_the_envelope():
+    """``soft_landing.speed_envelope_gain`` g and ``speed_envelope_slope`` s: off the deck the soft-landing reward is
+    the paper's R / (1 + g * max(0, |v - v_deck| - (0.5 + s * |d|))); envs inside the envelope keep R exactly."""
+    r_soft, r_paper, rel_speed, d = _soft_and_paper_rewards({"speed_envelope_gain": 3.0,
+                                                            "speed_envelope_slope": 0.1})
+    excess = (rel_speed - (0.5 + 0.1 * d.norm(dim=1))).clamp(min=0.0)
+    assert (excess > 0.05).any() and (excess == 0).any()
+    torch.testing.assert_close(r_soft, r_paper / (1 + 3.0 * excess), atol=2e-5, rtol=1e-4)
+    assert (r_soft > 0).all()
+    with pytest.raises(ValueError, match="speed_envelope_slope"):
+        make_env("mdp", num_envs=2, device="cpu", soft_landing={"speed_envelope_slope": -1.0})
+
+
+def _soft_and_paper_rewards(soft_landing: dict):
+    """Rewards of twin envs (soft-landing with ``soft_landing`` terms, and the paper's) after 5 hover steps, with
+    the UAV speed relative to the deck point under it [m/s] and d = target - UAV position [m] (world)."""
     kw = dict(num_envs=16, device="cpu", seed=3)
-    soft = make_env("mdp", reward="soft_landing", soft_landing={"approach_speed_penalty": 2.0}, **kw)
+    soft = make_env("mdp", reward="soft_landing", soft_landing=soft_landing, **kw)
     paper = make_env("mdp", **kw)
     for _ in range(5):
         _, r_soft, _, _ = soft.step(hover(soft))
@@ -360,6 +382,4 @@ def test_approach_speed_penalty_is_the_deck_relative_speed_weighted_by_r_dist():
     v_deck[:, 0] -= h_twist[:, 5] * arm[:, 1]
     v_deck[:, 1] += h_twist[:, 5] * arm[:, 0]
     v_deck[:, 2] = 0.0
-    expected = -2.0 * (twist[:, :3] - v_deck).norm(dim=1) / (1 + (d * d).sum(1))
-    assert (expected < -0.01).all()
-    torch.testing.assert_close(r_soft - r_paper, expected, atol=2e-5, rtol=1e-4)
+    return r_soft, r_paper, (twist[:, :3] - v_deck).norm(dim=1), d
