@@ -96,9 +96,10 @@ def _graph_or_eager(fn, device: torch.device):
     return lambda: wp.capture_launch(graph)
 
 
-def _stepper(scenario: str, num_envs: int, device: torch.device):
-    """``LandingEnv.step`` of a fresh env of ``scenario`` with a fixed cycle of 16 random action batches."""
-    env = make_env(scenario, num_envs=num_envs, device=str(device), seed=0)
+def _stepper(scenario: str, num_envs: int, device: torch.device, overrides: dict | None = None):
+    """``LandingEnv.step`` of a fresh env of ``scenario`` (with ``LandingEnvCfg`` ``overrides``) with a fixed cycle
+    of 16 random action batches."""
+    env = make_env(scenario, num_envs=num_envs, device=str(device), seed=0, **(overrides or {}))
     gen = torch.Generator(device=device).manual_seed(0)
     actions = [torch.rand(num_envs, 4, device=device, generator=gen) * 2 - 1 for _ in range(16)]
     k = [0]
@@ -111,21 +112,24 @@ def _stepper(scenario: str, num_envs: int, device: torch.device):
 
 
 def bench_one(num_envs: int, device: torch.device, steps: int, warmup: int, repeats: int,
-              scenarios: tuple[str, ...] = ("mdp",)) -> dict:
+              scenarios: tuple[str, ...] = ("mdp",), compare: tuple[str, dict] | None = None) -> dict:
+    """Times one env count. Each scenario after the first, and ``compare`` (a label and ``LandingEnvCfg`` overrides
+    of the first scenario), is timed alternately with the first scenario and reported as a ratio to it."""
     env, env_step = _stepper(scenarios[0], num_envs, device)
     for _ in range(warmup):
         env_step()
     t_env = _time(env_step, steps, repeats, device)
+    variants = [(s, s, None) for s in scenarios[1:]] + ([(compare[0], scenarios[0], compare[1])] if compare else [])
     extra = {}
-    for scenario in scenarios[1:]:
-        _, other_step = _stepper(scenario, num_envs, device)
+    for label, scenario, overrides in variants:
+        _, other_step = _stepper(scenario, num_envs, device, overrides)
         for _ in range(warmup):
             other_step()
         base, other = [], []
         for _ in range(repeats):  # alternate: both envs see the same machine state
             base.append(_time(env_step, steps, 1, device))
             other.append(_time(other_step, steps, 1, device))
-        extra[scenario] = (statistics.median(other), statistics.median(base))
+        extra[label] = (statistics.median(other), statistics.median(base))
 
     w = env.world
     physics = _graph_or_eager(w.simulate, device)
@@ -189,19 +193,20 @@ def device_name(device: torch.device) -> str:
 
 
 def run_benchmark(counts: list[int], device: torch.device, steps: int = 200, warmup: int = 20, repeats: int = 3,
-                  log=print, scenarios: tuple[str, ...] = ("mdp",)) -> dict:
+                  log=print, scenarios: tuple[str, ...] = ("mdp",), compare: tuple[str, dict] | None = None) -> dict:
     """:func:`bench_one` for each env count; returns the result dict (device, versions, rows)."""
     wp.config.quiet = True
     rows = []
     for n in counts:
-        rows.append(bench_one(n, device, steps, warmup, repeats, tuple(scenarios)))
+        rows.append(bench_one(n, device, steps, warmup, repeats, tuple(scenarios), compare))
         r = rows[-1]
         log(f"{n:>7} envs: env {r['env_steps_per_s'] / 1e6:8.3f} M/s ({r['env_step_ms']:.3f} ms)  "
             f"physics {r['physics_ms']:.3f} ms  collide {r['collide_ms']:.3f} ms  raw {r['raw_kernel_ms']:.4f} ms")
         for k, ratio in r.get("scenario_vs_first", {}).items():
             log(f"{'':>7}       {k}: {r['scenario_step_ms'][k]:.3f} ms = {ratio:.3f} x {scenarios[0]}")
     return {"device": device_name(device), "torch": torch.__version__, "warp": wp.__version__, "steps": steps,
-            "repeats": repeats, "scenarios": list(scenarios), "results": rows}
+            "repeats": repeats, "scenarios": list(scenarios), "compare": compare[0] if compare else None,
+            "results": rows}
 
 
 def markdown(result: dict) -> str:

@@ -100,6 +100,9 @@ CASES = [
     (benchmark, ["--scenarios", "windy"], "--scenarios"),
     (benchmark, ["--train", "--algos", "sac"], "--algos"),
     (benchmark, ["--train", "--iterations", "0"], "--iterations"),
+    (benchmark, ["--compare_env", "sim.no_such_option=1"], "--compare_env"),
+    (benchmark, ["--compare_env", "sim.substeps=0"], "--compare_env"),
+    (benchmark, ["--train", "--compare_env", "sim.deterministic_contacts=true"], "--compare_env"),
     (export_usd, ["--out", "{bad}/usd", "--quadrotor", "{bad}/none.toml"], "--quadrotor"),
     (export_usd, ["--out", "{bad}/usd", "--quadrotor", "{bad}/bad.toml"], "--quadrotor"),
 ]

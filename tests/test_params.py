@@ -49,12 +49,14 @@ def test_benchmark_tool_runs_on_cpu(tmp_path):
 
     out = tmp_path / "bench.json"
     res = main(["--num_envs", "4", "--steps", "2", "--repeats", "1", "--warmup", "1", "--device", "cpu",
-                "--out", str(out), "--scenarios", "mdp,mdp_dr_wind_5_latency_40ms"])
+                "--out", str(out), "--scenarios", "mdp,mdp_dr_wind_5_latency_40ms",
+                "--compare_env", "sim.deterministic_contacts=true"])
     row = json.loads(out.read_text())["results"][0]
     assert row["num_envs"] == 4 and row["env_steps_per_s"] > 0 and row["raw_kernel_ms"] > 0
     assert res["results"][0]["env_vs_raw"] > 1
     assert row["scenario_step_ms"]["mdp_dr_wind_5_latency_40ms"] > 0
     assert row["scenario_vs_first"]["mdp_dr_wind_5_latency_40ms"] > 0
+    assert row["scenario_vs_first"]["mdp + sim.deterministic_contacts=true"] > 0
 
 
 def test_training_profile_splits_an_iteration(tmp_path):

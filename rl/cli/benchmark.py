@@ -3,6 +3,7 @@ where a training iteration's time goes.
 
     uav-warp-benchmark --num_envs 1024,4096,16384,65536 --out docs/benchmarks_h100.json
     uav-warp-benchmark --num_envs 4096,65536 --scenarios mdp,robust_dr_wind_0-8_latency_0-80ms   # model overhead
+    uav-warp-benchmark --num_envs 1024 --compare_env sim.deterministic_contacts=true              # an option's cost
     uav-warp-benchmark --train --algos ppo,rpo_full --num_envs 4096,16384 --out docs/benchmarks/train_profile.json
 
 See :mod:`tasks.benchmark` (simulator) and :mod:`rl.profile` (``--train``) for what is timed.
@@ -40,6 +41,9 @@ def build_parser() -> CliParser:
     ap.add_argument("--scenarios", default="mdp",
                     help="comma-separated scenarios; the env step of each after the first is also timed and compared "
                          "with the first (default mdp)")
+    ap.add_argument("--compare_env", nargs="+", default=[], metavar="KEY=VALUE",
+                    help="also time the first scenario with these env overrides (LandingEnvCfg fields, dotted for "
+                         "nested ones), alternately with it, e.g. --compare_env sim.deterministic_contacts=true")
     ap.add_argument("--out", default=None, help="write the results as JSON here")
     return ap
 
@@ -58,19 +62,38 @@ def main(argv=None) -> dict:
         ap.error(f"--scenarios: {e}")
     if not scenarios:
         ap.error("--scenarios: give at least one scenario")
+    compare = _compare(ap, args.compare_env, scenarios[0])
     if args.train:
+        if compare:
+            ap.error("--compare_env times the env step; it does not apply to --train")
         return _train_profile(ap, args, counts, device, argv)
     for name, low in (("steps", 1), ("warmup", 0), ("repeats", 1)):
         if getattr(args, name) < low:
             ap.error(f"--{name} must be >= {low} (got {getattr(args, name)})")
     result = run_benchmark(counts, device, args.steps, args.warmup, args.repeats, log=lambda m: print(m, flush=True),
-                           scenarios=tuple(scenarios))
+                           scenarios=tuple(scenarios), compare=compare)
     result["command"] = "uav-warp-benchmark " + " ".join(argv if argv is not None else sys.argv[1:])
     print(f"\ndevice: {result['device']}")
     print(markdown(result))
     if args.out:
         write_text(args.out, json.dumps(result, indent=2))
     return result
+
+
+def _compare(ap, items: list[str], scenario: str) -> tuple[str, dict] | None:
+    """``--compare_env`` items -> (label, overrides), checked against ``LandingEnvCfg``; None without items."""
+    if not items:
+        return None
+    from rl.cli.common import parse_overrides
+    from tasks import LandingEnvCfg
+    from uav_warp.config import apply_overrides
+
+    overrides = parse_overrides(items, "--compare_env", ap)
+    try:
+        apply_overrides(LandingEnvCfg(), overrides).validate()
+    except ValueError as e:
+        ap.error(f"--compare_env {e}")
+    return f"{scenario} + {' '.join(items)}", overrides
 
 
 def _train_profile(ap, args, counts, device, argv) -> dict:
