@@ -76,10 +76,13 @@ class LandDetectCfg:
 
 @dataclass
 class SoftLandingRewardCfg:
-    """Terms the ``"soft_landing"`` reward adds to the paper's per-step reward (each at most once per episode)."""
+    """Terms the ``"soft_landing"`` reward adds to the paper's per-step reward (docs/task.md §4): one-time terms at
+    the first contact and at the land detector, and optional per-step speed terms (off by default)."""
 
     touchdown_penalty: float = 100.0
-    """Penalty per m/s of speed relative to the deck above ``safe_touchdown_speed`` at the first deck contact."""
+    """Penalty per m/s of speed relative to the deck above ``safe_touchdown_speed`` at the first deck contact. A crash
+    onto the ground pays no such penalty, so a value far above the per-step reward a crash gives up teaches the
+    policy to crash (docs/results.md §10)."""
     safe_landing_bonus: float = 200.0
     """Bonus when the land detector fires after a safe first contact (within ``safe_touchdown_speed`` and
     ``safe_touchdown_tilt``, landed, no break from the deck) — the reward of the safe-landing metric itself."""
