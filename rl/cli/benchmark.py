@@ -84,15 +84,9 @@ def _compare(ap, items: list[str], scenario: str) -> tuple[str, dict] | None:
     """``--compare_env`` items -> (label, overrides), checked against ``LandingEnvCfg``; None without items."""
     if not items:
         return None
-    from rl.cli.common import parse_overrides
-    from tasks import LandingEnvCfg
-    from uav_warp.config import apply_overrides
+    from rl.cli.common import check_env_overrides, parse_overrides
 
-    overrides = parse_overrides(items, "--compare_env", ap)
-    try:
-        apply_overrides(LandingEnvCfg(), overrides).validate()
-    except ValueError as e:
-        ap.error(f"--compare_env {e}")
+    overrides = check_env_overrides(parse_overrides(items, "--compare_env", ap), "--compare_env", ap)
     return f"{scenario} + {' '.join(items)}", overrides
 
 

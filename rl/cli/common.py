@@ -53,18 +53,24 @@ def parse_eval_overrides(items: list[str], parser: argparse.ArgumentParser, owne
     (``rl.evaluate.EVAL_FIELDS``; ``owner`` says who sets them), plus ``extra``, checked against ``LandingEnvCfg``;
     a bad item exits naming ``--env``."""
     from rl.evaluate import EVAL_FIELDS
-    from tasks import LandingEnvCfg
-    from uav_warp.config import apply_overrides
 
     overrides = parse_overrides(items, "--env", parser)
     fixed = sorted(set(overrides) & set(EVAL_FIELDS))
     if fixed:
         parser.error(f"--env {', '.join(fixed)}: set by {owner}")
     overrides.update(extra or {})
+    return check_env_overrides(overrides, "--env", parser)
+
+
+def check_env_overrides(overrides: dict[str, Any], option: str, parser: argparse.ArgumentParser) -> dict[str, Any]:
+    """``overrides`` if they make a valid ``LandingEnvCfg`` (names, types and ranges), else exit naming ``option``."""
+    from tasks import LandingEnvCfg
+    from uav_warp.config import apply_overrides
+
     try:
         apply_overrides(LandingEnvCfg(), overrides).validate()
     except ValueError as e:
-        parser.error(f"--env {e}")
+        parser.error(f"{option} {e}")
     return overrides
 
 

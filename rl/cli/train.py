@@ -19,12 +19,11 @@ import importlib.util
 import os
 
 from rl.checkpoint import CheckpointError, latest_checkpoint, load_checkpoint
-from rl.cli.common import CliParser, parse_overrides, resolve_device, run
+from rl.cli.common import CliParser, check_env_overrides, parse_overrides, resolve_device, run
 from rl.configs import ALGOS, DEFAULT_ALGO, make_agent_cfg
 from rl.training import TrainError, TrainOptions, check_resumable, distributed_setup, train
-from tasks import LandingEnvCfg, scenario_sensor_cfg
+from tasks import scenario_sensor_cfg
 from tasks.landing import TASKS
-from uav_warp.config import apply_overrides
 
 LOGGERS = ("tensorboard", "wandb")
 
@@ -89,10 +88,7 @@ def parse_args(argv: list[str] | None = None) -> TrainOptions:
     env_overrides = _merge(TASKS[a.task], parse_overrides(a.env, "--env", parser))
     if a.episode_length_s is not None:
         env_overrides["episode_length_s"] = a.episode_length_s
-    try:
-        apply_overrides(LandingEnvCfg(), env_overrides).validate()
-    except ValueError as e:
-        parser.error(f"--env {e}")
+    check_env_overrides(env_overrides, "--env", parser)
     agent_overrides = parse_overrides(a.agent, "--agent", parser)
     try:
         make_agent_cfg(a.algo, **agent_overrides)
