@@ -51,11 +51,14 @@ class PolicyController:
 
 
 def lee_ekf_controller(env, mode: str = "naive") -> Controller:
-    """The Lee-EKF baseline for ``env``: its airframe, policy-observation layout, control period and noise ratio."""
+    """The Lee-EKF baseline for ``env``: its airframe, policy-observation layout, control period and noise ratio
+    (with a per-env noise range, the range's top: the filter then accepts the noisiest env's frames)."""
     from uav_warp.control import LeeEkfController
 
+    sensors = env.cfg.sensors
+    noise = sensors.noise_s if sensors.noise_s_range is None else float(sensors.noise_s_range[1])
     return LeeEkfController(env.cfg.quadrotor, env.obs_layouts["policy"], env.num_envs, env.device, mode=mode,
-                            dt=env.cfg.sim.dt, noise_ratio=env.cfg.sensors.noise_s)
+                            dt=env.cfg.sim.dt, noise_ratio=noise)
 
 
 ControllerFactory = Callable[[Any, "dict | None", str], Controller]

@@ -8,8 +8,11 @@
 - TensorBoard (or W&B) scalars: rsl_rl's losses, rewards and ``Episode/*`` env logs, plus
   ``Landing/success_rate``, ``Landing/crash_rate``, ... exact per-iteration outcome rates,
 - ``policy_small.pt``: actor + critic weights (with normalisers), agent and env config; no optimizer,
-- ``summary.json``: what started it (``init_from`` / ``resume``, agent overrides, observation frame),
-  iterations, env steps, wall time, steps/s, final success / crash rates.
+- ``summary.json``: what started it (``init_from`` / ``resume``, agent overrides, observation frame, behaviour
+  cloning), iterations, env steps, wall time, steps/s, final success / crash rates.
+
+With :attr:`TrainOptions.imitation` a teacher controller is first cloned into the actor (:mod:`rl.imitation`);
+its env steps and wall time are reported apart from RL's (``summary["imitation"]``).
 
 Ctrl-C stops training after saving a checkpoint, the small checkpoint and the summary.
 """
@@ -32,6 +35,7 @@ import torch
 from rl.checkpoint import SMALL_FORMAT, CheckpointError, load_checkpoint, read_checkpoint_file, save_small_checkpoint
 from rl.configs import DEFAULT_ALGO, make_agent_cfg
 from rl.episode_stats import LandingStatsEnv
+from rl.imitation import ImitationCfg, clone_teacher, freeze_actor_during_warmup
 from uav_warp import atomic
 
 WANDB_PROJECT = "uav-warp"
@@ -58,6 +62,9 @@ class TrainOptions:
     """``make_env`` overrides (``LandingEnvCfg`` fields; nested ones as dicts)."""
     agent_overrides: dict[str, Any] = field(default_factory=dict)
     """``make_agent_cfg`` overrides (nested dicts)."""
+    imitation: ImitationCfg | None = None
+    """Clone a teacher controller into the actor before RL (None: RL from the initial actor). Not repeated on
+    ``resume``."""
     dist: dict[str, Any] = field(default_factory=lambda: {"rank": 0, "local_rank": 0, "world_size": 1,
                                                           "is_main": True})
     """Multi-GPU rank settings (:func:`distributed_setup`)."""
@@ -213,6 +220,16 @@ def train(args: TrainOptions):
         write_json(os.path.join(log_dir, "params", "env.json"), env_cfg)
         write_json(os.path.join(log_dir, "params", "agent.json"), runner.cfg)
 
+    imitation = None
+    if args.imitation is not None:
+        if dist["is_main"]:
+            write_json(os.path.join(log_dir, "params", "imitation.json"), args.imitation.to_dict())
+        if args.resume:
+            print("[train] --resume: the teacher was cloned at the start of the resumed run; not cloned again")
+        else:
+            imitation = clone_teacher(runner.alg._raw_actor, env, args.imitation)
+        freeze_actor_during_warmup(runner.alg, args.imitation.critic_warmup - runner.current_learning_iteration)
+
     # Count completed policy updates (exact even when interrupted mid-iteration).
     updates = {"n": 0}
     alg_update = runner.alg.update
@@ -266,6 +283,7 @@ def train(args: TrainOptions):
         "init_from": args.init_from,
         "resume": args.resume,
         "agent_overrides": args.agent_overrides,
+        "imitation": imitation,
         "obs_frame": env_cfg.get("obs_frame"),
         "iterations": updates["n"],
         "last_iteration": runner.current_learning_iteration,

@@ -6,6 +6,7 @@ Examples::
     uav-warp-train --algo ppo --num_envs 1024 --max_iterations 200 --run_name baseline
     uav-warp-train --scenario flicker_0.3 --init_from checkpoints/rpo_full_mdp.pt
     uav-warp-train --scenario robust --task soft_landing          # one policy for every sensor fault, soft landings
+    uav-warp-train --scenario robust --task soft_landing --teacher lee_ekf:gated   # cloned from the Lee-EKF first
     uav-warp-train --resume logs/rpo_full/mdp/<run>/model_250.pt
     uav-warp-train --algo rpo --env spawn_radius=2.0 sim.solver=mujoco --agent algorithm.rpo_alpha=0.3
     torchrun --nproc_per_node=2 tools/train.py --distributed --num_envs 4096   # one env batch per GPU (NCCL)
@@ -21,6 +22,7 @@ import os
 from rl.checkpoint import CheckpointError, latest_checkpoint, load_checkpoint
 from rl.cli.common import CliParser, check_env_overrides, parse_overrides, resolve_device, run
 from rl.configs import ALGOS, DEFAULT_ALGO, make_agent_cfg
+from rl.imitation import imitation_cfg
 from rl.training import TrainError, TrainOptions, check_resumable, distributed_setup, train
 from tasks import scenario_sensor_cfg
 from tasks.landing import TASKS
@@ -55,6 +57,13 @@ def build_parser() -> CliParser:
     p.add_argument("--env", nargs="+", default=[], metavar="KEY=VALUE",
                    help="env overrides (LandingEnvCfg fields, dotted for nested ones), e.g. --env spawn_radius=2.0 "
                         "sim.solver=mujoco quadrotor.mass=2.2 (values: JSON / Python literals, else strings)")
+    p.add_argument("--teacher", default=None, metavar="CONTROLLER",
+                   help="clone this controller into the actor before RL (behaviour cloning, rl.imitation): "
+                        "lee_ekf:gated, lee_ekf:naive or lee_ekf")
+    p.add_argument("--bc", nargs="+", default=[], metavar="KEY=VALUE",
+                   help="behaviour-cloning settings with --teacher (rl.imitation.ImitationCfg), e.g. --bc "
+                        "iterations=100 steps_per_iteration=64 epochs=4 learning_rate=1e-3 action_std=0.2 "
+                        "critic_warmup=20")
     p.add_argument("--agent", nargs="+", default=[], metavar="KEY=VALUE",
                    help="agent config overrides with dotted keys, e.g. --agent algorithm.learning_rate=3e-4 "
                         "actor.distribution_cfg.init_std=0.3 num_steps_per_env=24")
@@ -94,6 +103,15 @@ def parse_args(argv: list[str] | None = None) -> TrainOptions:
         make_agent_cfg(a.algo, **agent_overrides)
     except ValueError as e:
         parser.error(f"--agent {e}")
+    imitation = None
+    bc = parse_overrides(a.bc, "--bc", parser)
+    if bc and a.teacher is None:
+        parser.error("--bc needs --teacher (the controller to clone)")
+    if a.teacher is not None:
+        try:
+            imitation = imitation_cfg(a.teacher, **bc)
+        except ValueError as e:
+            parser.error(f"{'--teacher' if str(e).startswith('teacher') else '--bc'}: {e}")
     try:
         dist, device, seed = distributed_setup(a.distributed, a.device, a.seed)
         device = resolve_device(device)
@@ -117,7 +135,7 @@ def parse_args(argv: list[str] | None = None) -> TrainOptions:
     return TrainOptions(num_envs=a.num_envs, algo=a.algo, scenario=a.scenario, max_iterations=a.max_iterations,
                         seed=seed, device=device, run_name=a.run_name, log_dir=a.log_dir, init_from=a.init_from,
                         resume=a.resume, logger=a.logger, env_overrides=env_overrides,
-                        agent_overrides=agent_overrides, dist=dist)
+                        agent_overrides=agent_overrides, imitation=imitation, dist=dist)
 
 
 def _merge(base: dict, top: dict) -> dict:

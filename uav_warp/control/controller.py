@@ -5,11 +5,14 @@ Per control step, batched over envs on the env's device (no Python loop over env
 1. read the observation's named terms (``target_rel_pos``, ``lin_vel``, ``ang_vel``, ``quat`` of the
    :class:`~uav_warp.obs_layout.ObsLayout` it is given) in physical units; an all-zero vector is a dropped
    (flickered) frame;
-2. own attitude and rates: the measured ones (``q`` normalised); in ``gated`` mode a dropped frame is
-   bridged by integrating the rigid-body equations with the moment the rotors were commanded to give
-   (``naive`` mode takes the zeros at face value: identity attitude, zero rates);
+2. own attitude and rates: the measured ones (``q`` normalised); in ``gated`` mode a dropped frame, or a held
+   sample of the attitude or gyro sensor (bit-identical to the last frame's: the sensors sample and hold when
+   they run slower than the control loop), is bridged by integrating the rigid-body equations with the moment
+   the rotors were commanded to give (``naive`` mode takes the zeros at face value: identity attitude, zero
+   rates);
 3. the deck filter (:mod:`.ekf`): predict with the acceleration the rotors were commanded to give,
-   update with ``d`` and ``v`` (``naive``: every frame; ``gated``: non-empty frames inside the gate);
+   update with ``d`` and ``v`` (``naive``: every frame; ``gated``: fresh samples of non-empty frames inside
+   the gate);
 4. the planner (:mod:`.planner`): approach -> hover above the deck -> descend -> motors off;
 5. the Lee controller (:mod:`.lee`): thrust and moments -> X allocation -> rotor thrusts -> actions.
 
@@ -85,6 +88,8 @@ class LeeEkfController:
         """Estimated actual rotor thrusts at the start of the coming step [N]."""
         self.wrench_applied = torch.zeros(n, 4, dtype=f32, device=dev)
         """Mean wrench [f, M] the rotors gave over the last step (the model's input)."""
+        self.last_att = torch.full((n, 7), float("nan"), dtype=f32, device=dev)
+        """``[q, w]`` of the last non-empty frame (NaN after a reset), to recognise held samples (gated)."""
         self._q_identity = torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=f32, device=dev)
         self._hover_wrench = torch.tensor([4.0 * quad.hover_thrust, 0.0, 0.0, 0.0], dtype=f32, device=dev)
         self.reset()
@@ -105,6 +110,7 @@ class LeeEkfController:
         self.omega = torch.where(m, torch.zeros_like(self.omega), self.omega)
         self.motor = torch.where(m, torch.full_like(self.motor, hover), self.motor)  # the env resets to hover
         self.wrench_applied = torch.where(m, self._hover_wrench, self.wrench_applied)
+        self.last_att = torch.where(m, torch.full_like(self.last_att, float("nan")), self.last_att)
 
     def __call__(self, obs) -> torch.Tensor:
         """``act`` on a TensorDict with a ``policy`` group (as the evaluator passes) or on the tensor."""
@@ -127,8 +133,13 @@ class LeeEkfController:
         R_prev = quat_to_rotmat(self.q)
         q_pred, w_pred = self._predict_attitude()
         use = self.ekf.usable(empty)
-        self.q = torch.where(use[:, None], q, q_pred)
-        self.omega = torch.where(use[:, None], w, w_pred)
+        use_q, use_w = use, use
+        if self.mode == "gated":  # a held sample is no measurement
+            use_q = use & (q != self.last_att[:, 0:4]).any(1)
+            use_w = use & (w != self.last_att[:, 4:7]).any(1)
+            self.last_att = torch.where(use[:, None], torch.cat([q, w], 1), self.last_att)
+        self.q = torch.where(use_q[:, None], q, q_pred)
+        self.omega = torch.where(use_w[:, None], w, w_pred)
         R = quat_to_rotmat(self.q)
 
         # deck filter

@@ -26,8 +26,10 @@ keep ``R`` positive definite in the noise-free case. The two 3-blocks (position,
 one after the other, each with its own chi-square gate.
 
 Modes: ``naive`` uses every frame as a measurement, the all-zero flicker frames included (the filter
-then believes ``d = 0, v = 0``); ``gated`` skips all-zero frames and frames whose block innovation fails
-the gate (``y^T S^-1 y > chi2_3(gate_prob)``) and only predicts. A block rejected for
+then believes ``d = 0, v = 0``); ``gated`` skips all-zero frames, held samples (a block bit-identical to the
+block of the last non-empty frame: with sensor rates below the control rate the sensors sample and hold, and a
+held sample carries no news) and frames whose block innovation fails the gate
+(``y^T S^-1 y > chi2_3(gate_prob)``), and only predicts. A block rejected for
 ``relock_after`` consecutive non-empty frames is re-initialised from the measurement, so a diverged
 filter cannot lock itself out.
 
@@ -125,6 +127,8 @@ class RelativeDeckEkf:
         """Per block (position, velocity): was the last frame used as a measurement."""
         self.nis = torch.zeros(num_envs, 2, device=dev, dtype=f32)
         """Per block: normalised innovation squared of the last frame."""
+        self.last_z = torch.full((num_envs, 6), float("nan"), device=dev, dtype=f32)
+        """``[d, v]`` of the last non-empty frame (NaN after a reset), to recognise held samples (gated)."""
 
     # -- views ------------------------------------------------------------------------------------------
 
@@ -153,6 +157,7 @@ class RelativeDeckEkf:
             mask = torch.ones(self.n, dtype=torch.bool, device=self.device)
         mask = mask.to(self.device, torch.bool)
         self.initialized &= ~mask
+        self.last_z = torch.where(mask[:, None], torch.full_like(self.last_z, float("nan")), self.last_z)
         self.rejects = torch.where(mask[:, None], torch.zeros_like(self.rejects), self.rejects)
 
     def _noise_std(self, h: torch.Tensor, z: torch.Tensor, floor: float) -> torch.Tensor:
@@ -188,8 +193,13 @@ class RelativeDeckEkf:
         self._init_from(fresh, d, v)
         self.initialized |= fresh
         live = use & self.initialized & ~fresh
-        acc_p = self._block_update(0, d, self.p.pos_floor, live)
-        acc_v = self._block_update(6, v, self.p.vel_floor, live)
+        live_p, live_v = live, live
+        if self.mode == "gated":  # a held sample is no measurement (NaN after a reset: always new)
+            live_p = live & (d != self.last_z[:, 0:3]).any(1)
+            live_v = live & (v != self.last_z[:, 3:6]).any(1)
+            self.last_z = torch.where(use[:, None], torch.cat([d, v], 1), self.last_z)
+        acc_p = self._block_update(0, d, self.p.pos_floor, live_p)
+        acc_v = self._block_update(6, v, self.p.vel_floor, live_v)
         self.accepted = torch.stack([acc_p | fresh, acc_v | fresh], 1)
 
     def _block_update(self, i0: int, z: torch.Tensor, floor: float, live: torch.Tensor) -> torch.Tensor:

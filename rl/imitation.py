@@ -1,0 +1,226 @@
+"""Behaviour cloning of a teacher controller into the actor, before RL (``uav-warp-train --teacher lee_ekf:gated``).
+
+A teacher (a controller of :data:`rl.evaluate.CONTROLLERS` other than ``policy``; the gated Lee-EKF baseline)
+flies the training env on the same corrupted ``policy`` observation the actor gets. Each cloning iteration:
+
+1. the teacher acts for ``steps_per_iteration`` control steps in every env (episodes reset as in training); the
+   actor's observation normaliser is updated with every observation, and the actor runs alongside without
+   gradients so that its recurrent state at the start of the next chunk is the one it would carry;
+2. the actor's deterministic (tanh-bounded) mean is fitted to the teacher's actions in [-1, 1] by mean squared
+   error over the chunk, ``epochs`` Adam steps, back-propagating through time over the chunk (an LSTM actor is
+   unrolled step by step from its state at the chunk's start; the state is zeroed after every episode end, as
+   rsl_rl does in its rollouts).
+
+This is plain behaviour cloning on the teacher's state distribution (no DAgger): the Lee-EKF's filter and motor
+model assume its own commands are applied, so the student never drives during cloning. RL then starts from the
+cloned actor: :attr:`ImitationCfg.action_std` sets the std its rollouts explore with, and
+:attr:`ImitationCfg.critic_warmup` trains only the (fresh) critic for the first RL iterations, so that the
+first policy updates use a value function of the cloned policy instead of a random one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import torch
+from rsl_rl.models import MLPModel
+
+
+@dataclass
+class ImitationCfg:
+    """Behaviour cloning before RL (see the module docstring)."""
+
+    teacher: str = "lee_ekf:gated"
+    """Controller name of :data:`rl.evaluate.CONTROLLERS` (not ``policy``)."""
+    iterations: int = 100
+    """Cloning iterations (each one chunk of teacher flight per env and ``epochs`` gradient steps)."""
+    steps_per_iteration: int = 64
+    """Teacher control steps per env per iteration (0.64 s at 100 Hz); also the BPTT length."""
+    epochs: int = 4
+    """Adam steps on each chunk."""
+    learning_rate: float = 1.0e-3
+    """Adam learning rate of the cloning."""
+    action_std: float | None = 0.2
+    """Action std the RL rollouts start with after cloning (action units; None keeps the config's ``init_std``).
+    The config's 0.5 explores around hover from scratch; around a cloned landing it would mostly undo it."""
+    critic_warmup: int = 20
+    """First RL iterations in which only the critic learns (the actor is frozen, the lr schedule held)."""
+
+    def validate(self) -> None:
+        """``ValueError`` naming the field and its range."""
+        from rl.evaluate import CONTROLLERS
+
+        teachers = [k for k in CONTROLLERS if k != "policy"]
+        if self.teacher not in teachers:
+            raise ValueError(f"teacher must be one of {', '.join(teachers)} (got {self.teacher!r})")
+        for name, lo in (("iterations", 1), ("steps_per_iteration", 1), ("epochs", 1), ("critic_warmup", 0)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+                raise ValueError(f"{name} must be an integer >= {lo} (got {v!r})")
+        if not (isinstance(self.learning_rate, (int, float)) and 0.0 < self.learning_rate <= 1.0):
+            raise ValueError(f"learning_rate must be in (0, 1] (got {self.learning_rate!r})")
+        if self.action_std is not None and not (isinstance(self.action_std, (int, float))
+                                                and 1e-3 <= self.action_std <= 2.0):
+            raise ValueError(f"action_std must be in [0.001, 2] or None (got {self.action_std!r})")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def imitation_cfg(teacher: str, **overrides: Any) -> ImitationCfg:
+    """An :class:`ImitationCfg` for ``teacher`` with field overrides; ``ValueError`` naming a bad one."""
+    names = {f.name for f in dataclasses.fields(ImitationCfg)} - {"teacher"}
+    unknown = sorted(set(overrides) - names)
+    if unknown:
+        raise ValueError(f"unknown field(s) {unknown}; valid: {', '.join(sorted(names))}")
+    cfg = ImitationCfg(teacher=teacher, **overrides)
+    cfg.validate()
+    return cfg
+
+
+def _detached(hidden):
+    if hidden is None:
+        return None
+    if isinstance(hidden, tuple):
+        return tuple(h.detach().clone() for h in hidden)
+    return hidden.detach().clone()
+
+
+def _mask(hidden, keep: torch.Tensor):
+    """Zero the recurrent state of the envs where ``keep`` is 0 (not in place: the graph needs the old one)."""
+    k = keep[None, :, None]
+    return tuple(h * k for h in hidden) if isinstance(hidden, tuple) else hidden * k
+
+
+def sequence_means(actor, obs: list, dones: torch.Tensor, hidden) -> torch.Tensor:
+    """The actor's deterministic means (T, N, A) over a chunk of observations (T TensorDicts), with gradients.
+
+    Recurrent actors are unrolled from ``hidden`` (their state before the chunk's first step; None: zeros),
+    zeroing the state after each step where ``dones`` (T, N) is set; feed-forward actors see each step alone.
+    """
+    if not getattr(actor, "is_recurrent", False):
+        return torch.stack([actor(o) for o in obs])
+    out = []
+    h = hidden
+    for t, o in enumerate(obs):
+        latent = MLPModel.get_latent(actor, o)  # group selection and normalisation, without the RNN's own state
+        y, h = actor.rnn.rnn(latent.unsqueeze(0), h)
+        out.append(actor.distribution.deterministic_output(actor.mlp(y.squeeze(0))))
+        h = _mask(h, 1.0 - dones[t].float())
+    return torch.stack(out)
+
+
+def set_action_std(actor, std: float) -> None:
+    """Set the actor distribution's (state-independent) std to ``std`` in every action dimension."""
+    dist = actor.distribution
+    with torch.no_grad():
+        if getattr(dist, "std_type", "scalar") == "log":
+            dist.log_std_param.fill_(math.log(std))
+        else:
+            dist.std_param.fill_(std)
+
+
+def clone_teacher(actor, env, cfg: ImitationCfg, log: Callable[[str], None] = print) -> dict[str, Any]:
+    """Fit ``actor`` (an rsl_rl ``MLPModel`` / ``RNNModel`` with a distribution) to ``cfg.teacher`` flying ``env``
+    (the raw :class:`tasks.landing.LandingEnv`); returns the cloning's figures. Leaves ``env`` reset, the actor's
+    recurrent state cleared and its std at ``cfg.action_std``."""
+    from rl.evaluate import CONTROLLERS
+
+    cfg.validate()
+    device = env.device
+    teacher = CONTROLLERS[cfg.teacher](env, None, str(device))
+    optimizer = torch.optim.Adam([p for p in actor.parameters() if p.requires_grad], lr=cfg.learning_rate)
+    obs = env.reset()
+    teacher.reset()
+    actor.reset()
+    losses: list[float] = []
+    episodes = landed = safe = 0.0
+    t0 = time.time()
+    for it in range(cfg.iterations):
+        hidden = _detached(actor.get_hidden_state())
+        chunk, targets, dones = [], [], []
+        ep_it = torch.zeros((), device=device)
+        land_it = torch.zeros((), device=device)
+        safe_it = torch.zeros((), device=device)
+        with torch.no_grad():
+            for _ in range(cfg.steps_per_iteration):
+                action = teacher(obs).float().clamp(-1.0, 1.0)
+                actor.update_normalization(obs)
+                actor(obs)  # carry the actor's recurrent state along the teacher's trajectory
+                chunk.append(obs)
+                targets.append(action)
+                obs, _, done, _ = env.step(action)
+                done = done.bool()
+                rec = env.last_episode
+                ep_it += done.sum()
+                land_it += (done & rec["landed"]).sum()
+                safe_it += (done & rec["safe_landing"]).sum()
+                dones.append(done)
+                teacher.reset(done)
+                actor.reset(done)
+        target = torch.stack(targets)
+        done_t = torch.stack(dones)
+        for _ in range(cfg.epochs):
+            loss = torch.nn.functional.mse_loss(sequence_means(actor, chunk, done_t, hidden), target)
+            optimizer.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(actor.parameters(), 1.0)
+            optimizer.step()
+        losses.append(loss.detach().item())  # one host sync per cloning iteration, outside the env step
+        episodes += float(ep_it)
+        landed += float(land_it)
+        safe += float(safe_it)
+        if it == 0 or (it + 1) % 10 == 0 or it + 1 == cfg.iterations:
+            log(f"[bc] {it + 1}/{cfg.iterations} action mse {losses[-1]:.5f}; teacher episodes {int(episodes)}, "
+                f"landed {landed / max(episodes, 1):.3f}, safe {safe / max(episodes, 1):.3f}")
+    if cfg.action_std is not None:
+        set_action_std(actor, float(cfg.action_std))
+    env.reset()
+    actor.reset()
+    return {
+        **cfg.to_dict(),
+        "env_steps": cfg.iterations * cfg.steps_per_iteration * env.num_envs,
+        "wall_time_s": time.time() - t0,
+        "action_mse_first": losses[0],
+        "action_mse_last": losses[-1],
+        "teacher_episodes": int(episodes),
+        "teacher_success_rate": landed / episodes if episodes else None,
+        "teacher_safe_landing_rate": safe / episodes if episodes else None,
+    }
+
+
+def freeze_actor_during_warmup(alg, iterations: int) -> None:
+    """Wrap ``alg.update`` so that its next ``iterations`` calls train only the critic: the actor's parameters take
+    no gradient and the learning rate is held at its value before the call (``schedule`` is ``"fixed"`` for the
+    call: with a frozen actor the adaptive schedule would read a zero KL and raise the rate to its cap)."""
+    if iterations <= 0:
+        return
+    update = alg.update
+    left = {"n": int(iterations)}
+
+    def warmup_update():
+        if left["n"] <= 0:
+            return update()
+        left["n"] -= 1
+        actor = alg._raw_actor
+        lr, schedule = alg.learning_rate, alg.schedule
+        actor.requires_grad_(False)
+        alg.schedule = "fixed"
+        try:
+            return update()
+        finally:
+            actor.requires_grad_(True)
+            alg.schedule = schedule
+            alg.learning_rate = lr
+            for group in alg.optimizer.param_groups:
+                group["lr"] = lr
+
+    alg.update = warmup_update
+
+
+__all__ = ["ImitationCfg", "clone_teacher", "freeze_actor_during_warmup", "imitation_cfg", "sequence_means",
+           "set_action_std"]
