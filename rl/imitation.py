@@ -3,17 +3,20 @@
 A teacher (a controller of :data:`rl.evaluate.CONTROLLERS` other than ``policy``; the gated Lee-EKF baseline)
 flies the training env on the same corrupted ``policy`` observation the actor gets. Each cloning iteration:
 
-1. the teacher acts for ``steps_per_iteration`` control steps in every env (episodes reset as in training); the
-   actor's observation normaliser is updated with every observation, and the actor runs alongside without
-   gradients so that its recurrent state at the start of the next chunk is the one it would carry;
+1. for ``steps_per_iteration`` control steps in every env (episodes reset as in training) the teacher computes its
+   action and the actor its deterministic mean; a share ``beta`` of the envs, drawn per iteration, flies the
+   teacher's action and the others the actor's (DAgger: the teacher labels the states the actor itself reaches;
+   it is told the applied action, so that its filter predicts with the thrust the rotors really got). ``beta``
+   falls linearly from 1 to 0 over ``teacher_decay_iterations``. The actor's observation normaliser is updated
+   with every observation, and its recurrent state runs on into the next chunk;
 2. the actor's deterministic (tanh-bounded) mean is fitted to the teacher's actions in [-1, 1] by mean squared
    error over the chunk, ``epochs`` Adam steps, back-propagating through time over the chunk (an LSTM actor is
    unrolled step by step from its state at the chunk's start; the state is zeroed after every episode end, as
    rsl_rl does in its rollouts).
 
-This is plain behaviour cloning on the teacher's state distribution (no DAgger): the Lee-EKF's filter and motor
-model assume its own commands are applied, so the student never drives during cloning. RL then starts from the
-cloned actor: :attr:`ImitationCfg.action_std` sets the std its rollouts explore with, and
+Plain behaviour cloning (the teacher flies every step: ``teacher_decay_iterations >= iterations``) fits the
+teacher's own state distribution only, and the actor then drifts off it: on the landing task such a clone lands a
+few percent of the validation trials. RL then starts from the cloned actor: :attr:`ImitationCfg.action_std` sets the std its rollouts explore with, and
 :attr:`ImitationCfg.critic_warmup` trains only the (fresh) critic for the first RL iterations, so that the
 first policy updates use a value function of the cloned policy instead of a random one.
 """
@@ -42,6 +45,9 @@ class ImitationCfg:
     """Teacher control steps per env per iteration (0.64 s at 100 Hz); also the BPTT length."""
     epochs: int = 4
     """Adam steps on each chunk."""
+    teacher_decay_iterations: int = 30
+    """Iterations over which the share of envs the teacher flies falls linearly from 1 to 0 (afterwards the actor
+    flies every env and the teacher only labels); 0: the actor flies from the start."""
     learning_rate: float = 1.0e-3
     """Adam learning rate of the cloning."""
     action_std: float | None = 0.2
@@ -57,7 +63,8 @@ class ImitationCfg:
         teachers = [k for k in CONTROLLERS if k != "policy"]
         if self.teacher not in teachers:
             raise ValueError(f"teacher must be one of {', '.join(teachers)} (got {self.teacher!r})")
-        for name, lo in (("iterations", 1), ("steps_per_iteration", 1), ("epochs", 1), ("critic_warmup", 0)):
+        for name, lo in (("iterations", 1), ("steps_per_iteration", 1), ("epochs", 1), ("teacher_decay_iterations", 0),
+                         ("critic_warmup", 0)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < lo:
                 raise ValueError(f"{name} must be an integer >= {lo} (got {v!r})")
@@ -138,27 +145,30 @@ def clone_teacher(actor, env, cfg: ImitationCfg, log: Callable[[str], None] = pr
     teacher.reset()
     actor.reset()
     losses: list[float] = []
-    episodes = landed = safe = 0.0
+    counts: list[tuple[float, float, float]] = []  # (episodes, landed, safe) ended per iteration
+    n = env.num_envs
     t0 = time.time()
     for it in range(cfg.iterations):
+        decay = cfg.teacher_decay_iterations
+        beta = max(0.0, 1.0 - it / decay) if decay > 0 else 0.0
+        teacher_flies = (torch.rand(n, device=device) < beta)[:, None]
         hidden = _detached(actor.get_hidden_state())
         chunk, targets, dones = [], [], []
-        ep_it = torch.zeros((), device=device)
-        land_it = torch.zeros((), device=device)
-        safe_it = torch.zeros((), device=device)
+        ended = torch.zeros(3, device=device)
         with torch.no_grad():
             for _ in range(cfg.steps_per_iteration):
-                action = teacher(obs).float().clamp(-1.0, 1.0)
+                label = teacher(obs).float().clamp(-1.0, 1.0)
                 actor.update_normalization(obs)
-                actor(obs)  # carry the actor's recurrent state along the teacher's trajectory
+                own = actor(obs)  # deterministic mean; carries the actor's recurrent state along
+                action = torch.where(teacher_flies, label, own.clamp(-1.0, 1.0))
+                if beta < 1.0:
+                    teacher.applied(action)
                 chunk.append(obs)
-                targets.append(action)
+                targets.append(label)
                 obs, _, done, _ = env.step(action)
                 done = done.bool()
                 rec = env.last_episode
-                ep_it += done.sum()
-                land_it += (done & rec["landed"]).sum()
-                safe_it += (done & rec["safe_landing"]).sum()
+                ended += torch.stack([done.sum(), (done & rec["landed"]).sum(), (done & rec["safe_landing"]).sum()])
                 dones.append(done)
                 teacher.reset(done)
                 actor.reset(done)
@@ -170,26 +180,26 @@ def clone_teacher(actor, env, cfg: ImitationCfg, log: Callable[[str], None] = pr
             loss.backward()
             torch.nn.utils.clip_grad_norm_(actor.parameters(), 1.0)
             optimizer.step()
-        losses.append(loss.detach().item())  # one host sync per cloning iteration, outside the env step
-        episodes += float(ep_it)
-        landed += float(land_it)
-        safe += float(safe_it)
+        losses.append(loss.detach().item())  # host syncs once per cloning iteration, outside the env step
+        counts.append(tuple(ended.tolist()))
         if it == 0 or (it + 1) % 10 == 0 or it + 1 == cfg.iterations:
-            log(f"[bc] {it + 1}/{cfg.iterations} action mse {losses[-1]:.5f}; teacher episodes {int(episodes)}, "
-                f"landed {landed / max(episodes, 1):.3f}, safe {safe / max(episodes, 1):.3f}")
+            e, lnd, sf = (sum(c[i] for c in counts[-10:]) for i in range(3))
+            log(f"[bc] {it + 1}/{cfg.iterations} action mse {losses[-1]:.5f}; teacher flies {beta:.2f} of the envs; "
+                f"last 10 iterations: {int(e)} episodes, landed {lnd / max(e, 1):.3f}, safe {sf / max(e, 1):.3f}")
     if cfg.action_std is not None:
         set_action_std(actor, float(cfg.action_std))
     env.reset()
     actor.reset()
+    e, lnd, sf = (sum(c[i] for c in counts[-10:]) for i in range(3))
     return {
         **cfg.to_dict(),
-        "env_steps": cfg.iterations * cfg.steps_per_iteration * env.num_envs,
+        "env_steps": cfg.iterations * cfg.steps_per_iteration * n,
         "wall_time_s": time.time() - t0,
         "action_mse_first": losses[0],
         "action_mse_last": losses[-1],
-        "teacher_episodes": int(episodes),
-        "teacher_success_rate": landed / episodes if episodes else None,
-        "teacher_safe_landing_rate": safe / episodes if episodes else None,
+        "episodes_last_10": int(e),
+        "success_rate_last_10": lnd / e if e else None,
+        "safe_landing_rate_last_10": sf / e if e else None,
     }
 
 

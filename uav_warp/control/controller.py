@@ -109,6 +109,7 @@ class LeeEkfController:
         self.q = torch.where(m, self._q_identity, self.q)
         self.omega = torch.where(m, torch.zeros_like(self.omega), self.omega)
         self.motor = torch.where(m, torch.full_like(self.motor, hover), self.motor)  # the env resets to hover
+        self._motor_start = self.motor
         self.wrench_applied = torch.where(m, self._hover_wrench, self.wrench_applied)
         self.last_att = torch.where(m, torch.full_like(self.last_att, float("nan")), self.last_att)
 
@@ -180,8 +181,17 @@ class LeeEkfController:
         a = (R[:, :, 2] * f - drag) / self.quad.mass - GRAVITY * self.lee.e3
         return torch.where(self.ekf.initialized[:, None], a, torch.zeros_like(a))
 
+    def applied(self, actions: torch.Tensor) -> None:
+        """The actions (N, 4) in [-1, 1] the rotors were really given this step, where another pilot flew instead
+        of this controller (teacher-student training): the internal motor model, and with it the next prediction,
+        is re-advanced from the step's start with their thrusts ``(a + 1) / 2 T_max`` [N]."""
+        self.motor = self._motor_start
+        thrust = (actions.to(self.device, torch.float32).clamp(-1.0, 1.0) + 1.0) * (0.5 * self.quad.thrust_max)
+        self._advance_motors(thrust)
+
     def _advance_motors(self, T_cmd: torch.Tensor) -> None:
         """Step the internal motor model towards the command; keep the mean wrench of the step."""
+        self._motor_start = self.motor
         lag = torch.where(T_cmd > self.motor, self.lag_up, self.lag_down)
         new = self.motor + (T_cmd - self.motor) * lag
         self.wrench_applied = self.lee.wrench(0.5 * (self.motor + new))
