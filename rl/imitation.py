@@ -7,7 +7,10 @@ flies the training env on the same corrupted ``policy`` observation the actor ge
    action and the actor its deterministic mean; a share ``beta`` of the envs, drawn per iteration, flies the
    teacher's action and the others the actor's (DAgger: the teacher labels the states the actor itself reaches;
    it is told the applied action, so that its filter predicts with the thrust the rotors really got). ``beta``
-   falls linearly from 1 to 0 over ``teacher_decay_iterations``. The actor's observation normaliser is updated
+   falls linearly from 1 to ``teacher_share_final`` over ``teacher_decay_iterations`` and stays there: the
+   teacher-flown envs keep the nominal landings in every chunk, where fitting the actor's own failures alone makes
+   it forget them (with ``teacher_share_final = 0``, in one run on ``--scenario robust``, the landings of the flown
+   episodes fell from 80-92 % to about 1 % within twenty iterations of the actor flying alone). The actor's observation normaliser is updated
    with every observation, and its recurrent state runs on into the next chunk;
 2. the actor's deterministic (tanh-bounded) mean is fitted to the teacher's actions in [-1, 1] by mean squared
    error over the chunk, ``epochs`` Adam steps, back-propagating through time over the chunk (an LSTM actor is
@@ -46,8 +49,11 @@ class ImitationCfg:
     epochs: int = 4
     """Adam steps on each chunk."""
     teacher_decay_iterations: int = 30
-    """Iterations over which the share of envs the teacher flies falls linearly from 1 to 0 (afterwards the actor
-    flies every env and the teacher only labels); 0: the actor flies from the start."""
+    """Iterations over which the share of envs the teacher flies falls linearly from 1 to ``teacher_share_final``
+    (0: from the start)."""
+    teacher_share_final: float = 0.5
+    """Share of the envs the teacher flies after the decay (the others fly the actor; the teacher labels all).
+    1: plain behaviour cloning."""
     learning_rate: float = 1.0e-3
     """Adam learning rate of the cloning."""
     action_std: float | None = 0.2
@@ -70,6 +76,8 @@ class ImitationCfg:
                 raise ValueError(f"{name} must be an integer >= {lo} (got {v!r})")
         if not (isinstance(self.learning_rate, (int, float)) and 0.0 < self.learning_rate <= 1.0):
             raise ValueError(f"learning_rate must be in (0, 1] (got {self.learning_rate!r})")
+        if not (isinstance(self.teacher_share_final, (int, float)) and 0.0 <= self.teacher_share_final <= 1.0):
+            raise ValueError(f"teacher_share_final must be in [0, 1] (got {self.teacher_share_final!r})")
         if self.action_std is not None and not (isinstance(self.action_std, (int, float))
                                                 and 1e-3 <= self.action_std <= 2.0):
             raise ValueError(f"action_std must be in [0.001, 2] or None (got {self.action_std!r})")
@@ -150,11 +158,12 @@ def clone_teacher(actor, env, cfg: ImitationCfg, log: Callable[[str], None] = pr
     t0 = time.time()
     for it in range(cfg.iterations):
         decay = cfg.teacher_decay_iterations
-        beta = max(0.0, 1.0 - it / decay) if decay > 0 else 0.0
+        final = float(cfg.teacher_share_final)
+        beta = final + (1.0 - final) * max(0.0, 1.0 - it / decay) if decay > 0 else final
         teacher_flies = (torch.rand(n, device=device) < beta)[:, None]
         hidden = _detached(actor.get_hidden_state())
         chunk, targets, dones = [], [], []
-        ended = torch.zeros(3, device=device)
+        ended = torch.zeros(6, device=device)  # episodes, landed, safe: actor-flown envs, then teacher-flown ones
         with torch.no_grad():
             for _ in range(cfg.steps_per_iteration):
                 label = teacher(obs).float().clamp(-1.0, 1.0)
@@ -168,7 +177,10 @@ def clone_teacher(actor, env, cfg: ImitationCfg, log: Callable[[str], None] = pr
                 obs, _, done, _ = env.step(action)
                 done = done.bool()
                 rec = env.last_episode
-                ended += torch.stack([done.sum(), (done & rec["landed"]).sum(), (done & rec["safe_landing"]).sum()])
+                for k, who in enumerate((~teacher_flies[:, 0], teacher_flies[:, 0])):
+                    d = done & who
+                    ended[3 * k:3 * k + 3] += torch.stack([d.sum(), (d & rec["landed"]).sum(),
+                                                           (d & rec["safe_landing"]).sum()])
                 dones.append(done)
                 teacher.reset(done)
                 actor.reset(done)
@@ -183,24 +195,32 @@ def clone_teacher(actor, env, cfg: ImitationCfg, log: Callable[[str], None] = pr
         losses.append(loss.detach().item())  # host syncs once per cloning iteration, outside the env step
         counts.append(tuple(ended.tolist()))
         if it == 0 or (it + 1) % 10 == 0 or it + 1 == cfg.iterations:
-            e, lnd, sf = (sum(c[i] for c in counts[-10:]) for i in range(3))
             log(f"[bc] {it + 1}/{cfg.iterations} action mse {losses[-1]:.5f}; teacher flies {beta:.2f} of the envs; "
-                f"last 10 iterations: {int(e)} episodes, landed {lnd / max(e, 1):.3f}, safe {sf / max(e, 1):.3f}")
+                f"last 10 iterations: {_rates(counts[-10:], 0)} (actor), {_rates(counts[-10:], 3)} (teacher)")
     if cfg.action_std is not None:
         set_action_std(actor, float(cfg.action_std))
     env.reset()
     actor.reset()
     e, lnd, sf = (sum(c[i] for c in counts[-10:]) for i in range(3))
+    te, tl, ts = (sum(c[i] for c in counts[-10:]) for i in range(3, 6))
     return {
         **cfg.to_dict(),
         "env_steps": cfg.iterations * cfg.steps_per_iteration * n,
         "wall_time_s": time.time() - t0,
         "action_mse_first": losses[0],
         "action_mse_last": losses[-1],
-        "episodes_last_10": int(e),
-        "success_rate_last_10": lnd / e if e else None,
-        "safe_landing_rate_last_10": sf / e if e else None,
+        "actor_episodes_last_10": int(e),
+        "actor_success_rate_last_10": lnd / e if e else None,
+        "actor_safe_landing_rate_last_10": sf / e if e else None,
+        "teacher_episodes_last_10": int(te),
+        "teacher_success_rate_last_10": tl / te if te else None,
+        "teacher_safe_landing_rate_last_10": ts / te if te else None,
     }
+
+
+def _rates(counts, i0: int) -> str:
+    e, lnd, sf = (sum(c[i] for c in counts) for i in range(i0, i0 + 3))
+    return f"{int(e)} episodes, landed {lnd / max(e, 1):.3f}, safe {sf / max(e, 1):.3f}"
 
 
 def freeze_actor_during_warmup(alg, iterations: int) -> None:

@@ -208,6 +208,33 @@ def test_ekf_gate_rejects_an_outlier():
     assert jump["gated"].max() < 0.01 and jump["naive"].min() > 0.1, jump
 
 
+def test_ekf_gated_skips_held_samples():
+    """10 Hz sample-and-hold at a 100 Hz filter: gated takes only the fresh samples as measurements (a held one
+    carries no news) and tracks better than naive, which re-counts each held sample ten times."""
+    n, steps, dt = 16, 400, 0.01
+    r, _, _, a_u, d, v = _synthetic(n, steps, dt, seed=3, noise=0.1)
+    hold = (torch.arange(steps) // 10) * 10
+    d, v = d[hold], v[hold]
+    est, acc = {}, {}
+    for mode in ("naive", "gated"):
+        ekf = RelativeDeckEkf(n, dt, EkfParams(noise_ratio=0.1), mode=mode)
+        rows, accepted = [], []
+        for k in range(steps):
+            ekf.step(d[k], v[k], torch.zeros(n, dtype=torch.bool), a_u[k].expand_as(d[k]))
+            rows.append(ekf.x.clone())
+            accepted.append(ekf.accepted.clone())
+        est[mode], acc[mode] = torch.stack(rows), torch.stack(accepted)
+    fresh = torch.arange(steps) % 10 == 0
+    late = slice(200, steps)
+    assert acc["gated"][late][fresh[late]].all() and not acc["gated"][late][~fresh[late]].any()
+    assert acc["naive"][late].all()
+    err = {m: (e[late, :, 0:3] - r[late, None]).norm(dim=2).pow(2).mean().sqrt() for m, e in est.items()}
+    assert err["gated"] < 0.85 * err["naive"], err
+    ekf.reset(torch.ones(n, dtype=torch.bool))  # after a reset the first frame counts, whatever it repeats
+    ekf.step(d[-1], v[-1], torch.zeros(n, dtype=torch.bool), a_u[-1].expand_as(d[-1]))
+    assert ekf.accepted.all()
+
+
 # ---------------------------------------------------------------------------------------------------
 # planner on hand-made estimates
 
@@ -283,6 +310,25 @@ def test_controller_interface_and_dropped_frames():
         LeeEkfController(env_cfg.quadrotor, layout, 4, "cpu", dt=0.5)
     with pytest.raises(ValueError, match="quat"):  # a layout without the terms it reads
         LeeEkfController(env_cfg.quadrotor, ObsLayout.from_specs("x", [("lin_vel", 3, "obs", "m/s", 1.0, "")]), 4)
+
+
+def test_controller_applied_re_advances_the_motor_model_with_the_given_actions():
+    """Where another pilot flew (teacher-student training), ``applied`` replaces the step's command in the internal
+    first-order motor model: T' = T0 + (T_cmd - T0) (1 - exp(-dt / tau)), tau_up or tau_down by direction."""
+    env_cfg = LandingEnvCfg(num_envs=2)
+    q = env_cfg.quadrotor
+    c = LeeEkfController(q, policy_layout(env_cfg), 2, "cpu", mode="gated", dt=0.01)
+    obs = torch.zeros(2, 13)
+    c.act(obs)
+    T0 = c._motor_start.clone()
+    assert torch.allclose(T0, torch.full_like(T0, q.hover_thrust))
+    c.applied(torch.tensor([[-1.0] * 4, [1.0] * 4]))  # motors off / full thrust
+    down = T0[0] * math.exp(-0.01 / q.tau_down)
+    up = q.thrust_max + (T0[1] - q.thrust_max) * math.exp(-0.01 / q.tau_up)
+    assert torch.allclose(c.motor[0], down, rtol=1e-5) and torch.allclose(c.motor[1], up, rtol=1e-5)
+    assert torch.allclose(c.wrench_applied[0, 0], 2.0 * (T0[0, 0] + down[0]), rtol=1e-5)  # mean over the step
+    c.applied(torch.tensor([[-1.0] * 4, [1.0] * 4]))  # idempotent: always from the step's start
+    assert torch.allclose(c.motor[0], down, rtol=1e-5)
 
 
 def _fly(scenario, mode, n=8, seed=0, max_s=15.0, settle_steps=100):

@@ -1,0 +1,97 @@
+"""Behaviour cloning (rl.imitation): the unroll matches the rollout path, cloning fits the teacher, the critic
+warm-up freezes the actor and holds the learning rate, and ``--teacher`` runs end to end."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+import torch
+
+from rl.imitation import ImitationCfg, clone_teacher, freeze_actor_during_warmup, sequence_means
+from rl.training import TrainOptions, make_runner
+
+
+def _runner(algo="rpo_full", num_envs=8, scenario="mdp"):
+    opts = TrainOptions(num_envs=num_envs, algo=algo, scenario=scenario, device="cpu", seed=0)
+    runner, env, _ = make_runner(opts, log_dir=None, logger_cfg="tensorboard")
+    return runner, env
+
+
+@pytest.mark.parametrize("algo", ["rpo_full", "ppo"])
+def test_sequence_means_match_the_rollout_inference(algo):
+    """The differentiable unroll gives the actor's own step-by-step means, including the state reset after an
+    episode end (rsl_rl zeroes the recurrent state of a done env before its next step)."""
+    runner, env = _runner(algo)
+    actor = runner.alg._raw_actor
+    g = torch.Generator().manual_seed(0)
+    obs, seq = env.reset(), []
+    for _ in range(10):
+        seq.append(obs)
+        obs, _, _, _ = env.step(torch.rand(env.num_envs, 4, generator=g) * 0.4 - 0.5)
+    dones = torch.zeros(10, env.num_envs, dtype=torch.bool)
+    dones[3, :3] = True
+    dones[6, 5] = True
+    with torch.no_grad():
+        actor.reset()
+        for t in range(4):  # a non-zero start state
+            actor(seq[t])
+        hidden = actor.get_hidden_state()
+        hidden = None if hidden is None else tuple(h.clone() for h in hidden)
+        expected = []
+        for t, o in enumerate(seq):
+            expected.append(actor(o))
+            actor.reset(dones[t])
+        got = sequence_means(actor, seq, dones, hidden)
+    assert got.shape == (10, env.num_envs, 4)
+    assert torch.allclose(got, torch.stack(expected), atol=1e-6)
+
+
+def test_cloning_fits_the_teacher_and_sets_the_std():
+    runner, env = _runner(num_envs=16)
+    actor = runner.alg._raw_actor
+    cfg = ImitationCfg(iterations=8, steps_per_iteration=32, epochs=4, action_std=0.15, critic_warmup=0)
+    logs = []
+    out = clone_teacher(actor, env, cfg, log=logs.append)
+    assert out["env_steps"] == 8 * 32 * 16
+    assert out["action_mse_last"] < 0.3 * out["action_mse_first"], out
+    assert torch.allclose(actor.distribution._current_std(), torch.full((4,), 0.15))
+    assert actor.get_hidden_state() is None  # cleared for RL
+    assert int(env.episode_length_buf.max()) == 0  # env reset for RL
+    assert logs[0].startswith("[bc] 1/8") and logs[-1].startswith("[bc] 8/8")
+
+
+def test_critic_warmup_freezes_the_actor_and_holds_the_learning_rate():
+    runner, env = _runner()
+    alg = runner.alg
+    actor0 = {k: v.clone() for k, v in alg._raw_actor.state_dict().items() if "normalizer" not in k}
+    critic0 = {k: v.clone() for k, v in alg._raw_critic.state_dict().items() if "normalizer" not in k}
+    lr0 = alg.learning_rate
+    freeze_actor_during_warmup(alg, 1)
+    runner.learn(num_learning_iterations=1)
+    actor1 = alg._raw_actor.state_dict()
+    assert all(torch.equal(actor1[k], v) for k, v in actor0.items())
+    assert any(not torch.equal(alg._raw_critic.state_dict()[k], v) for k, v in critic0.items())
+    assert alg.learning_rate == lr0 and alg.schedule == "adaptive"
+    assert all(p.requires_grad for p in alg._raw_actor.parameters())
+    runner.learn(num_learning_iterations=1)  # past the warm-up the actor learns
+    assert any(not torch.equal(alg._raw_actor.state_dict()[k], v) for k, v in actor0.items())
+
+
+def test_train_with_a_teacher_records_the_cloning(tmp_path):
+    from rl.cli import train
+
+    log = tmp_path / "run"
+    code = train.main(["--num_envs", "8", "--max_iterations", "2", "--device", "cpu", "--log_dir", str(log),
+                       "--teacher", "lee_ekf:gated", "--bc", "iterations=2", "steps_per_iteration=16",
+                       "critic_warmup=1", "action_std=0.25"])
+    assert code == 0
+    summary = json.loads((log / "summary.json").read_text())
+    im = summary["imitation"]
+    assert im["teacher"] == "lee_ekf:gated" and im["iterations"] == 2 and im["env_steps"] == 2 * 16 * 8
+    assert summary["env_steps"] == 2 * 16 * 8  # RL's own steps: 2 iterations x 16 steps x 8 envs
+    assert json.loads((log / "params" / "imitation.json").read_text())["critic_warmup"] == 1
+    ck = torch.load(log / "model_0.pt", weights_only=False)  # after the warm-up iteration: the cloned actor's std
+    std = ck["actor_state_dict"]["distribution.log_std_param"].exp()
+    assert torch.allclose(std, torch.full_like(std, 0.25)) and math.isclose(float(std[0]), 0.25, rel_tol=1e-5)
