@@ -4,13 +4,13 @@ A teacher (a controller of :data:`rl.evaluate.CONTROLLERS` other than ``policy``
 flies the training env on the same corrupted ``policy`` observation the actor gets. Each cloning iteration:
 
 1. for ``steps_per_iteration`` control steps in every env (episodes reset as in training) the teacher computes its
-   action and the actor its deterministic mean; a share ``beta`` of the envs, drawn per iteration, flies the
-   teacher's action and the others the actor's (DAgger: the teacher labels the states the actor itself reaches;
-   it is told the applied action, so that its filter predicts with the thrust the rotors really got). ``beta``
-   falls linearly from 1 to ``teacher_share_final`` over ``teacher_decay_iterations`` and stays there: the
-   teacher-flown envs keep the nominal landings in every chunk, where fitting the actor's own failures alone makes
-   it forget them (with ``teacher_share_final = 0``, in one run on ``--scenario robust``, the landings of the flown
-   episodes fell from 80-92 % to about 1 % within twenty iterations of the actor flying alone). The actor's observation normaliser is updated
+   action and the actor its deterministic mean. Who flies is drawn per episode: at each episode start the teacher
+   with probability ``beta``, else the actor (DAgger: the teacher labels the states the actor itself reaches; it
+   is told the applied action, so that its filter predicts with the thrust the rotors really got). ``beta`` falls
+   linearly from 1 to ``teacher_share_final`` over ``teacher_decay_iterations`` and stays there: the
+   teacher-flown episodes keep whole nominal landings in every chunk, where fitting the actor's own failures alone
+   makes it forget them (with ``teacher_share_final = 0``, in one run on ``--scenario robust``, the landings of the
+   flown episodes fell from 80-92 % to about 1 % within twenty iterations of the actor flying alone). The actor's observation normaliser is updated
    with every observation, and its recurrent state runs on into the next chunk;
 2. the actor's deterministic (tanh-bounded) mean is fitted to the teacher's actions in [-1, 1] by mean squared
    error over the chunk, ``epochs`` Adam steps, back-propagating through time over the chunk (an LSTM actor is
@@ -49,11 +49,11 @@ class ImitationCfg:
     epochs: int = 4
     """Adam steps on each chunk."""
     teacher_decay_iterations: int = 30
-    """Iterations over which the share of envs the teacher flies falls linearly from 1 to ``teacher_share_final``
-    (0: from the start)."""
+    """Iterations over which the probability that the teacher flies a new episode falls linearly from 1 to
+    ``teacher_share_final`` (0: from the start)."""
     teacher_share_final: float = 0.5
-    """Share of the envs the teacher flies after the decay (the others fly the actor; the teacher labels all).
-    1: plain behaviour cloning."""
+    """Probability that the teacher flies an episode, after the decay (the actor flies the others; the teacher
+    labels all). 1: plain behaviour cloning."""
     learning_rate: float = 1.0e-3
     """Adam learning rate of the cloning."""
     action_std: float | None = 0.2
@@ -160,7 +160,8 @@ def clone_teacher(actor, env, cfg: ImitationCfg, log: Callable[[str], None] = pr
         decay = cfg.teacher_decay_iterations
         final = float(cfg.teacher_share_final)
         beta = final + (1.0 - final) * max(0.0, 1.0 - it / decay) if decay > 0 else final
-        teacher_flies = (torch.rand(n, device=device) < beta)[:, None]
+        if it == 0:
+            teacher_flies = torch.ones(n, 1, dtype=torch.bool, device=device)
         hidden = _detached(actor.get_hidden_state())
         chunk, targets, dones = [], [], []
         ended = torch.zeros(6, device=device)  # episodes, landed, safe: actor-flown envs, then teacher-flown ones
@@ -184,6 +185,8 @@ def clone_teacher(actor, env, cfg: ImitationCfg, log: Callable[[str], None] = pr
                 dones.append(done)
                 teacher.reset(done)
                 actor.reset(done)
+                redraw = torch.rand(n, device=device) < beta  # the pilot of each new episode
+                teacher_flies = torch.where(done[:, None], redraw[:, None], teacher_flies)
         target = torch.stack(targets)
         done_t = torch.stack(dones)
         for _ in range(cfg.epochs):
@@ -195,7 +198,8 @@ def clone_teacher(actor, env, cfg: ImitationCfg, log: Callable[[str], None] = pr
         losses.append(loss.detach().item())  # host syncs once per cloning iteration, outside the env step
         counts.append(tuple(ended.tolist()))
         if it == 0 or (it + 1) % 10 == 0 or it + 1 == cfg.iterations:
-            log(f"[bc] {it + 1}/{cfg.iterations} action mse {losses[-1]:.5f}; teacher flies {beta:.2f} of the envs; "
+            log(f"[bc] {it + 1}/{cfg.iterations} action mse {losses[-1]:.5f}; teacher flies "
+                f"{teacher_flies.float().mean().item():.2f} of the envs (p {beta:.2f} per new episode); "
                 f"last 10 iterations: {_rates(counts[-10:], 0)} (actor), {_rates(counts[-10:], 3)} (teacher)")
     if cfg.action_std is not None:
         set_action_std(actor, float(cfg.action_std))
