@@ -1,4 +1,4 @@
-"""Behaviour cloning of a teacher controller into the actor, before RL (``uav-warp-train --teacher lee_ekf:gated``).
+"""Behaviour cloning (DAgger) of a teacher controller into the actor, before RL (``uav-warp-train --teacher ...``).
 
 A teacher (a controller of :data:`rl.evaluate.CONTROLLERS` other than ``policy``; the gated Lee-EKF baseline)
 flies the training env on the same corrupted ``policy`` observation the actor gets. Each cloning iteration:
@@ -7,21 +7,22 @@ flies the training env on the same corrupted ``policy`` observation the actor ge
    action and the actor its deterministic mean. Who flies is drawn per episode: at each episode start the teacher
    with probability ``beta``, else the actor (DAgger: the teacher labels the states the actor itself reaches; it
    is told the applied action, so that its filter predicts with the thrust the rotors really got). ``beta`` falls
-   linearly from 1 to ``teacher_share_final`` over ``teacher_decay_iterations`` and stays there: the
-   teacher-flown episodes keep whole nominal landings in every chunk, where fitting the actor's own failures alone
-   makes it forget them (with ``teacher_share_final = 0``, in one run on ``--scenario robust``, the landings of the
-   flown episodes fell from 80-92 % to about 1 % within twenty iterations of the actor flying alone). The actor's observation normaliser is updated
-   with every observation, and its recurrent state runs on into the next chunk;
+   linearly from 1 to ``teacher_share_final`` over ``teacher_decay_iterations`` and stays there. The actor's
+   observation normaliser is updated with every observation, and its recurrent state runs on into the next chunk;
 2. the actor's deterministic (tanh-bounded) mean is fitted to the teacher's actions in [-1, 1] by mean squared
    error over the chunk, ``epochs`` Adam steps, back-propagating through time over the chunk (an LSTM actor is
    unrolled step by step from its state at the chunk's start; the state is zeroed after every episode end, as
    rsl_rl does in its rollouts).
 
-Plain behaviour cloning (the teacher flies every step: ``teacher_decay_iterations >= iterations``) fits the
-teacher's own state distribution only, and the actor then drifts off it: on the landing task such a clone lands a
-few percent of the validation trials. RL then starts from the cloned actor: :attr:`ImitationCfg.action_std` sets the std its rollouts explore with, and
-:attr:`ImitationCfg.critic_warmup` trains only the (fresh) critic for the first RL iterations, so that the
-first policy updates use a value function of the cloned policy instead of a random one.
+Why the mixture: plain behaviour cloning (``teacher_share_final = 1``) fits the teacher's own state distribution
+only, and the actor drifts off it (such a clone landed 2-4 of 100 validation trials on the landing task); with
+``teacher_share_final = 0`` the actor is fitted to its own failures alone and forgets the nominal landings (in one
+run the landings of the flown episodes fell from 80-92 % to about 1 % within twenty iterations). Keeping the
+teacher on a share of the episodes keeps whole nominal landings in every chunk.
+
+RL then starts from the cloned actor: :attr:`ImitationCfg.action_std` sets the std its rollouts explore with, and
+:attr:`ImitationCfg.critic_warmup` trains only the (fresh) critic for the first RL iterations, so that the first
+policy updates use a value function of the cloned policy instead of a random one.
 """
 
 from __future__ import annotations
