@@ -111,7 +111,7 @@ def parse_args(argv: list[str] | None = None) -> TrainOptions:
         try:
             imitation = imitation_cfg(a.teacher, **bc)
         except ValueError as e:
-            parser.error(f"{'--teacher' if str(e).startswith('teacher') else '--bc'}: {e}")
+            parser.error(f"{'--teacher' if str(e).startswith('teacher must') else '--bc'}: {e}")
     try:
         dist, device, seed = distributed_setup(a.distributed, a.device, a.seed)
         device = resolve_device(device)
