@@ -36,6 +36,8 @@ from typing import Any, Callable
 import torch
 from rsl_rl.models import MLPModel
 
+from rl.runner import detached_copy
+
 
 @dataclass
 class ImitationCfg:
@@ -98,14 +100,6 @@ def imitation_cfg(teacher: str, **overrides: Any) -> ImitationCfg:
     return cfg
 
 
-def _detached(hidden):
-    if hidden is None:
-        return None
-    if isinstance(hidden, tuple):
-        return tuple(h.detach().clone() for h in hidden)
-    return hidden.detach().clone()
-
-
 def _mask(hidden, keep: torch.Tensor):
     """Zero the recurrent state of the envs where ``keep`` is 0 (not in place: the graph needs the old one)."""
     k = keep[None, :, None]
@@ -156,14 +150,12 @@ def clone_teacher(actor, env, cfg: ImitationCfg, log: Callable[[str], None] = pr
     losses: list[float] = []
     counts: list[tuple[float, float, float]] = []  # (episodes, landed, safe) ended per iteration
     n = env.num_envs
+    decay, final = cfg.teacher_decay_iterations, float(cfg.teacher_share_final)
+    teacher_flies = torch.ones(n, 1, dtype=torch.bool, device=device)  # the pilot of each env's episode
     t0 = time.time()
     for it in range(cfg.iterations):
-        decay = cfg.teacher_decay_iterations
-        final = float(cfg.teacher_share_final)
         beta = final + (1.0 - final) * max(0.0, 1.0 - it / decay) if decay > 0 else final
-        if it == 0:
-            teacher_flies = torch.ones(n, 1, dtype=torch.bool, device=device)
-        hidden = _detached(actor.get_hidden_state())
+        hidden = detached_copy(actor.get_hidden_state(), device)
         chunk, targets, dones = [], [], []
         ended = torch.zeros(6, device=device)  # episodes, landed, safe: actor-flown envs, then teacher-flown ones
         with torch.no_grad():
@@ -206,8 +198,8 @@ def clone_teacher(actor, env, cfg: ImitationCfg, log: Callable[[str], None] = pr
         set_action_std(actor, float(cfg.action_std))
     env.reset()
     actor.reset()
-    e, lnd, sf = (sum(c[i] for c in counts[-10:]) for i in range(3))
-    te, tl, ts = (sum(c[i] for c in counts[-10:]) for i in range(3, 6))
+    e, lnd, sf = _window(counts[-10:], 0)
+    te, tl, ts = _window(counts[-10:], 3)
     return {
         **cfg.to_dict(),
         "env_steps": cfg.iterations * cfg.steps_per_iteration * n,
@@ -223,8 +215,14 @@ def clone_teacher(actor, env, cfg: ImitationCfg, log: Callable[[str], None] = pr
     }
 
 
-def _rates(counts, i0: int) -> str:
+def _window(counts, i0: int) -> tuple[float, float, float]:
+    """(episodes, landed, safe) summed over ``counts`` for the pilot whose columns start at ``i0``."""
     e, lnd, sf = (sum(c[i] for c in counts) for i in range(i0, i0 + 3))
+    return e, lnd, sf
+
+
+def _rates(counts, i0: int) -> str:
+    e, lnd, sf = _window(counts, i0)
     return f"{int(e)} episodes, landed {lnd / max(e, 1):.3f}, safe {sf / max(e, 1):.3f}"
 
 

@@ -26,11 +26,12 @@ def _models(alg) -> dict[str, torch.nn.Module]:
     return {"actor": alg._raw_actor, "critic": alg._raw_critic}
 
 
-def _to(x, device):
+def detached_copy(x, device):
+    """A detached copy on ``device`` of a tensor, a tuple / list of them (an LSTM state) or None."""
     if x is None:
         return None
     if isinstance(x, (tuple, list)):
-        return type(x)(_to(v, device) for v in x)
+        return type(x)(detached_copy(v, device) for v in x)
     return x.detach().to(device).clone()
 
 
@@ -67,7 +68,7 @@ class LandingRunner(OnPolicyRunner):
         hidden = {}
         for name, model in _models(self.alg).items():
             if hasattr(model, "get_hidden_state"):
-                hidden[name] = _to(model.get_hidden_state(), "cpu")
+                hidden[name] = detached_copy(model.get_hidden_state(), "cpu")
         return {
             "env": env_state,
             "hidden": hidden,
@@ -88,7 +89,7 @@ class LandingRunner(OnPolicyRunner):
             return False
         for name, model in _models(self.alg).items():
             if name in state["hidden"] and hasattr(model, "rnn"):
-                model.rnn.hidden_state = _to(state["hidden"][name], self.device)
+                model.rnn.hidden_state = detached_copy(state["hidden"][name], self.device)
         torch.set_rng_state(state["torch_rng"])
         if state.get("cuda_rng") is not None and torch.cuda.is_available():
             torch.cuda.set_rng_state_all(state["cuda_rng"])

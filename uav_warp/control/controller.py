@@ -31,6 +31,7 @@ from uav_warp.obs_layout import ObsLayout
 from uav_warp.params import GRAVITY, QuadrotorParams
 
 from .ekf import EkfParams, RelativeDeckEkf
+from .held import HeldSamples
 from .lee import LeeController, LeeGains, quat_mul, quat_normalize, quat_to_rotmat, yaw_of_rotmat
 from .planner import LANDED, WAIT, LandingPlanner, PlannerParams
 
@@ -88,8 +89,8 @@ class LeeEkfController:
         """Estimated actual rotor thrusts at the start of the coming step [N]."""
         self.wrench_applied = torch.zeros(n, 4, dtype=f32, device=dev)
         """Mean wrench [f, M] the rotors gave over the last step (the model's input)."""
-        self.last_att = torch.full((n, 7), float("nan"), dtype=f32, device=dev)
-        """``[q, w]`` of the last non-empty frame (NaN after a reset), to recognise held samples (gated)."""
+        self.held = HeldSamples(n, 7, dev)
+        """``[q, w]`` of the last non-empty frame, to recognise held samples (gated)."""
         self._q_identity = torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=f32, device=dev)
         self._hover_wrench = torch.tensor([4.0 * quad.hover_thrust, 0.0, 0.0, 0.0], dtype=f32, device=dev)
         self.reset()
@@ -111,7 +112,7 @@ class LeeEkfController:
         self.motor = torch.where(m, torch.full_like(self.motor, hover), self.motor)  # the env resets to hover
         self._motor_start = self.motor
         self.wrench_applied = torch.where(m, self._hover_wrench, self.wrench_applied)
-        self.last_att = torch.where(m, torch.full_like(self.last_att, float("nan")), self.last_att)
+        self.held.reset(mask)
 
     def __call__(self, obs) -> torch.Tensor:
         """``act`` on a TensorDict with a ``policy`` group (as the evaluator passes) or on the tensor."""
@@ -136,9 +137,7 @@ class LeeEkfController:
         use = self.ekf.usable(empty)
         use_q, use_w = use, use
         if self.mode == "gated":  # a held sample is no measurement
-            use_q = use & (q != self.last_att[:, 0:4]).any(1)
-            use_w = use & (w != self.last_att[:, 4:7]).any(1)
-            self.last_att = torch.where(use[:, None], torch.cat([q, w], 1), self.last_att)
+            use_q, use_w = self.held.fresh((q, w), use)
         self.q = torch.where(use_q[:, None], q, q_pred)
         self.omega = torch.where(use_w[:, None], w, w_pred)
         R = quat_to_rotmat(self.q)

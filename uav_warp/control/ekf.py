@@ -42,6 +42,8 @@ from dataclasses import dataclass
 
 import torch
 
+from .held import HeldSamples
+
 MODES = ("naive", "gated")
 
 # chi-square quantiles with 3 degrees of freedom
@@ -127,8 +129,8 @@ class RelativeDeckEkf:
         """Per block (position, velocity): was the last frame used as a measurement."""
         self.nis = torch.zeros(num_envs, 2, device=dev, dtype=f32)
         """Per block: normalised innovation squared of the last frame."""
-        self.last_z = torch.full((num_envs, 6), float("nan"), device=dev, dtype=f32)
-        """``[d, v]`` of the last non-empty frame (NaN after a reset), to recognise held samples (gated)."""
+        self.held = HeldSamples(num_envs, 6, dev)
+        """``[d, v]`` of the last non-empty frame, to recognise held samples (gated)."""
 
     # -- views ------------------------------------------------------------------------------------------
 
@@ -157,7 +159,7 @@ class RelativeDeckEkf:
             mask = torch.ones(self.n, dtype=torch.bool, device=self.device)
         mask = mask.to(self.device, torch.bool)
         self.initialized &= ~mask
-        self.last_z = torch.where(mask[:, None], torch.full_like(self.last_z, float("nan")), self.last_z)
+        self.held.reset(mask)
         self.rejects = torch.where(mask[:, None], torch.zeros_like(self.rejects), self.rejects)
 
     def _noise_std(self, h: torch.Tensor, z: torch.Tensor, floor: float) -> torch.Tensor:
@@ -194,10 +196,9 @@ class RelativeDeckEkf:
         self.initialized |= fresh
         live = use & self.initialized & ~fresh
         live_p, live_v = live, live
-        if self.mode == "gated":  # a held sample is no measurement (NaN after a reset: always new)
-            live_p = live & (d != self.last_z[:, 0:3]).any(1)
-            live_v = live & (v != self.last_z[:, 3:6]).any(1)
-            self.last_z = torch.where(use[:, None], torch.cat([d, v], 1), self.last_z)
+        if self.mode == "gated":  # a held sample is no measurement
+            fresh_p, fresh_v = self.held.fresh((d, v), use)
+            live_p, live_v = live & fresh_p, live & fresh_v
         acc_p = self._block_update(0, d, self.p.pos_floor, live_p)
         acc_v = self._block_update(6, v, self.p.vel_floor, live_v)
         self.accepted = torch.stack([acc_p | fresh, acc_v | fresh], 1)
