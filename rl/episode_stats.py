@@ -6,7 +6,7 @@ once every ``num_steps_per_env`` steps (one rsl_rl rollout), adds the exact rate
 ended during that rollout to ``extras["log"]`` as ``Landing/<name>`` (rsl_rl logs "/"-keys verbatim to
 TensorBoard / W&B). It also keeps the per-iteration counts for the run summary.
 
-Everything else (attributes, ``episode_length_buf`` assignment, ``cfg``) is forwarded to the wrapped env.
+Everything else is forwarded to the wrapped env (:class:`rl.env_wrapper.VecEnvWrapper`).
 """
 
 from __future__ import annotations
@@ -18,6 +18,8 @@ from tensordict import TensorDict
 
 from rsl_rl.env import VecEnv
 
+from rl.env_wrapper import VecEnvWrapper
+
 OUTCOMES = ("landed", "crashed", "out_of_range", "time_out", "safe_landing")
 """Episode outcome flags counted (keys of ``env.last_episode``; one it lacks counts 0): ``landed`` is the paper's
 success criterion, ``safe_landing`` the soft landing that stays on the deck."""
@@ -26,7 +28,7 @@ RATE_NAMES = {"landed": "success_rate", "crashed": "crash_rate", "out_of_range":
               "time_out": "time_out_rate", "safe_landing": "safe_landing_rate"}
 
 
-class LandingStatsEnv(VecEnv):
+class LandingStatsEnv(VecEnvWrapper):
     """Wrap a landing ``VecEnv`` and log landing outcome rates once per rollout.
 
     Args:
@@ -35,52 +37,14 @@ class LandingStatsEnv(VecEnv):
     """
 
     def __init__(self, env: VecEnv, num_steps_per_env: int) -> None:
-        self.env = env
+        super().__init__(env)
         self.num_steps_per_env = int(num_steps_per_env)
         self._steps = 0
         self._acc: torch.Tensor | None = None  # [episodes, *OUTCOMES, reward_sum] on the env device
         self.history: list[dict[str, float]] = []
         """One dict per completed rollout: ``episodes``, outcome counts, ``mean_step_reward``."""
 
-    # --- forwarded VecEnv attributes -------------------------------------------------------------------
-    @property
-    def num_envs(self) -> int:  # type: ignore[override]
-        return self.env.num_envs
-
-    @property
-    def num_actions(self) -> int:  # type: ignore[override]
-        return self.env.num_actions
-
-    @property
-    def max_episode_length(self):  # type: ignore[override]
-        return self.env.max_episode_length
-
-    @property
-    def device(self):  # type: ignore[override]
-        return self.env.device
-
-    @property
-    def cfg(self):  # type: ignore[override]
-        return self.env.cfg
-
-    @property
-    def episode_length_buf(self) -> torch.Tensor:  # type: ignore[override]
-        return self.env.episode_length_buf
-
-    @episode_length_buf.setter
-    def episode_length_buf(self, value: torch.Tensor) -> None:
-        self.env.episode_length_buf = value
-
-    def __getattr__(self, name: str) -> Any:
-        # Only called for attributes not found on the wrapper itself.
-        if name == "env":
-            raise AttributeError(name)
-        return getattr(self.env, name)
-
     # --- VecEnv API ---------------------------------------------------------------------------------------
-    def get_observations(self) -> TensorDict:
-        return self.env.get_observations()
-
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         obs, rewards, dones, extras = self.env.step(actions)
         self._accumulate(rewards)

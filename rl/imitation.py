@@ -35,8 +35,15 @@ from typing import Any, Callable
 
 import torch
 from rsl_rl.models import MLPModel
+from rsl_rl.utils import unpad_trajectories
 
+from rl.env_wrapper import VecEnvWrapper
 from rl.runner import detached_copy
+
+TEACHER_GROUP = "teacher"
+"""Observation group :class:`TeacherLabelEnv` adds: the teacher's action (N, 4) in [-1, 1] for the ``policy``
+observation of the same step. No model reads it (``obs_groups`` name ``policy`` and ``critic`` only); rsl_rl's
+rollout storage keeps it with the other groups, which is how the labels reach the update."""
 
 
 @dataclass
@@ -46,7 +53,8 @@ class ImitationCfg:
     teacher: str = "lee_ekf:gated"
     """Controller name of :data:`rl.evaluate.CONTROLLERS` (not ``policy``)."""
     iterations: int = 100
-    """Cloning iterations (each one chunk of teacher flight per env and ``epochs`` gradient steps)."""
+    """Cloning iterations (each one chunk of teacher flight per env and ``epochs`` gradient steps). 0: no cloning
+    (e.g. RL from an ``--init_from`` clone with the imitation term of ``rl_coef``)."""
     steps_per_iteration: int = 64
     """Teacher control steps per env per iteration (0.64 s at 100 Hz); also the BPTT length."""
     epochs: int = 4
@@ -64,6 +72,11 @@ class ImitationCfg:
     The config's 0.5 explores around hover from scratch; around a cloned landing it would mostly undo it."""
     critic_warmup: int = 20
     """First RL iterations in which only the critic learns (the actor is frozen, the lr schedule held)."""
+    rl_coef: float = 0.0
+    """Weight of the imitation term kept in the RL loss: ``rl_coef * MSE(actor mean, teacher action)`` over every
+    sample of each PPO mini-batch, the teacher labelling the RL rollouts' own observations (0: off)."""
+    rl_coef_decay_iterations: int = 0
+    """RL iterations after the critic warm-up over which ``rl_coef`` falls linearly to 0 (0: it stays)."""
 
     def validate(self) -> None:
         """``ValueError`` naming the field and its range."""
@@ -72,8 +85,8 @@ class ImitationCfg:
         teachers = [k for k in CONTROLLERS if k != "policy"]
         if self.teacher not in teachers:
             raise ValueError(f"teacher must be one of {', '.join(teachers)} (got {self.teacher!r})")
-        for name, lo in (("iterations", 1), ("steps_per_iteration", 1), ("epochs", 1), ("teacher_decay_iterations", 0),
-                         ("critic_warmup", 0)):
+        for name, lo in (("iterations", 0), ("steps_per_iteration", 1), ("epochs", 1), ("teacher_decay_iterations", 0),
+                         ("critic_warmup", 0), ("rl_coef_decay_iterations", 0)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < lo:
                 raise ValueError(f"{name} must be an integer >= {lo} (got {v!r})")
@@ -81,6 +94,9 @@ class ImitationCfg:
             raise ValueError(f"learning_rate must be in (0, 1] (got {self.learning_rate!r})")
         if not (isinstance(self.teacher_share_final, (int, float)) and 0.0 <= self.teacher_share_final <= 1.0):
             raise ValueError(f"teacher_share_final must be in [0, 1] (got {self.teacher_share_final!r})")
+        if isinstance(self.rl_coef, bool) or not (isinstance(self.rl_coef, (int, float))
+                                                  and 0.0 <= self.rl_coef <= 1e4):
+            raise ValueError(f"rl_coef must be in [0, 1e4] (got {self.rl_coef!r})")
         if self.action_std is not None and not (isinstance(self.action_std, (int, float))
                                                 and 1e-3 <= self.action_std <= 2.0):
             raise ValueError(f"action_std must be in [0.001, 2] or None (got {self.action_std!r})")
@@ -255,5 +271,124 @@ def freeze_actor_during_warmup(alg, iterations: int) -> None:
     alg.update = warmup_update
 
 
-__all__ = ["ImitationCfg", "clone_teacher", "freeze_actor_during_warmup", "imitation_cfg", "sequence_means",
+class TeacherLabelEnv(VecEnvWrapper):
+    """The training env with the teacher's action for every observation, as the observation group
+    :data:`TEACHER_GROUP`.
+
+    The teacher flies nothing: at each step it is told the action the policy applied
+    (:meth:`~uav_warp.control.controller.LeeEkfController.applied`), its state is reset with the env's, and it
+    computes its action for the new ``policy`` observation. All of it runs on the env's device, with no host sync.
+
+    Args:
+        env: The raw landing env (the teacher is built on its config).
+        teacher: Controller name of :data:`rl.evaluate.CONTROLLERS` (not ``policy``).
+    """
+
+    def __init__(self, env, teacher: str) -> None:
+        from rl.evaluate import CONTROLLERS
+
+        super().__init__(env)
+        self.teacher = CONTROLLERS[teacher](env, None, str(env.device))
+        self._obs = None  # the last observation, labelled
+
+    def _labelled(self, obs):
+        obs[TEACHER_GROUP] = self.teacher(obs).float().clamp(-1.0, 1.0)
+        self._obs = obs
+        return obs
+
+    def restart_teacher(self) -> None:
+        """The env was driven or restored past this wrapper (cloning, ``load_state_dict``): the teacher restarts
+        and labels the env's current observation at the next :meth:`get_observations`."""
+        self._obs = None
+
+    def load_state_dict(self, state) -> None:
+        self.env.load_state_dict(state)
+        self.restart_teacher()
+
+    def get_observations(self):
+        """The current observation with its label (computed once per step: the teacher's filter advances with
+        every call)."""
+        if self._obs is None:
+            self.teacher.reset()
+            return self._labelled(self.env.get_observations())
+        return self._obs.clone()
+
+    def reset(self):
+        obs = self.env.reset()
+        self.teacher.reset()
+        return self._labelled(obs)
+
+    def step(self, actions: torch.Tensor):
+        self.teacher.applied(actions)
+        obs, rewards, dones, extras = self.env.step(actions)
+        self.teacher.reset(dones.bool())
+        return self._labelled(obs), rewards, dones, extras
+
+
+class RLImitationLoss:
+    """The imitation term of the RL loss, through the auxiliary-loss hook of rsl_rl's ``PPO.update``.
+
+    ``PPO.update`` (rsl_rl 5.5.1) adds ``symmetry.mirror_loss_coeff * symmetry.compute_loss(actor, batch, n)`` to
+    every mini-batch's loss when ``symmetry.use_mirror_loss`` is set, after ``symmetry.augment_batch(batch, n)``;
+    this object fills that slot (``alg.symmetry``) without any augmentation. :meth:`compute_loss` reads the mean the
+    update's own forward pass has just computed (``actor.output_mean``, tanh-bounded, unshifted under RPO) and the
+    teacher's actions stored with the observations (group :data:`TEACHER_GROUP`), un-padded like the actions for a
+    recurrent actor, and returns their mean squared error. ``mirror_loss_coeff`` is the current weight
+    (:func:`keep_imitation_in_rl` sets it before each update).
+    """
+
+    use_data_augmentation = False
+    use_mirror_loss = True
+
+    def __init__(self, coef: float) -> None:
+        self.mirror_loss_coeff = float(coef)
+
+    def augment_batch(self, batch, original_batch_size: int) -> None:
+        """No augmentation."""
+
+    def compute_loss(self, actor, batch, original_batch_size: int) -> torch.Tensor:
+        labels = batch.observations[TEACHER_GROUP]
+        if batch.masks is not None and getattr(actor, "is_recurrent", False):
+            labels = unpad_trajectories(labels, batch.masks)
+        return torch.nn.functional.mse_loss(actor.output_mean, labels.to(actor.output_mean.dtype))
+
+
+def rl_coef_at(cfg: ImitationCfg, update: int) -> float:
+    """Weight of the imitation term at RL update ``update`` (0-based, counted from the run's first iteration):
+    ``rl_coef`` through the critic warm-up, then falling linearly to 0 over ``rl_coef_decay_iterations``."""
+    k = update - cfg.critic_warmup
+    if cfg.rl_coef_decay_iterations <= 0 or k <= 0:
+        return float(cfg.rl_coef)
+    return float(cfg.rl_coef) * max(0.0, 1.0 - k / cfg.rl_coef_decay_iterations)
+
+
+def keep_imitation_in_rl(alg, cfg: ImitationCfg, first_update: int = 0) -> None:
+    """Add the imitation term (:class:`RLImitationLoss`, weight :func:`rl_coef_at`) to ``alg``'s PPO loss; the
+    rollouts must come from a :class:`TeacherLabelEnv`. Each update's dict gains ``imitation`` (the mean MSE over
+    its mini-batches; rsl_rl logs it as ``Loss/imitation``) and ``imitation_coef``. ``first_update``: the iteration
+    the run starts at (a resumed run continues the schedule)."""
+    if cfg.rl_coef <= 0.0:
+        return
+    if alg.symmetry is not None:
+        raise ValueError("rl_coef: the imitation term uses rsl_rl's auxiliary-loss slot, which symmetry_cfg already "
+                         "takes")
+    term = RLImitationLoss(rl_coef_at(cfg, first_update))
+    alg.symmetry = term
+    update = alg.update
+    count = {"n": int(first_update)}
+
+    def imitating_update():
+        coef = rl_coef_at(cfg, count["n"])
+        term.mirror_loss_coeff = coef
+        count["n"] += 1
+        losses = update()
+        losses["imitation"] = losses.pop("symmetry")
+        losses["imitation_coef"] = coef
+        return losses
+
+    alg.update = imitating_update
+
+
+__all__ = ["ImitationCfg", "RLImitationLoss", "TEACHER_GROUP", "TeacherLabelEnv", "clone_teacher",
+           "freeze_actor_during_warmup", "imitation_cfg", "keep_imitation_in_rl", "rl_coef_at", "sequence_means",
            "set_action_std"]

@@ -35,7 +35,8 @@ import torch
 from rl.checkpoint import SMALL_FORMAT, CheckpointError, load_checkpoint, read_checkpoint_file, save_small_checkpoint
 from rl.configs import DEFAULT_ALGO, make_agent_cfg
 from rl.episode_stats import LandingStatsEnv
-from rl.imitation import ImitationCfg, clone_teacher, freeze_actor_during_warmup
+from rl.imitation import (ImitationCfg, TeacherLabelEnv, clone_teacher, freeze_actor_during_warmup,
+                          keep_imitation_in_rl, set_action_std)
 from uav_warp import atomic
 
 WANDB_PROJECT = "uav-warp"
@@ -189,7 +190,10 @@ def make_runner(args: TrainOptions, log_dir: str | None, logger_cfg: Any = "tens
     q = getattr(env.cfg, "quadrotor", None)
     if q is not None and "init_mean" not in dist_over and "init_mean" in agent_cfg["actor"].get("distribution_cfg", {}):
         agent_cfg["actor"]["distribution_cfg"]["init_mean"] = q.hover_action
-    stats_env = LandingStatsEnv(env, agent_cfg["num_steps_per_env"])
+    rollout_env = env
+    if args.imitation is not None and args.imitation.rl_coef > 0.0:
+        rollout_env = TeacherLabelEnv(env, args.imitation.teacher)  # the teacher labels the RL rollouts
+    stats_env = LandingStatsEnv(rollout_env, agent_cfg["num_steps_per_env"])
     return LandingRunner(stats_env, agent_cfg, log_dir=log_dir, device=args.device), env, agent_cfg
 
 
@@ -224,11 +228,19 @@ def train(args: TrainOptions):
     if args.imitation is not None:
         if dist["is_main"]:
             write_json(os.path.join(log_dir, "params", "imitation.json"), args.imitation.to_dict())
+        cfg = args.imitation
         if args.resume:
             print("[train] --resume: the teacher was cloned at the start of the resumed run; not cloned again")
-        else:
-            imitation = clone_teacher(runner.alg._raw_actor, env, args.imitation)
-        freeze_actor_during_warmup(runner.alg, args.imitation.critic_warmup - runner.current_learning_iteration)
+        elif cfg.iterations > 0:
+            imitation = clone_teacher(runner.alg._raw_actor, env, cfg)
+        else:  # RL with the teacher's term only (e.g. from an --init_from clone)
+            if cfg.action_std is not None:
+                set_action_std(runner.alg._raw_actor, float(cfg.action_std))
+            imitation = {**cfg.to_dict(), "env_steps": 0, "wall_time_s": 0.0}
+        if isinstance(runner.env.env, TeacherLabelEnv):
+            runner.env.env.restart_teacher()
+        freeze_actor_during_warmup(runner.alg, cfg.critic_warmup - runner.current_learning_iteration)
+        keep_imitation_in_rl(runner.alg, cfg, runner.current_learning_iteration)
 
     # Count completed policy updates (exact even when interrupted mid-iteration).
     updates = {"n": 0}
