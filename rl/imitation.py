@@ -23,6 +23,13 @@ teacher on a share of the episodes keeps whole nominal landings in every chunk.
 RL then starts from the cloned actor: :attr:`ImitationCfg.action_std` sets the std its rollouts explore with, and
 :attr:`ImitationCfg.critic_warmup` trains only the (fresh) critic for the first RL iterations, so that the first
 policy updates use a value function of the cloned policy instead of a random one.
+
+With :attr:`ImitationCfg.rl_coef` > 0 the teacher also stays in the RL loss: :class:`TeacherLabelEnv` runs it
+beside the policy on every rollout step (it flies nothing; it is told the applied action) and stores its action as
+the observation group :data:`TEACHER_GROUP`, and :class:`RLImitationLoss` adds ``rl_coef * MSE(actor mean, teacher
+action)`` to every PPO mini-batch (DAgger on the RL policy's own states, weighed against the policy gradient).
+``rl_coef_decay_iterations`` fades it out after the warm-up. ``iterations = 0`` skips the cloning, e.g. to run RL
+with the term from an ``--init_from`` clone.
 """
 
 from __future__ import annotations
@@ -97,6 +104,8 @@ class ImitationCfg:
         if isinstance(self.rl_coef, bool) or not (isinstance(self.rl_coef, (int, float))
                                                   and 0.0 <= self.rl_coef <= 1e4):
             raise ValueError(f"rl_coef must be in [0, 1e4] (got {self.rl_coef!r})")
+        if self.iterations == 0 and not self.rl_coef > 0.0:
+            raise ValueError("iterations=0 (no cloning) needs rl_coef > 0, else the teacher is not used")
         if self.action_std is not None and not (isinstance(self.action_std, (int, float))
                                                 and 1e-3 <= self.action_std <= 2.0):
             raise ValueError(f"action_std must be in [0.001, 2] or None (got {self.action_std!r})")

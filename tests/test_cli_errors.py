@@ -56,7 +56,11 @@ CASES = [
     (train, ["--bc", "iterations=5"], "--bc"),
     (train, ["--teacher", "policy"], "--teacher"),
     (train, ["--teacher", "autopilot"], "--teacher"),
-    (train, ["--teacher", "lee_ekf:gated", "--bc", "iterations=0"], "--bc"),
+    (train, ["--teacher", "lee_ekf:gated", "--bc", "iterations=-1"], "--bc"),
+    (train, ["--teacher", "lee_ekf:gated", "--bc", "iterations=0"], "--bc"),  # neither cloning nor an RL term
+    (train, ["--teacher", "lee_ekf:gated", "--bc", "rl_coef=-1"], "--bc"),
+    (train, ["--teacher", "lee_ekf:gated", "--bc", "rl_coef=abc"], "--bc"),
+    (train, ["--teacher", "lee_ekf:gated", "--bc", "rl_coef_decay_iterations=-2"], "--bc"),
     (train, ["--teacher", "lee_ekf:gated", "--bc", "iterations=2.5"], "--bc"),
     (train, ["--teacher", "lee_ekf:gated", "--bc", "epochs=0"], "--bc"),
     (train, ["--teacher", "lee_ekf:gated", "--bc", "learning_rate=0"], "--bc"),

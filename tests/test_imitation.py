@@ -95,3 +95,102 @@ def test_train_with_a_teacher_records_the_cloning(tmp_path):
     ck = torch.load(log / "model_0.pt", weights_only=False)  # after the warm-up iteration: the cloned actor's std
     std = ck["actor_state_dict"]["distribution.log_std_param"].exp()
     assert torch.allclose(std, torch.full_like(std, 0.25)) and math.isclose(float(std[0]), 0.25, rel_tol=1e-5)
+
+
+def test_teacher_labels_are_the_teachers_actions_on_the_rollout():
+    """TeacherLabelEnv's labels equal a second teacher told the same applied actions, step by step, with resets;
+    asking for the observation again does not advance the teacher's filter."""
+    from rl.evaluate import CONTROLLERS
+    from rl.imitation import TEACHER_GROUP, TeacherLabelEnv
+
+    from tasks import make_env
+
+    env = make_env(num_envs=6, scenario="flicker_0.3", device="cpu", seed=3)
+    labelled = TeacherLabelEnv(env, "lee_ekf:gated")
+    twin = CONTROLLERS["lee_ekf:gated"](env, None, "cpu")
+    obs = labelled.reset()
+    twin.reset()
+    assert torch.equal(obs[TEACHER_GROUP], twin(obs).float().clamp(-1, 1))
+    assert torch.equal(labelled.get_observations()[TEACHER_GROUP], obs[TEACHER_GROUP])  # cached, not re-run
+    g = torch.Generator().manual_seed(1)
+    ended = 0
+    for t in range(120):
+        actions = torch.rand(6, 4, generator=g) * 2.4 - 1.2  # some outside [-1, 1]: the teacher is told the clamp
+        if t == 40:
+            env.episode_length_buf[:2] = env.max_episode_length - 1  # two time-outs next step
+        obs, _, dones, _ = labelled.step(actions)
+        twin.applied(actions)
+        twin.reset(dones.bool())
+        ended += int(dones.sum())
+        label = obs[TEACHER_GROUP]
+        assert label.shape == (6, 4) and bool(((label >= -1) & (label <= 1)).all())
+        assert torch.equal(label, twin(obs).float().clamp(-1, 1)), t
+    assert ended >= 2
+
+
+def test_rl_coef_schedule():
+    from rl.imitation import rl_coef_at
+
+    cfg = ImitationCfg(rl_coef=4.0, rl_coef_decay_iterations=10, critic_warmup=5)
+    assert [rl_coef_at(cfg, u) for u in (0, 5, 10, 15, 30)] == [4.0, 4.0, 2.0, 0.0, 0.0]
+    assert rl_coef_at(ImitationCfg(rl_coef=3.0), 1000) == 3.0
+
+
+def _rl_with_imitation(algo, coef, iterations=6):
+    """Train ``iterations`` with the imitation term of weight ``coef``; returns (first-mini-batch checks, the
+    rollouts' own MSE to the labels per iteration, the update loss dicts)."""
+    from rl.imitation import TEACHER_GROUP, keep_imitation_in_rl
+
+    from rl.training import seed_everything
+
+    seed_everything(0)
+    cfg = ImitationCfg(iterations=0, rl_coef=coef, critic_warmup=0)
+    opts = TrainOptions(num_envs=16, algo=algo, scenario="mdp", device="cpu", seed=0, imitation=cfg)
+    runner, env, _ = make_runner(opts, log_dir=None, logger_cfg="tensorboard")
+    alg = runner.alg
+    keep_imitation_in_rl(alg, cfg)
+    term = alg.symmetry
+    first_calls, rollout_mse, losses = [], [], []
+    compute = term.compute_loss
+
+    def checked_compute(actor, batch, n):
+        loss = compute(actor, batch, n)
+        if len(first_calls) < len(rollout_mse):  # the first mini-batch of this update
+            old_mean = batch.old_distribution_params[0]
+            if actor.is_recurrent:
+                labels = alg.storage.observations[TEACHER_GROUP][:, : old_mean.shape[1]]
+            else:
+                labels = batch.observations[TEACHER_GROUP]
+            first_calls.append((loss.item(), torch.nn.functional.mse_loss(old_mean, labels).item()))
+        return loss
+
+    term.compute_loss = checked_compute
+    update = alg.update
+
+    def recording_update():
+        st = alg.storage
+        mse = torch.nn.functional.mse_loss(st.distribution_params[0], st.observations[TEACHER_GROUP])
+        rollout_mse.append(mse.item())
+        out = update()
+        losses.append(out)
+        return out
+
+    alg.update = recording_update
+    runner.learn(num_learning_iterations=iterations)
+    return first_calls, rollout_mse, losses
+
+
+@pytest.mark.parametrize("algo", ["rpo_full", "ppo"])
+def test_imitation_term_in_the_rl_loss(algo):
+    """The term is the MSE between the actor's mean and the teacher's label of the same sample: at the first
+    mini-batch (before any step) it equals the MSE of the rollout's own stored means against the stored labels
+    (for the LSTM: the first mini-batch's envs, un-padded); a large weight pulls the actor to the teacher, a
+    negligible one does not."""
+    first_calls, rollout_mse, losses = _rl_with_imitation(algo, 50.0)
+    assert losses[0]["imitation_coef"] == 50.0 and "symmetry" not in losses[0]
+    for got, ref in first_calls:
+        assert math.isclose(got, ref, rel_tol=1e-4), first_calls
+    assert losses[0]["imitation"] <= rollout_mse[0] * 1.01  # it falls within the update
+    _, control, _ = _rl_with_imitation(algo, 1e-6)
+    assert control[0] == rollout_mse[0]  # the same first rollout
+    assert rollout_mse[-1] < 0.8 * control[-1], (rollout_mse, control)

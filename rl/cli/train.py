@@ -58,12 +58,14 @@ def build_parser() -> CliParser:
                    help="env overrides (LandingEnvCfg fields, dotted for nested ones), e.g. --env spawn_radius=2.0 "
                         "sim.solver=mujoco quadrotor.mass=2.2 (values: JSON / Python literals, else strings)")
     p.add_argument("--teacher", default=None, metavar="CONTROLLER",
-                   help="clone this controller into the actor before RL (behaviour cloning, rl.imitation): "
+                   help="clone this controller into the actor before RL (behaviour cloning, rl.imitation) and "
+                        "optionally keep imitating it during RL (--bc rl_coef=...): "
                         "lee_ekf:gated, lee_ekf:naive or lee_ekf")
     p.add_argument("--bc", nargs="+", default=[], metavar="KEY=VALUE",
                    help="behaviour-cloning settings with --teacher (rl.imitation.ImitationCfg), e.g. --bc "
                         "iterations=100 steps_per_iteration=64 epochs=4 learning_rate=1e-3 action_std=0.2 "
-                        "critic_warmup=20")
+                        "critic_warmup=20; rl_coef=10 keeps the teacher's imitation term in the RL loss "
+                        "(rl_coef_decay_iterations=N fades it out); iterations=0 skips the cloning")
     p.add_argument("--agent", nargs="+", default=[], metavar="KEY=VALUE",
                    help="agent config overrides with dotted keys, e.g. --agent algorithm.learning_rate=3e-4 "
                         "actor.distribution_cfg.init_std=0.3 num_steps_per_env=24")
