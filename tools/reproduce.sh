@@ -15,6 +15,8 @@
 # with `--task soft_landing` (ROBUST_ITERS iterations, default 500), rpo_full with each of ROBUST_SEEDS (default
 # "0 1 2"), ppo with the first; every one evaluated on all Table-2 rows with EVAL_SEED and EVAL_SEED2 (default 2)
 # and the rpo_full seeds' spread tabulated (python -m rl.spread). ROBUST_ONLY=1 runs only that part.
+# ROBUST_TEACHER (default 1): also rpo_full with each of ROBUST_SEEDS cloned from the gated Lee-EKF and with its
+# imitation term kept in the RL loss (TEACHER_ARGS, TEACHER_ITERS iterations, default 250), evaluated and spread alike.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-logs/reproduce}
@@ -31,6 +33,9 @@ ROBUST=${ROBUST:-1}
 ROBUST_ONLY=${ROBUST_ONLY:-0}
 ROBUST_ITERS=${ROBUST_ITERS:-500}
 ROBUST_SEEDS=${ROBUST_SEEDS:-"0 1 2"}
+ROBUST_TEACHER=${ROBUST_TEACHER:-1}
+TEACHER_ITERS=${TEACHER_ITERS:-250}
+TEACHER_ARGS=${TEACHER_ARGS:-"--teacher lee_ekf:gated --bc action_std=0.05 critic_warmup=50 rl_coef=100 --agent algorithm.learning_rate=1e-4 algorithm.desired_kl=0.002"}
 EVAL_SEED2=${EVAL_SEED2:-2}
 export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
 rows() { python -c "import tasks; print(' '.join(n for n in tasks.$1 if n != 'mdp'))" 2>/dev/null; }
@@ -56,10 +61,10 @@ evaluate() {  # algo scenario
     --seed "$EVAL_SEED" --device "$DEVICE" --out "$OUT/play/$1_$2"
 }
 
-robust() {  # algo seed
-  local name="$1_robust_s$2"
+robust() {  # algo seed [name iterations extra train args...]
+  local name=${3:-"$1_robust_s$2"} iters=${4:-$ROBUST_ITERS}
   python tools/train.py --num_envs "$NUM_ENVS" --algo "$1" --scenario robust --task soft_landing \
-    --max_iterations "$ROBUST_ITERS" --seed "$2" --device "$DEVICE" --log_dir "$OUT/logs/$name"
+    --max_iterations "$iters" --seed "$2" --device "$DEVICE" --log_dir "$OUT/logs/$name" "${@:5}"
   cp "$OUT/logs/$name/policy_small.pt" "$OUT/checkpoints/$name.pt"
   for s in "$EVAL_SEED" "$EVAL_SEED2"; do
     python tools/play.py --checkpoint "$OUT/checkpoints/$name.pt" --scenarios table2 --trials "$TRIALS" \
@@ -71,6 +76,14 @@ if [ "$ROBUST" = 1 ] || [ "$ROBUST_ONLY" = 1 ]; then
   for s in $ROBUST_SEEDS; do robust rpo_full "$s"; first=${first:-$s}; done
   robust ppo "$first"
   python -m rl.spread --out "$OUT/robust_spread.md" "$OUT"/play/rpo_full_robust_s*_seed"$EVAL_SEED"/play.json
+  if [ "$ROBUST_TEACHER" = 1 ]; then
+    # shellcheck disable=SC2086  # TEACHER_ARGS is a list of arguments
+    for s in $ROBUST_SEEDS; do robust rpo_full "$s" "rpo_full_robust_teacher_s$s" "$TEACHER_ITERS" $TEACHER_ARGS; done
+    for e in "$EVAL_SEED" "$EVAL_SEED2"; do
+      python -m rl.spread --out "$OUT/robust_teacher_spread_seed$e.md" \
+        "$OUT"/play/rpo_full_robust_teacher_s*_seed"$e"/play.json
+    done
+  fi
   [ "$ROBUST_ONLY" = 1 ] && exit 0
 fi
 
