@@ -66,9 +66,10 @@ robust() {  # algo seed [name iterations extra train args...]
   python tools/train.py --num_envs "$NUM_ENVS" --algo "$1" --scenario robust --task soft_landing \
     --max_iterations "$iters" --seed "$2" --device "$DEVICE" --log_dir "$OUT/logs/$name" "${@:5}"
   cp "$OUT/logs/$name/policy_small.pt" "$OUT/checkpoints/$name.pt"
-  for s in "$EVAL_SEED" "$EVAL_SEED2"; do
+  local e
+  for e in "$EVAL_SEED" "$EVAL_SEED2"; do
     python tools/play.py --checkpoint "$OUT/checkpoints/$name.pt" --scenarios table2 --trials "$TRIALS" \
-      --seed "$s" --device "$DEVICE" --out "$OUT/play/${name}_seed$s"
+      --seed "$e" --device "$DEVICE" --out "$OUT/play/${name}_seed$e"
   done
 }
 if [ "$ROBUST" = 1 ] || [ "$ROBUST_ONLY" = 1 ]; then
