@@ -319,7 +319,7 @@ class TeacherLabelEnv(VecEnvWrapper):
         every call)."""
         if self._obs is None:
             self.teacher.reset()
-            return self._labelled(self.env.get_observations())
+            self._labelled(self.env.get_observations())
         return self._obs.clone()
 
     def reset(self):

@@ -237,8 +237,8 @@ def train(args: TrainOptions):
             if cfg.action_std is not None:
                 set_action_std(runner.alg._raw_actor, float(cfg.action_std))
             imitation = {**cfg.to_dict(), "env_steps": 0, "wall_time_s": 0.0}
-        if isinstance(runner.env.env, TeacherLabelEnv):
-            runner.env.env.restart_teacher()
+        if hasattr(runner.env, "restart_teacher"):  # a TeacherLabelEnv under the stats wrapper
+            runner.env.restart_teacher()
         freeze_actor_during_warmup(runner.alg, cfg.critic_warmup - runner.current_learning_iteration)
         keep_imitation_in_rl(runner.alg, cfg, runner.current_learning_iteration)
 

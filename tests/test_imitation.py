@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from rl.imitation import ImitationCfg, clone_teacher, freeze_actor_during_warmup, sequence_means
-from rl.training import TrainOptions, make_runner
+from rl.training import TrainOptions, make_runner, seed_everything
 
 
 def _runner(algo="rpo_full", num_envs=8, scenario="mdp"):
@@ -140,8 +140,6 @@ def _rl_with_imitation(algo, coef, iterations=6):
     """Train ``iterations`` with the imitation term of weight ``coef``; returns (first-mini-batch checks, the
     rollouts' own MSE to the labels per iteration, the update loss dicts)."""
     from rl.imitation import TEACHER_GROUP, keep_imitation_in_rl
-
-    from rl.training import seed_everything
 
     seed_everything(0)
     cfg = ImitationCfg(iterations=0, rl_coef=coef, critic_warmup=0)
