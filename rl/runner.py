@@ -6,7 +6,8 @@ env's state (:meth:`tasks.landing.LandingEnv.state_dict`: every per-env buffer, 
 the torch / numpy / Python random states and the recurrent models' hidden states. Loading such a checkpoint
 restores all of it and continues with the iteration after the saved one, so that on the CPU with the XPBD solver a
 run of N iterations resumed for M more ends bit-identical to an uninterrupted run of N + M iterations. A checkpoint
-without that entry (an older file, or another env) resumes the weights and optimizer only, as rsl_rl does.
+without that entry (an older file, or another env) resumes the weights and optimizer only, as rsl_rl does, and
+also continues with the iteration after the saved one.
 """
 
 from __future__ import annotations
@@ -54,10 +55,11 @@ class LandingRunner(OnPolicyRunner):
     def load(self, path: str, load_cfg: dict | None = None, strict: bool = True, map_location: str | None = None):
         loaded = torch.load(path, weights_only=False, map_location=map_location)
         if self.alg.load(loaded, load_cfg, strict):
-            self.current_learning_iteration = loaded["iter"]
+            # ``iter`` is the last complete iteration (rsl_rl saves after an iteration's update): continue with the
+            # next one, whether or not the env and random states are restored below.
+            self.current_learning_iteration = loaded["iter"] + 1
         state = loaded.get(RESUME_KEY)
         if state is not None and load_cfg is None and self._restore(state):
-            self.current_learning_iteration = loaded["iter"] + 1  # the saved iteration is complete
             self.resumed_exactly = True
         return loaded["infos"]
 

@@ -139,6 +139,19 @@ def test_a_resumed_run_ends_bit_identical_to_an_uninterrupted_one(tmp_path, algo
         assert np.array_equal(v, b["resume"]["env"]["arrays"][k], equal_nan=True), k
 
 
+def test_a_resume_without_the_env_state_continues_the_iteration_counter(tmp_path):
+    """A checkpoint without the exact-resume entry (rsl_rl's own format) resumes weights and optimizer only, and
+    still continues with the iteration after the saved one (no iteration index is run twice)."""
+    part, _ = _train(tmp_path, "part", 2, "rpo")
+    ck = torch.load(tmp_path / "part" / "model_1.pt", weights_only=False)
+    del ck["resume"]
+    torch.save(ck, tmp_path / "rsl_rl_format.pt")
+    resumed, runner = _train(tmp_path, "resumed", 2, "rpo", resume=tmp_path / "rsl_rl_format.pt")
+    assert not runner.resumed_exactly
+    assert part["last_iteration"] == 1 and resumed["last_iteration"] == 3
+    assert sorted(p.name for p in (tmp_path / "resumed").glob("model_*.pt")) == ["model_2.pt", "model_3.pt"]
+
+
 def test_checkpoints_are_written_atomically(tmp_path, monkeypatch):
     """A save that dies mid-write leaves the previous file intact and no partial file under the real name."""
     from rl.checkpoint import load_checkpoint, save_small_checkpoint
