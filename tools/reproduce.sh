@@ -16,7 +16,7 @@
 # "0 1 2"), ppo with the first; every one evaluated on all Table-2 rows with EVAL_SEED and EVAL_SEED2 (default 2)
 # and the rpo_full seeds' spread tabulated (python -m rl.spread). ROBUST_ONLY=1 runs only that part.
 # ROBUST_TEACHER (default 1): also rpo_full with each of ROBUST_SEEDS cloned from the gated Lee-EKF and with its
-# imitation term kept in the RL loss (TEACHER_ARGS, TEACHER_ITERS iterations, default 250), evaluated and spread alike;
+# imitation term kept in the RL loss (TEACHER_ARGS, TEACHER_ITERS iterations, default 500), evaluated and spread alike;
 # then each of those runs continued for BONUS_ITERS more iterations (default 500; 0: none) with the safe-landing bonus
 # raised to BONUS (default 800) and a 50-iteration critic warm-up (BONUS_ARGS), evaluated and spread alike.
 set -euo pipefail
@@ -36,7 +36,7 @@ ROBUST_ONLY=${ROBUST_ONLY:-0}
 ROBUST_ITERS=${ROBUST_ITERS:-500}
 ROBUST_SEEDS=${ROBUST_SEEDS:-"0 1 2"}
 ROBUST_TEACHER=${ROBUST_TEACHER:-1}
-TEACHER_ITERS=${TEACHER_ITERS:-250}
+TEACHER_ITERS=${TEACHER_ITERS:-500}
 TEACHER_ARGS=${TEACHER_ARGS:-"--teacher lee_ekf:gated --bc action_std=0.05 critic_warmup=50 rl_coef=100 --agent algorithm.learning_rate=1e-4 algorithm.desired_kl=0.002"}
 BONUS=${BONUS:-800}
 BONUS_ITERS=${BONUS_ITERS:-500}
