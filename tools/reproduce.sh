@@ -18,7 +18,8 @@
 # ROBUST_TEACHER (default 1): also rpo_full with each of ROBUST_SEEDS cloned from the gated Lee-EKF and with its
 # imitation term kept in the RL loss (TEACHER_ARGS, TEACHER_ITERS iterations, default 500), evaluated and spread alike;
 # then each of those runs continued for BONUS_ITERS more iterations (default 500; 0: none) with the safe-landing bonus
-# raised to BONUS (default 800) and a 50-iteration critic warm-up (BONUS_ARGS), evaluated and spread alike.
+# raised to BONUS (default 800) and a 50-iteration critic warm-up (BONUS_ARGS: set it too when changing TEACHER_ARGS),
+# evaluated and spread alike.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-logs/reproduce}
@@ -37,10 +38,13 @@ ROBUST_ITERS=${ROBUST_ITERS:-500}
 ROBUST_SEEDS=${ROBUST_SEEDS:-"0 1 2"}
 ROBUST_TEACHER=${ROBUST_TEACHER:-1}
 TEACHER_ITERS=${TEACHER_ITERS:-500}
-TEACHER_ARGS=${TEACHER_ARGS:-"--teacher lee_ekf:gated --bc action_std=0.05 critic_warmup=50 rl_coef=100 --agent algorithm.learning_rate=1e-4 algorithm.desired_kl=0.002"}
+# the teacher settings both phases share: the imitation term, the exploration std, the learning rate and KL target
+TEACHER_BC="action_std=0.05 rl_coef=100"
+TEACHER_AGENT="--agent algorithm.learning_rate=1e-4 algorithm.desired_kl=0.002"
+TEACHER_ARGS=${TEACHER_ARGS:-"--teacher lee_ekf:gated --bc $TEACHER_BC critic_warmup=50 $TEACHER_AGENT"}
 BONUS=${BONUS:-800}
 BONUS_ITERS=${BONUS_ITERS:-500}
-BONUS_ARGS=${BONUS_ARGS:-"--teacher lee_ekf:gated --bc iterations=0 action_std=0.05 critic_warmup=$((TEACHER_ITERS + 50)) rl_coef=100 --agent algorithm.learning_rate=1e-4 algorithm.desired_kl=0.002"}
+BONUS_ARGS=${BONUS_ARGS:-"--teacher lee_ekf:gated --bc $TEACHER_BC iterations=0 critic_warmup=$((TEACHER_ITERS + 50)) $TEACHER_AGENT"}
 EVAL_SEED2=${EVAL_SEED2:-2}
 export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
 rows() { python -c "import tasks; print(' '.join(n for n in tasks.$1 if n != 'mdp'))" 2>/dev/null; }
