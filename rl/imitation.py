@@ -251,10 +251,26 @@ def _rates(counts, i0: int) -> str:
     return f"{int(e)} episodes, landed {lnd / max(e, 1):.3f}, safe {sf / max(e, 1):.3f}"
 
 
-def freeze_actor_during_warmup(alg, iterations: int) -> None:
-    """Wrap ``alg.update`` so that its next ``iterations`` calls train only the critic: the actor's parameters take
-    no gradient and the learning rate is held at its value before the call (``schedule`` is ``"fixed"`` for the
+def critic_only_update(alg, update: Callable[[], dict]) -> dict:
+    """Run ``update`` (``alg``'s PPO update, or a wrapper of it) training only the critic: the actor's parameters
+    take no gradient and the learning rate is held at its value before the call (``schedule`` is ``"fixed"`` for the
     call: with a frozen actor the adaptive schedule would read a zero KL and raise the rate to its cap)."""
+    actor = alg._raw_actor
+    lr, schedule = alg.learning_rate, alg.schedule
+    actor.requires_grad_(False)
+    alg.schedule = "fixed"
+    try:
+        return update()
+    finally:
+        actor.requires_grad_(True)
+        alg.schedule = schedule
+        alg.learning_rate = lr
+        for group in alg.optimizer.param_groups:
+            group["lr"] = lr
+
+
+def freeze_actor_during_warmup(alg, iterations: int) -> None:
+    """Wrap ``alg.update`` so that its next ``iterations`` calls train only the critic (:func:`critic_only_update`)."""
     if iterations <= 0:
         return
     update = alg.update
@@ -264,18 +280,7 @@ def freeze_actor_during_warmup(alg, iterations: int) -> None:
         if left["n"] <= 0:
             return update()
         left["n"] -= 1
-        actor = alg._raw_actor
-        lr, schedule = alg.learning_rate, alg.schedule
-        actor.requires_grad_(False)
-        alg.schedule = "fixed"
-        try:
-            return update()
-        finally:
-            actor.requires_grad_(True)
-            alg.schedule = schedule
-            alg.learning_rate = lr
-            for group in alg.optimizer.param_groups:
-                group["lr"] = lr
+        return critic_only_update(alg, update)
 
     alg.update = warmup_update
 
@@ -399,5 +404,5 @@ def keep_imitation_in_rl(alg, cfg: ImitationCfg, first_update: int = 0) -> None:
 
 
 __all__ = ["ImitationCfg", "RLImitationLoss", "TEACHER_GROUP", "TeacherLabelEnv", "clone_teacher",
-           "freeze_actor_during_warmup", "imitation_cfg", "keep_imitation_in_rl", "rl_coef_at", "sequence_means",
-           "set_action_std"]
+           "critic_only_update", "freeze_actor_during_warmup", "imitation_cfg", "keep_imitation_in_rl", "rl_coef_at",
+           "sequence_means", "set_action_std"]

@@ -34,6 +34,7 @@ import torch
 
 from rl.checkpoint import SMALL_FORMAT, CheckpointError, load_checkpoint, read_checkpoint_file, save_small_checkpoint
 from rl.configs import DEFAULT_ALGO, make_agent_cfg
+from rl.curriculum import CurriculumCfg, apply_stages_until, attach_curriculum
 from rl.episode_stats import LandingStatsEnv
 from rl.imitation import (ImitationCfg, TeacherLabelEnv, clone_teacher, freeze_actor_during_warmup,
                           keep_imitation_in_rl, set_action_std)
@@ -66,6 +67,8 @@ class TrainOptions:
     imitation: ImitationCfg | None = None
     """Clone a teacher controller into the actor before RL (None: RL from the initial actor). Not repeated on
     ``resume``."""
+    curriculum: CurriculumCfg | None = None
+    """Env options that change at given iterations (:mod:`rl.curriculum`); None: none."""
     dist: dict[str, Any] = field(default_factory=lambda: {"rank": 0, "local_rank": 0, "world_size": 1,
                                                           "is_main": True})
     """Multi-GPU rank settings (:func:`distributed_setup`)."""
@@ -211,6 +214,9 @@ def train(args: TrainOptions):
     runner, env, agent_cfg = make_runner(args, log_dir, logger_cfg)
     runner.add_git_repo_to_log(os.path.dirname(os.path.abspath(__file__)))  # recorded if run from a checkout
 
+    if args.curriculum is not None:  # the env a resumed run saved ran with the stages applied before it
+        start = read_checkpoint_file(args.resume, args.device)["iter"] + 1 if args.resume else 0
+        apply_stages_until(env, args.curriculum, start)
     if args.resume:
         runner.load(args.resume, map_location=args.device)
         how = "env and random states restored" if runner.resumed_exactly else "weights and optimizer only"
@@ -241,6 +247,11 @@ def train(args: TrainOptions):
             runner.env.restart_teacher()
         freeze_actor_during_warmup(runner.alg, cfg.critic_warmup - runner.current_learning_iteration)
         keep_imitation_in_rl(runner.alg, cfg, runner.current_learning_iteration)
+
+    if args.curriculum is not None:
+        if dist["is_main"]:
+            write_json(os.path.join(log_dir, "params", "curriculum.json"), args.curriculum.to_dict())
+        attach_curriculum(runner.alg, env, args.curriculum, runner.current_learning_iteration)
 
     # Count completed policy updates (exact even when interrupted mid-iteration).
     updates = {"n": 0}
@@ -277,7 +288,7 @@ def train(args: TrainOptions):
         return None, runner  # rank 0 writes the checkpoint and the summary
     small = save_small_checkpoint(
         os.path.join(log_dir, "policy_small.pt"), runner.alg._raw_actor, runner.alg._raw_critic, runner.cfg,
-        env_cfg, runner.current_learning_iteration,
+        env_cfg_dict(env), runner.current_learning_iteration,  # with the curriculum's last stage
         infos={"algo": args.algo, "scenario": args.scenario, "seed": args.seed},
     )
 
@@ -296,6 +307,7 @@ def train(args: TrainOptions):
         "resume": args.resume,
         "agent_overrides": args.agent_overrides,
         "imitation": imitation,
+        "curriculum": args.curriculum.to_dict() if args.curriculum is not None else None,
         "obs_frame": env_cfg.get("obs_frame"),
         "iterations": updates["n"],
         "last_iteration": runner.current_learning_iteration,

@@ -31,6 +31,7 @@ import warp as wp
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
+from uav_warp.config import apply_overrides
 from uav_warp.dynamics import DynamicsCfg
 from uav_warp.events import make_event_geometry
 from uav_warp.params import HuskyParams, QuadrotorParams, default_husky, default_quadrotor
@@ -45,6 +46,8 @@ from .observations import OBS_DIM, critic_layout, policy_layout, sensor_groups
 
 YAW_TERMS = ("yaw_rate", "yaw_angle")
 REWARDS = ("paper", "soft_landing")
+LIVE_FIELDS = ("soft_landing",)
+"""Config fields :meth:`LandingEnv.update_cfg` can change while the env runs: the soft-landing reward's weights."""
 OBS_FRAMES = ("world", "heading")
 TILT_TERMS = ("tilt", "pitch")
 
@@ -573,6 +576,26 @@ class LandingEnv(VecEnv):
         self.world.world_mask.fill_(True)
         self.world.reset_solver()
         self.world.world_mask.assign(state["arrays"]["world.world_mask"])
+
+    def update_cfg(self, overrides: dict) -> None:
+        """Change the reward's weights while the env runs (a training curriculum, :mod:`rl.curriculum`).
+
+        ``overrides`` are :class:`LandingEnvCfg` fields as for :func:`tasks.make_env`, limited to
+        :data:`LIVE_FIELDS` (``{"soft_landing": {"safe_landing_bonus": 800.0}}``); they take effect at the next
+        step, in every env, without a reset or a host sync on the step (a captured CUDA graph is captured again).
+        Another field, or an out-of-range value, raises ``ValueError`` naming it; the env is then unchanged.
+        """
+        fixed = sorted(set(overrides) - set(LIVE_FIELDS))
+        if fixed:
+            raise ValueError(f"{fixed[0]} cannot change while the env runs (only {', '.join(LIVE_FIELDS)} can)")
+        cfg = apply_overrides(self.cfg, overrides)
+        cfg.validate()
+        self.cfg = cfg
+        self._params = self._make_params()
+        if self._graph is not None:  # the graph holds the old parameters: record the step again (nothing runs)
+            with wp.ScopedCapture(device=self.wp_device) as cap:
+                self._step_device()
+            self._graph = cap.graph
 
     def reset(self) -> TensorDict:
         """Reset every env (outside of training: rsl_rl resets envs inside ``step``)."""

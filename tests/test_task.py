@@ -342,6 +342,34 @@ def test_land_detector_can_end_the_episode_with_the_rest_bonus():
         make_env("mdp", num_envs=2, device="cpu", soft_landing={"rest_bonus": -1.0})
 
 
+@pytest.mark.parametrize("graph", [False, True])
+def test_reward_weights_changed_while_the_env_runs_apply_from_the_next_step(graph):
+    """``LandingEnv.update_cfg`` (the training curriculum's hook) halfway through the scripted soft touchdown: the
+    land detector then pays the new ``safe_landing_bonus`` + ``rest_bonus``, eager and graph-captured alike; a field
+    that is not a reward weight, or an out-of-range weight, is refused by name and changes nothing."""
+    from uav_warp.world import SimCfg
+
+    env = _two_touchdowns(3.0, reward="soft_landing", land_detect={"enabled": True, "end_episode": True},
+                          sim=SimCfg(use_cuda_graph=graph))
+    paper = _two_touchdowns(3.0)
+    assert (env._graph is not None) == graph
+    act = torch.tensor([[-0.6] * 4, [-1.0] * 4])
+    settle = int(round(env.cfg.land_detect.settle_time / env.cfg.sim.dt)) - 1
+    for i in range(settle + 1):
+        if i == settle // 2:
+            env.update_cfg({"soft_landing": {"safe_landing_bonus": 800.0, "rest_bonus": 300.0}})
+        _, r, done, _ = env.step(act.clone())
+        _, r_paper, _, _ = paper.step(act.clone())
+    assert done[0] and env.last_episode["safe_landing"][0]
+    assert (r - r_paper)[0].item() == pytest.approx(800.0 + 300.0, abs=1e-3)
+    assert env.cfg.soft_landing.safe_landing_bonus == 800.0 and env.state_dict()["cfg"]["soft_landing"]["rest_bonus"] == 300.0
+    with pytest.raises(ValueError, match="spawn_radius cannot change while the env runs"):
+        env.update_cfg({"spawn_radius": 2.0})
+    with pytest.raises(ValueError, match="safe_landing_bonus must be in"):
+        env.update_cfg({"soft_landing": {"safe_landing_bonus": -5.0}})
+    assert env.cfg.soft_landing.safe_landing_bonus == 800.0 and env._params.safe_landing_bonus == 800.0
+
+
 def test_approach_speed_penalty_is_the_deck_relative_speed_weighted_by_r_dist():
     """``soft_landing.approach_speed_penalty`` k: on steps without deck contact the soft-landing reward is the
     paper's minus ``k * |v - v_deck| / (1 + |d|^2)``, with v_deck the velocity of the deck point under the UAV."""

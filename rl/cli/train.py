@@ -7,6 +7,8 @@ Examples::
     uav-warp-train --scenario flicker_0.3 --init_from checkpoints/rpo_full_mdp.pt
     uav-warp-train --scenario robust --task soft_landing          # one policy for every sensor fault, soft landings
     uav-warp-train --scenario robust --task soft_landing --teacher lee_ekf:gated   # cloned from the Lee-EKF first
+    uav-warp-train --scenario robust --task soft_landing --max_iterations 1000 \
+        --curriculum 500:soft_landing.safe_landing_bonus=800 --curriculum_warmup 50   # a larger bonus from it 500
     uav-warp-train --resume logs/rpo_full/mdp/<run>/model_250.pt
     uav-warp-train --algo rpo --env spawn_radius=2.0 sim.solver=mujoco --agent algorithm.rpo_alpha=0.3
     torchrun --nproc_per_node=2 tools/train.py --distributed --num_envs 4096   # one env batch per GPU (NCCL)
@@ -16,16 +18,19 @@ Outputs: see :mod:`rl.training`. Ctrl-C saves a checkpoint and exits with status
 
 from __future__ import annotations
 
+import argparse
 import importlib.util
 import os
+from typing import Any
 
 from rl.checkpoint import CheckpointError, latest_checkpoint, load_checkpoint
 from rl.cli.common import CliParser, check_env_overrides, parse_overrides, resolve_device, run
 from rl.configs import ALGOS, DEFAULT_ALGO, make_agent_cfg
+from rl.curriculum import CurriculumCfg, CurriculumStage
 from rl.imitation import imitation_cfg
 from rl.training import TrainError, TrainOptions, check_resumable, distributed_setup, train
 from tasks import scenario_sensor_cfg
-from tasks.landing import TASKS
+from tasks.landing import LIVE_FIELDS, TASKS
 
 LOGGERS = ("tensorboard", "wandb")
 
@@ -69,7 +74,45 @@ def build_parser() -> CliParser:
     p.add_argument("--agent", nargs="+", default=[], metavar="KEY=VALUE",
                    help="agent config overrides with dotted keys, e.g. --agent algorithm.learning_rate=3e-4 "
                         "actor.distribution_cfg.init_std=0.3 num_steps_per_env=24")
+    p.add_argument("--curriculum", nargs="+", default=[], metavar="ITER:KEY=VALUE",
+                   help="reward weights that change at a learning iteration of the run (rl.curriculum), e.g. "
+                        "--curriculum 500:soft_landing.safe_landing_bonus=800 (KEY: a soft_landing.* field)")
+    p.add_argument("--curriculum_warmup", type=int, default=0, metavar="N",
+                   help="updates after each --curriculum switch that train only the critic (default 0)")
     return p
+
+
+def parse_curriculum(items: list[str], warmup: int, base_env: dict[str, Any],
+                     parser: argparse.ArgumentParser) -> CurriculumCfg | None:
+    """``["500:soft_landing.safe_landing_bonus=800"]`` -> a :class:`CurriculumCfg` (None without items); each
+    stage's options are checked on top of ``base_env`` and of the stages before it. A bad item exits naming
+    ``--curriculum``."""
+    if warmup < 0:
+        parser.error(f"--curriculum_warmup must be >= 0 (got {warmup})")
+    if not items:
+        if warmup:
+            parser.error("--curriculum_warmup needs --curriculum")
+        return None
+    grouped: dict[int, list[str]] = {}
+    for item in items:
+        it, sep, kv = item.partition(":")
+        if not sep or not it.strip().isdigit() or int(it) < 1:
+            parser.error(f"--curriculum: expected ITER:KEY=VALUE with ITER an int >= 1, got {item!r}")
+        grouped.setdefault(int(it), []).append(kv)
+    if base_env.get("reward", "paper") != "soft_landing":
+        parser.error("--curriculum changes soft_landing.* reward weights, which only --task soft_landing (or --env "
+                     "reward=soft_landing) uses")
+    stages, env = [], dict(base_env)
+    for it in sorted(grouped):
+        over = parse_overrides(grouped[it], "--curriculum", parser)
+        fixed = sorted(set(over) - set(LIVE_FIELDS))
+        if fixed:
+            parser.error(f"--curriculum {fixed[0]}: cannot change during a run (only {', '.join(LIVE_FIELDS)}.* "
+                         "fields can)")
+        env = _merge(env, over)
+        check_env_overrides(env, "--curriculum", parser)
+        stages.append(CurriculumStage(iteration=it, env=over))
+    return CurriculumCfg(stages=stages, critic_warmup=warmup)
 
 
 def parse_args(argv: list[str] | None = None) -> TrainOptions:
@@ -100,6 +143,7 @@ def parse_args(argv: list[str] | None = None) -> TrainOptions:
     if a.episode_length_s is not None:
         env_overrides["episode_length_s"] = a.episode_length_s
     check_env_overrides(env_overrides, "--env", parser)
+    curriculum = parse_curriculum(a.curriculum, a.curriculum_warmup, env_overrides, parser)
     agent_overrides = parse_overrides(a.agent, "--agent", parser)
     try:
         make_agent_cfg(a.algo, **agent_overrides)
@@ -137,7 +181,7 @@ def parse_args(argv: list[str] | None = None) -> TrainOptions:
     return TrainOptions(num_envs=a.num_envs, algo=a.algo, scenario=a.scenario, max_iterations=a.max_iterations,
                         seed=seed, device=device, run_name=a.run_name, log_dir=a.log_dir, init_from=a.init_from,
                         resume=a.resume, logger=a.logger, env_overrides=env_overrides,
-                        agent_overrides=agent_overrides, imitation=imitation, dist=dist)
+                        agent_overrides=agent_overrides, imitation=imitation, curriculum=curriculum, dist=dist)
 
 
 def _merge(base: dict, top: dict) -> dict:

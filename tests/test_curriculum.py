@@ -1,0 +1,87 @@
+"""The reward curriculum of one training run (``--curriculum ITER:KEY=VALUE``, ``--curriculum_warmup N``)."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from rl import training
+from rl.cli import train
+
+STAGE = ["--curriculum", "2:soft_landing.safe_landing_bonus=800", "--curriculum_warmup", "1"]
+
+
+def _train(tmp, name, iters, extra=(), resume=None):
+    argv = ["--num_envs", "16", "--algo", "rpo_full", "--task", "soft_landing", "--max_iterations", str(iters),
+            "--seed", "3", "--device", "cpu", "--episode_length_s", "0.5", "--log_dir", str(tmp / name),
+            *extra, "--agent", "save_interval=1"]
+    if resume:
+        argv += ["--resume", str(resume)]
+    return training.train(train.parse_args(argv))
+
+
+def _ckpt(tmp, name, it):
+    return torch.load(tmp / name / f"model_{it}.pt", weights_only=False)
+
+
+def _same(a: dict, b: dict, normalizers: bool = True) -> bool:
+    """Equal state dicts (``normalizers=False``: the weights only; the observation normaliser updates in every
+    rollout, also while the actor is frozen)."""
+    keys = [k for k in a if normalizers or "normalizer" not in k]
+    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in keys)
+
+
+@pytest.mark.usefixtures("single_torch_thread")
+def test_a_stage_switches_the_reward_after_its_previous_update_and_the_warmup_freezes_the_actor(tmp_path):
+    """Stage at iteration 2 with a 1-update critic warm-up, 4 iterations: the env runs with the default bonus
+    through iteration 1's rollout and with 800 from iteration 2 on (the checkpoint of iteration 1, written after the
+    switch, already holds it, so a resume from it rebuilds the same env); update 2 leaves the actor as it was and
+    trains the critic; update 3 trains both. The run's files record the curriculum."""
+    summary, runner = _train(tmp_path, "run", 4, STAGE)
+    bonus = [_ckpt(tmp_path, "run", i)["resume"]["env"]["cfg"]["soft_landing"]["safe_landing_bonus"] for i in range(4)]
+    assert bonus == [200.0, 800.0, 800.0, 800.0]
+    actors = [_ckpt(tmp_path, "run", i)["actor_state_dict"] for i in range(4)]
+    critics = [_ckpt(tmp_path, "run", i)["critic_state_dict"] for i in range(4)]
+    assert not _same(actors[0], actors[1], False) and _same(actors[1], actors[2], False)
+    assert not _same(actors[2], actors[3], False) and not _same(critics[1], critics[2], False)
+    assert summary["curriculum"] == {"stages": [{"iteration": 2, "env": {"soft_landing": {"safe_landing_bonus": 800}}}],
+                                     "critic_warmup": 1}
+    saved = json.loads((tmp_path / "run" / "params" / "curriculum.json").read_text())
+    assert saved == summary["curriculum"]
+    small = torch.load(tmp_path / "run" / "policy_small.pt", weights_only=False)
+    assert small["env_cfg"]["soft_landing"]["safe_landing_bonus"] == 800.0
+
+
+@pytest.mark.usefixtures("single_torch_thread")
+def test_a_run_resumed_across_a_stage_ends_bit_identical_to_an_uninterrupted_one(tmp_path):
+    """2 iterations, then --resume for 2 more, against 4 in one go, with the stage at iteration 2 (the resumed run
+    applies it before loading the env state, then runs the critic-only update): weights and env state match."""
+    _train(tmp_path, "full", 4, STAGE)
+    _train(tmp_path, "part", 2, STAGE)
+    _, runner = _train(tmp_path, "resumed", 2, STAGE, resume=tmp_path / "part" / "model_1.pt")
+    assert runner.resumed_exactly
+    a, b = _ckpt(tmp_path, "full", 3), _ckpt(tmp_path, "resumed", 3)
+    for key in ("actor_state_dict", "critic_state_dict"):
+        assert _same(a[key], b[key]), key
+    for k, v in a["resume"]["env"]["arrays"].items():
+        assert np.array_equal(v, b["resume"]["env"]["arrays"][k], equal_nan=True), k
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--task", "soft_landing", "--curriculum", "0:soft_landing.safe_landing_bonus=800"], "ITER an int >= 1"),
+    (["--task", "soft_landing", "--curriculum", "x:soft_landing.safe_landing_bonus=800"], "ITER an int >= 1"),
+    (["--task", "soft_landing", "--curriculum", "500:spawn_radius=2"], "spawn_radius: cannot change during a run"),
+    (["--task", "soft_landing", "--curriculum", "500:soft_landing.safe_landing_bonus=-1"], "safe_landing_bonus"),
+    (["--task", "soft_landing", "--curriculum", "500:soft_landing.bogus=1"], "bogus"),
+    (["--curriculum", "500:soft_landing.safe_landing_bonus=800"], "only --task soft_landing"),
+    (["--task", "soft_landing", "--curriculum_warmup", "5"], "--curriculum_warmup needs --curriculum"),
+    (["--task", "soft_landing", "--curriculum", "5:soft_landing.rest_bonus=1", "--curriculum_warmup", "-1"],
+     "--curriculum_warmup must be >= 0"),
+])
+def test_bad_curriculum_options_exit_naming_the_option(argv, message, capsys):
+    with pytest.raises(SystemExit) as e:
+        train.parse_args(argv + ["--device", "cpu"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert message in err and "--curriculum" in err and len(err.strip().splitlines()) == 1
