@@ -362,7 +362,8 @@ def test_reward_weights_changed_while_the_env_runs_apply_from_the_next_step(grap
         _, r_paper, _, _ = paper.step(act.clone())
     assert done[0] and env.last_episode["safe_landing"][0]
     assert (r - r_paper)[0].item() == pytest.approx(800.0 + 300.0, abs=1e-3)
-    assert env.cfg.soft_landing.safe_landing_bonus == 800.0 and env.state_dict()["cfg"]["soft_landing"]["rest_bonus"] == 300.0
+    assert env.cfg.soft_landing.safe_landing_bonus == 800.0
+    assert env.state_dict()["cfg"]["soft_landing"]["rest_bonus"] == 300.0
     with pytest.raises(ValueError, match="spawn_radius cannot change while the env runs"):
         env.update_cfg({"spawn_radius": 2.0})
     with pytest.raises(ValueError, match="safe_landing_bonus must be in"):
