@@ -16,10 +16,10 @@
 # "0 1 2"), ppo with the first; every one evaluated on all Table-2 rows with EVAL_SEED and EVAL_SEED2 (default 2)
 # and the rpo_full seeds' spread tabulated (python -m rl.spread). ROBUST_ONLY=1 runs only that part.
 # ROBUST_TEACHER (default 1): also rpo_full with each of ROBUST_SEEDS cloned from the gated Lee-EKF and with its
-# imitation term kept in the RL loss (TEACHER_ARGS, TEACHER_ITERS iterations, default 500), evaluated and spread alike;
-# then each of those runs continued for BONUS_ITERS more iterations (default 500; 0: none) with the safe-landing bonus
-# raised to BONUS (default 800) and a 50-iteration critic warm-up (BONUS_ARGS: set it too when changing TEACHER_ARGS),
-# evaluated and spread alike.
+# imitation term kept in the RL loss (TEACHER_ARGS), one command per seed: TEACHER_ITERS iterations (default 500)
+# with the default safe-landing bonus, then BONUS_ITERS more (default 500; 0: none) with the bonus raised to BONUS
+# (default 800) by the reward curriculum (--curriculum, a 50-update critic warm-up after the switch); evaluated
+# and spread alike.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-logs/reproduce}
@@ -38,13 +38,12 @@ ROBUST_ITERS=${ROBUST_ITERS:-500}
 ROBUST_SEEDS=${ROBUST_SEEDS:-"0 1 2"}
 ROBUST_TEACHER=${ROBUST_TEACHER:-1}
 TEACHER_ITERS=${TEACHER_ITERS:-500}
-# the teacher settings both phases share: the imitation term, the exploration std, the learning rate and KL target
-TEACHER_BC="action_std=0.05 rl_coef=100"
-TEACHER_AGENT="--agent algorithm.learning_rate=1e-4 algorithm.desired_kl=0.002"
-TEACHER_ARGS=${TEACHER_ARGS:-"--teacher lee_ekf:gated --bc $TEACHER_BC critic_warmup=50 $TEACHER_AGENT"}
+TEACHER_ARGS=${TEACHER_ARGS:-"--teacher lee_ekf:gated --bc action_std=0.05 rl_coef=100 critic_warmup=50 \
+--agent algorithm.learning_rate=1e-4 algorithm.desired_kl=0.002"}
 BONUS=${BONUS:-800}
 BONUS_ITERS=${BONUS_ITERS:-500}
-BONUS_ARGS=${BONUS_ARGS:-"--teacher lee_ekf:gated --bc $TEACHER_BC iterations=0 critic_warmup=$((TEACHER_ITERS + 50)) $TEACHER_AGENT"}
+CURRICULUM=""
+[ "$BONUS_ITERS" -gt 0 ] && CURRICULUM="--curriculum $TEACHER_ITERS:soft_landing.safe_landing_bonus=$BONUS --curriculum_warmup 50"
 EVAL_SEED2=${EVAL_SEED2:-2}
 export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
 rows() { python -c "import tasks; print(' '.join(n for n in tasks.$1 if n != 'mdp'))" 2>/dev/null; }
@@ -87,21 +86,13 @@ if [ "$ROBUST" = 1 ] || [ "$ROBUST_ONLY" = 1 ]; then
   robust ppo "$first"
   python -m rl.spread --out "$OUT/robust_spread.md" "$OUT"/play/rpo_full_robust_s*_seed"$EVAL_SEED"/play.json
   if [ "$ROBUST_TEACHER" = 1 ]; then
-    # shellcheck disable=SC2086  # TEACHER_ARGS is a list of arguments
+    # shellcheck disable=SC2086  # TEACHER_ARGS and CURRICULUM are lists of arguments
     for s in $ROBUST_SEEDS; do
-      robust rpo_full "$s" "rpo_full_robust_teacher_s$s" "$TEACHER_ITERS" $TEACHER_ARGS
-      if [ "$BONUS_ITERS" -gt 0 ]; then  # continue from the run's last checkpoint with the larger bonus
-        robust rpo_full "$s" "rpo_full_robust_teacher_bonus_s$s" "$BONUS_ITERS" $BONUS_ARGS \
-          --resume "$OUT/logs/rpo_full_robust_teacher_s$s" --env soft_landing.safe_landing_bonus="$BONUS"
-      fi
+      robust rpo_full "$s" "rpo_full_robust_teacher_s$s" "$((TEACHER_ITERS + BONUS_ITERS))" $CURRICULUM $TEACHER_ARGS
     done
     for e in "$EVAL_SEED" "$EVAL_SEED2"; do
       python -m rl.spread --out "$OUT/robust_teacher_spread_seed$e.md" \
         "$OUT"/play/rpo_full_robust_teacher_s[0-9]*_seed"$e"/play.json
-      if [ "$BONUS_ITERS" -gt 0 ]; then
-        python -m rl.spread --out "$OUT/robust_teacher_bonus_spread_seed$e.md" \
-          "$OUT"/play/rpo_full_robust_teacher_bonus_s*_seed"$e"/play.json
-      fi
     done
   fi
   [ "$ROBUST_ONLY" = 1 ] && exit 0
