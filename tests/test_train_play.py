@@ -409,6 +409,33 @@ def test_pick_checkpoint_keeps_an_incumbent_that_validates_strictly_better(train
         pick_checkpoint.main(["--log_dir", str(work), "--scenario", "mdp", "--incumbent", str(tmp_path / "none.pt")])
 
 
+def test_pick_checkpoint_can_sum_safe_landings_over_several_scenarios(trained, tmp_path, monkeypatch):
+    """--scenario a,b --metric safe_landings: every candidate is evaluated once on both scenarios, its score is
+    the sum of their safe landings (not the paper's landings), and pick.json keeps the per-scenario counts."""
+    _, _, log_dir = trained
+    work = tmp_path / "run"
+    shutil.copytree(log_dir, work)
+    # iteration -> (successes, safe landings) per scenario: 10 lands most, 5 lands most safely in sum
+    table = {5: {"mdp": (6, 5), "flicker_0.5": (4, 4)}, 10: {"mdp": (8, 2), "flicker_0.5": (8, 2)},
+             11: {"mdp": (7, 6), "flicker_0.5": (5, 1)}}
+    calls = []
+
+    def fake_evaluate(path, scenarios, trials, seed, device, env_overrides, log):
+        it = int(os.path.basename(path)[len("model_"):-3])
+        calls.append((it, tuple(scenarios)))
+        return {"scenarios": {s: {"successes": table[it][s][0], "safe_landings": table[it][s][1]}
+                              for s in scenarios}}
+
+    monkeypatch.setattr(selection, "evaluate", fake_evaluate)
+    info = pick_checkpoint.main(["--log_dir", str(work), "--scenario", "mdp,flicker_0.5", "--metric",
+                                 "safe_landings", "--trials", "8", "--every", "5", "--min_iteration", "5",
+                                 "--device", "cpu"])
+    assert calls == [(5, ("mdp", "flicker_0.5")), (10, ("mdp", "flicker_0.5")), (11, ("mdp", "flicker_0.5"))]
+    assert info["metric"] == "safe_landings" and info["safe_landings"] == {"5": 9, "10": 4, "11": 7}
+    assert info["iteration"] == 5 and info["per_scenario"]["11"] == {"mdp": 6, "flicker_0.5": 1}
+    assert load_checkpoint(str(work / "policy_best.pt"))["iter"] == load_checkpoint(str(work / "model_5.pt"))["iter"]
+
+
 def test_pick_checkpoint_candidates_and_ties(tmp_path):
     for it in (0, 50, 100, 150, 200, 250, 499):
         (tmp_path / f"model_{it}.pt").touch()
@@ -425,6 +452,8 @@ def test_pick_checkpoint_candidates_and_ties(tmp_path):
     (["--scenario", "flicker_x"], "--scenario"),
     (["--scenario", "mdp", "--trials", "0"], "--trials"),
     (["--scenario", "mdp", "--device", "nodevice"], "--device"),
+    (["--scenario", "mdp,flicker_x"], "--scenario"),
+    (["--scenario", "mdp", "--metric", "crashes"], "--metric"),
 ])
 def test_pick_checkpoint_rejects_invalid_options(capsys, tmp_path, argv, option):
     with pytest.raises(SystemExit):
