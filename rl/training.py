@@ -204,6 +204,11 @@ def train(args: TrainOptions):
     """Run one training; returns ``(summary, runner)`` (``summary`` is None on ranks other than 0)."""
     if args.resume:
         check_resumable(args.resume, args.device)
+    if args.curriculum is not None:
+        try:
+            args.curriculum.validate()
+        except ValueError as e:
+            raise TrainError(f"--curriculum: {e}") from None
     seed_everything(args.seed)
     if args.log_dir is None and args.resume:
         args.log_dir = os.path.dirname(os.path.abspath(args.resume))  # a resumed run continues its log

@@ -85,3 +85,19 @@ def test_bad_curriculum_options_exit_naming_the_option(argv, message, capsys):
     assert e.value.code == 2
     err = capsys.readouterr().err
     assert message in err and "--curriculum" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("stages, warmup, message", [
+    ([(0, {})], 0, "ints >= 1"),
+    ([(5, {}), (3, {})], 0, "distinct and increasing"),
+    ([(5, {})], -1, "critic_warmup"),
+])
+def test_a_curriculum_built_in_python_is_validated_before_training(stages, warmup, message):
+    """``TrainOptions(curriculum=...)`` without the CLI: a bad stage list raises ``TrainError`` naming
+    ``--curriculum`` before any env is built."""
+    from rl.curriculum import CurriculumCfg, CurriculumStage
+
+    cfg = CurriculumCfg(stages=[CurriculumStage(iteration=i, env=e) for i, e in stages], critic_warmup=warmup)
+    opts = training.TrainOptions(num_envs=4, max_iterations=1, device="cpu", curriculum=cfg)
+    with pytest.raises(training.TrainError, match=f"--curriculum: .*{message}"):
+        training.train(opts)

@@ -8,7 +8,7 @@ Examples::
     uav-warp-train --scenario robust --task soft_landing          # one policy for every sensor fault, soft landings
     uav-warp-train --scenario robust --task soft_landing --teacher lee_ekf:gated   # cloned from the Lee-EKF first
     uav-warp-train --scenario robust --task soft_landing --max_iterations 1000 \
-        --curriculum 500:soft_landing.safe_landing_bonus=800 --curriculum_warmup 50   # a larger bonus from it 500
+        --curriculum 500:soft_landing.safe_landing_bonus=800 --curriculum_warmup 50   # larger bonus from iteration 500
     uav-warp-train --resume logs/rpo_full/mdp/<run>/model_250.pt
     uav-warp-train --algo rpo --env spawn_radius=2.0 sim.solver=mujoco --agent algorithm.rpo_alpha=0.3
     torchrun --nproc_per_node=2 tools/train.py --distributed --num_envs 4096   # one env batch per GPU (NCCL)
