@@ -145,8 +145,9 @@ def make_training_env(opts: TrainOptions):
         raise TrainError(f"--env: {e}") from None
 
 
-def check_resumable(path: str, device: str = "cpu") -> None:
-    """:class:`TrainError` naming ``--resume`` unless ``path`` is a full rsl_rl checkpoint (with optimizer state)."""
+def check_resumable(path: str, device: str = "cpu") -> int:
+    """The learning iteration saved in ``path``; :class:`TrainError` naming ``--resume`` unless ``path`` is a full
+    rsl_rl checkpoint (with optimizer state)."""
     try:
         raw = read_checkpoint_file(path, device)
     except CheckpointError as e:
@@ -157,6 +158,7 @@ def check_resumable(path: str, device: str = "cpu") -> None:
     missing = [k for k in ("actor_state_dict", "optimizer_state_dict", "iter") if k not in raw]
     if missing:
         raise TrainError(f"--resume {path}: not an rsl_rl training checkpoint (missing {missing})")
+    return int(raw["iter"])
 
 
 def _init_from(runner, path: str) -> None:
@@ -202,8 +204,7 @@ def make_runner(args: TrainOptions, log_dir: str | None, logger_cfg: Any = "tens
 
 def train(args: TrainOptions):
     """Run one training; returns ``(summary, runner)`` (``summary`` is None on ranks other than 0)."""
-    if args.resume:
-        check_resumable(args.resume, args.device)
+    resumed_iter = check_resumable(args.resume, args.device) if args.resume else None
     if args.curriculum is not None:
         try:
             args.curriculum.validate()
@@ -220,7 +221,7 @@ def train(args: TrainOptions):
     runner.add_git_repo_to_log(os.path.dirname(os.path.abspath(__file__)))  # recorded if run from a checkout
 
     if args.curriculum is not None:  # the env a resumed run saved ran with the stages applied before it
-        start = read_checkpoint_file(args.resume, args.device)["iter"] + 1 if args.resume else 0
+        start = resumed_iter + 1 if resumed_iter is not None else 0
         apply_stages_until(env, args.curriculum, start)
     if args.resume:
         runner.load(args.resume, map_location=args.device)
