@@ -121,7 +121,7 @@ class SoftLandingRewardCfg:
 TASKS: dict[str, dict] = {
     "paper": {},
     "soft_landing": {"reward": "soft_landing", "land_detect": {"enabled": True, "end_episode": True},
-                     "privileged_critic": True},
+                     "privileged_critic": True, "critic_land_state": True},
 }
 """Named task variants as ``LandingEnvCfg`` overrides: ``paper`` (the reference task: Table 2) and ``soft_landing``
 (the soft-landing reward; the land detector cuts the motors and ends the episode; the episode's conditions in the
@@ -150,6 +150,10 @@ class LandingEnvCfg:
     privileged_critic: bool = False
     """Append the episode's drawn conditions — airframe scales, air velocity, observation delay, sensor fault levels
     — to the ``critic`` group (``tasks.observations.CONDITION_SPECS``); the ``policy`` group never sees them."""
+    critic_land_state: bool = False
+    """Append the land detector's latches and rest timer to the ``critic`` group
+    (``tasks.observations.LAND_STATE_SPECS``), so that the soft-landing reward's one-time terms are a function of
+    the critic's input (docs/task.md section 4); the ``policy`` group never sees them."""
 
     trajectory_set: str = "train"
     """``"train"``: the 30-trajectory library; ``"heldout"``: ``heldout_count`` evaluation trajectories
@@ -420,6 +424,10 @@ class LandingEnv(VecEnv):
             wp.launch(K.privileged_conditions_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
                 self._params, w.dyn_scale, w.air_vel, self._obs_delay, self._sensor_flicker, self._sensor_noise,
                 self._sensor_rate, self._frame_yaw, self._critic])
+        if self.cfg.critic_land_state:
+            wp.launch(K.land_state_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
+                self._params, self._latch, self._latch_vals, self._rest_time,
+                self.obs_layouts["critic"]["land_state"].start, self._critic])
 
     def _events(self) -> None:
         self.world.eval_events(self._geo, self._flags, self._deck)

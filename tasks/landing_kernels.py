@@ -468,6 +468,30 @@ def privileged_conditions_kernel(
 
 
 @wp.kernel
+def land_state_kernel(
+    p: TaskParams,
+    latch: wp.array[wp.int32],
+    latch_vals: wp.array2d[float],
+    rest_time: wp.array[float],
+    ofs: int,
+    critic: wp.array2d[float],
+):
+    """The critic's land-detector state (``tasks.observations.LAND_STATE_SPECS``) from column ``ofs``: touched the
+    deck, first touchdown within the safe speed and tilt and not off the deck since, landed, settled (each 0 or 1),
+    and the rest timer / ``settle_time``."""
+    e = wp.tid()
+    lt = latch[e]
+    touched = (lt & LATCH_TOUCHED) != 0
+    safe_so_far = (touched and (lt & LATCH_LEFT_DECK) == 0 and latch_vals[e, 0] <= p.safe_speed
+                   and latch_vals[e, 3] <= p.safe_tilt)
+    critic[e, ofs] = wp.where(touched, 1.0, 0.0)
+    critic[e, ofs + 1] = wp.where(safe_so_far, 1.0, 0.0)
+    critic[e, ofs + 2] = wp.where((lt & LATCH_LANDED) != 0, 1.0, 0.0)
+    critic[e, ofs + 3] = wp.where((lt & LATCH_SETTLED) != 0, 1.0, 0.0)
+    critic[e, ofs + 4] = rest_time[e] / p.settle_time
+
+
+@wp.kernel
 def log_kernel(decay: float, log_step: wp.array[float], log_ema: wp.array[float], nonfinite_total: wp.array[float],
                step_count: wp.array[wp.int64], out: wp.array[float]):
     """Exponential moving averages (factor ``decay`` per step) of the ended episodes' statistics, and the running

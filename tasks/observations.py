@@ -43,8 +43,18 @@ CONDITION_SPECS = (
     ("sensor_faults", 6, "-", "1", 1.0,
      "this episode's flicker probability, noise ratio and the four sensor rates / control rate"),
 )
-"""What the ``critic`` group adds last when ``LandingEnvCfg.privileged_critic`` is on: the episode's drawn
+"""What the ``critic`` group adds when ``LandingEnvCfg.privileged_critic`` is on: the episode's drawn
 conditions."""
+
+LAND_STATE_SPECS = (
+    ("land_state", 5, "-", "1", 1.0,
+     "touched the deck; first touchdown safe and not off the deck since; landed (paper metric); settled "
+     "(motors cut); rest time / settle_time"),
+)
+"""What the ``critic`` group adds last when ``LandingEnvCfg.critic_land_state`` is on: the latches the
+soft-landing reward and the land detector keep (0 or 1) and the detector's rest timer. Without them the
+one-time terms are not a function of the critic's input: a UAV resting on the deck after a safe touchdown,
+which the safe-landing bonus still awaits, looks the same as one that touched down too fast."""
 
 
 def _resolve(specs, cfg) -> list[tuple]:
@@ -68,8 +78,11 @@ def policy_layout(cfg) -> ObsLayout:
 
 def critic_layout(cfg) -> ObsLayout:
     """The ``critic`` group's layout for a ``LandingEnvCfg`` (its observation scales; with
-    ``privileged_critic``, :data:`CONDITION_SPECS` appended)."""
+    ``privileged_critic``, :data:`CONDITION_SPECS` appended, then with ``critic_land_state``
+    :data:`LAND_STATE_SPECS`)."""
     extra = CONDITION_SPECS if cfg is not None and cfg.privileged_critic else ()
+    if cfg is not None and cfg.critic_land_state:
+        extra = extra + LAND_STATE_SPECS
     return ObsLayout.from_specs("critic", _resolve(STATE_SPECS + PRIVILEGED_SPECS + extra, cfg))
 
 
@@ -108,5 +121,5 @@ def sensor_groups(layout: ObsLayout) -> list[int]:
     return out
 
 
-__all__ = ["CONDITION_SPECS", "CRITIC_DIM", "OBS_DIM", "PRIVILEGED_SPECS", "STATE_SPECS", "critic_layout",
-           "policy_layout", "sensor_groups"]
+__all__ = ["CONDITION_SPECS", "CRITIC_DIM", "LAND_STATE_SPECS", "OBS_DIM", "PRIVILEGED_SPECS", "STATE_SPECS",
+           "critic_layout", "policy_layout", "sensor_groups"]

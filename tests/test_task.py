@@ -320,6 +320,38 @@ def test_soft_landing_reward_terms_and_the_motor_cut_off():
     assert rec["stayed_on_deck"][0]
 
 
+def test_critic_land_state_follows_the_land_detector():
+    """``critic_land_state``: the critic's ``land_state`` columns hold the latches the soft-landing reward pays on —
+    touched, first touchdown safe so far, landed, settled — and the rest timer / settle_time; the soft touchdown
+    stays safe, the hard one is touched and landed but not safe; the policy group is unchanged; a reset clears
+    them."""
+    env = _two_touchdowns(3.0, reward="soft_landing", land_detect={"enabled": True}, critic_land_state=True)
+    base = _two_touchdowns(3.0, reward="soft_landing", land_detect={"enabled": True})
+    cols = env.obs_layouts["critic"]["land_state"].slice
+    assert cols.stop == env.obs_layouts["critic"].dim == base.obs_layouts["critic"].dim + 5
+    assert env.obs_layouts["policy"].dim == base.obs_layouts["policy"].dim
+    assert torch.all(env.get_observations()["critic"][:, cols] == 0)
+    act = torch.tensor([[-0.6] * 4, [-1.0] * 4])
+    settle = int(round(env.cfg.land_detect.settle_time / env.cfg.sim.dt))
+    states = []
+    for _ in range(settle + 5):
+        obs, _, done, _ = env.step(act.clone())
+        obs_base, _, _, _ = base.step(act.clone())
+        assert not done.any()
+        states.append(obs["critic"][:, cols].clone())
+        torch.testing.assert_close(obs["critic"][:, :cols.start], obs_base["critic"])
+    first = states[0]
+    assert first[0, :3].tolist() == [1.0, 1.0, 1.0] and first[1, 0] == 0.0  # env 1 is still 6 cm above the deck
+    assert first[0, 4].item() == pytest.approx(env.cfg.sim.dt / env.cfg.land_detect.settle_time, rel=1e-4)
+    assert states[settle - 2][0, 3] == 0.0 and states[settle - 1][0, 3] == 1.0  # settled at the detector's step
+    last = states[-1]
+    assert last[0, :4].tolist() == [1.0, 1.0, 1.0, 1.0]
+    assert last[1, 0] == 1.0 and last[1, 1] == 0.0 and last[1, 2] == 1.0  # touched and landed, too fast to be safe
+    env._reset_mask.fill_(True)
+    env._reset_and_observe()
+    assert torch.all(env.get_observations()["critic"][:, cols] == 0)
+
+
 def test_land_detector_can_end_the_episode_with_the_rest_bonus():
     """``land_detect.end_episode``: the scripted soft touchdown ends, terminated (not a time-out), at the step the
     detector fires, with the safe-landing bonus plus ``rest_bonus``, and counts as a safe landing that stayed; a
