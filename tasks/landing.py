@@ -121,7 +121,7 @@ class SoftLandingRewardCfg:
 TASKS: dict[str, dict] = {
     "paper": {},
     "soft_landing": {"reward": "soft_landing", "land_detect": {"enabled": True, "end_episode": True},
-                     "privileged_critic": True, "critic_land_state": True},
+                     "privileged_critic": True},
 }
 """Named task variants as ``LandingEnvCfg`` overrides: ``paper`` (the reference task: Table 2) and ``soft_landing``
 (the soft-landing reward; the land detector cuts the motors and ends the episode; the episode's conditions in the
