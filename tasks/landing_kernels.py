@@ -125,6 +125,14 @@ def pitch_of(q: wp.quat) -> float:
 
 
 @wp.func
+def first_touchdown_kept_safe(lt: wp.int32, td_speed: float, td_tilt: float, p: TaskParams) -> bool:
+    """The first deck contact (speed ``td_speed`` relative to the deck [m/s], tilt ``td_tilt`` [rad]) was within the
+    safe speed and tilt, and the UAV has not left the deck since (latches ``lt``): the safe-landing condition
+    without its landed / stayed part."""
+    return (lt & LATCH_LEFT_DECK) == 0 and td_speed <= p.safe_speed and td_tilt <= p.safe_tilt
+
+
+@wp.func
 def landing_reward(d: wp.vec3, omega_b: wp.vec3, q: wp.quat, deck_heading: float, yaw_term: int,
                    tilt_term: int) -> float:
     """``R = r_dist + r_dist * (1 + r_yaw + r_tilt)`` with ``r_x = 1 / (1 + x^2)`` (docs/task.md, "Reward").
@@ -252,8 +260,8 @@ def step_kernel(
         rest_time[e] = rt
         if rt >= p.settle_time - 1.0e-6 and (lt & LATCH_SETTLED) == 0:
             lt = lt | LATCH_SETTLED
-            first_safe = ((lt & LATCH_LANDED) != 0 and (lt & LATCH_LEFT_DECK) == 0 and latch_vals[e, 0] <= p.safe_speed
-                          and latch_vals[e, 3] <= p.safe_tilt)
+            first_safe = ((lt & LATCH_LANDED) != 0
+                          and first_touchdown_kept_safe(lt, latch_vals[e, 0], latch_vals[e, 3], p))
             if soft and first_safe:
                 rew = rew + p.safe_landing_bonus
             if p.land_end != 0:
@@ -278,8 +286,7 @@ def step_kernel(
         landed = (lt & LATCH_LANDED) != 0
         touched = (lt & LATCH_TOUCHED) != 0
         stayed = landed and (trunc or settled_end) and (f & EVENT_ON_DECK) != 0
-        safe = (stayed and (lt & LATCH_LEFT_DECK) == 0 and latch_vals[e, 0] <= p.safe_speed
-                and latch_vals[e, 3] <= p.safe_tilt)
+        safe = stayed and first_touchdown_kept_safe(lt, latch_vals[e, 0], latch_vals[e, 3], p)
         nan = wp.nan
         record[e, REC_LANDED] = wp.where(landed, 1.0, 0.0)
         record[e, REC_CRASHED] = wp.where(crashed and not nonfinite, 1.0, 0.0)
@@ -482,8 +489,7 @@ def land_state_kernel(
     e = wp.tid()
     lt = latch[e]
     touched = (lt & LATCH_TOUCHED) != 0
-    safe_so_far = (touched and (lt & LATCH_LEFT_DECK) == 0 and latch_vals[e, 0] <= p.safe_speed
-                   and latch_vals[e, 3] <= p.safe_tilt)
+    safe_so_far = touched and first_touchdown_kept_safe(lt, latch_vals[e, 0], latch_vals[e, 3], p)
     critic[e, ofs] = wp.where(touched, 1.0, 0.0)
     critic[e, ofs + 1] = wp.where(safe_so_far, 1.0, 0.0)
     critic[e, ofs + 2] = wp.where((lt & LATCH_LANDED) != 0, 1.0, 0.0)
