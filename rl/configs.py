@@ -198,6 +198,10 @@ class AlgorithmCfg:
     normalize_advantage_per_mini_batch: bool = False
     """Normalise advantages once over the whole rollout (more stable with large batches)."""
 
+    use_mixed_precision: bool = False
+    """rsl_rl's bf16 autocast of the update's forward pass and losses (a speed option; it changes the arithmetic,
+    see docs/benchmarks.md)."""
+
     def to_dict(self) -> dict[str, Any]:
         d = _as_dict(self)
         if self.class_name == "PPO":
@@ -242,6 +246,20 @@ class AgentCfg:
     run_name: str = ""
     """Shown in the console log."""
 
+    torch_compile_mode: str | None = None
+    """rsl_rl's ``torch.compile`` of actor and critic: None (off), ``"default"`` or
+    ``"max-autotune-no-cudagraphs"`` (rsl_rl rejects the CUDA-graph modes). A speed option; see
+    docs/benchmarks.md."""
+
+    fused_optimizer: bool = False
+    """Build the algorithm's Adam with ``fused=True`` (one kernel for all parameters instead of one per tensor;
+    the same update rule). A speed option (:mod:`rl.speed`)."""
+
+    matmul_tf32: bool = False
+    """Let float32 matrix products use TF32 on CUDA (``torch.set_float32_matmul_precision("high")``; a 10-bit
+    mantissa in the products, accumulation in float32). cuDNN's LSTM already uses TF32 by torch's default. A
+    speed option (:mod:`rl.speed`); it changes the arithmetic."""
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "algo": self.algo,
@@ -256,6 +274,9 @@ class AgentCfg:
             "check_for_nan": self.check_for_nan,
             "seed": self.seed,
             "run_name": self.run_name,
+            "torch_compile_mode": self.torch_compile_mode,
+            "fused_optimizer": self.fused_optimizer,
+            "matmul_tf32": self.matmul_tf32,
         }
 
 
@@ -346,8 +367,14 @@ def make_agent_cfg(algo: str = DEFAULT_ALGO, **overrides: Any) -> dict[str, Any]
     if unknown:
         raise ValueError(f"unknown agent config keys {unknown}; valid keys: {', '.join(sorted(cfg))}")
     cfg = _deep_update(cfg, overrides, "")
+    if cfg["torch_compile_mode"] not in COMPILE_MODES:
+        raise ValueError(f"torch_compile_mode: expected one of {COMPILE_MODES}, got {cfg['torch_compile_mode']!r}")
     check_class_kwargs(cfg)
     return cfg
+
+
+COMPILE_MODES = (None, "default", "max-autotune-no-cudagraphs")
+"""``torch_compile_mode`` values rsl_rl accepts (its CUDA-graph modes are rejected by rsl_rl itself)."""
 
 
 _RESERVED = {"algorithm": {"actor", "critic", "storage", "device", "multi_gpu_cfg"},

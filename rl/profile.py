@@ -91,13 +91,16 @@ def _iteration(runner, obs, clock: _Clock):
 
 
 def profile_training(algo: str, num_envs: int, device: str, iterations: int = 3, warmup: int = 1,
-                     scenario: str = "mdp", seed: int = 0) -> dict[str, Any]:
+                     scenario: str = "mdp", seed: int = 0, agent_overrides: dict[str, Any] | None = None,
+                     label: str = "") -> dict[str, Any]:
     """Median seconds per part of a learning iteration of ``algo`` at ``num_envs`` envs (see the module
-    docstring); returns a row with ``<part>_ms``, ``total_ms``, ``env_steps_per_s`` and the share of each part."""
+    docstring); returns a row with ``<part>_ms``, ``total_ms``, ``env_steps_per_s`` and the share of each part.
+    ``agent_overrides`` (``make_agent_cfg`` overrides, e.g. the speed options) are recorded in the row with
+    ``label`` (shown in the table)."""
     from rl.training import TrainOptions, make_runner
 
     opts = TrainOptions(num_envs=num_envs, algo=algo, scenario=scenario, max_iterations=iterations + warmup,
-                        seed=seed, device=device)
+                        seed=seed, device=device, agent_overrides=dict(agent_overrides or {}))
     with contextlib.redirect_stdout(io.StringIO()):  # the runner prints its models
         runner, env, agent_cfg = make_runner(opts, log_dir=None)
     dev = torch.device(device)
@@ -125,7 +128,8 @@ def profile_training(algo: str, num_envs: int, device: str, iterations: int = 3,
     total = sum(med.values())
     steps = num_envs * agent_cfg["num_steps_per_env"]
     row: dict[str, Any] = {"algo": algo, "num_envs": num_envs, "num_steps_per_env": agent_cfg["num_steps_per_env"],
-                           "iterations": iterations}
+                           "iterations": iterations, "agent_overrides": dict(agent_overrides or {}),
+                           "label": label}
     row.update({f"{k}_ms": 1e3 * v for k, v in med.items()})
     row["total_ms"] = 1e3 * total
     row["env_steps_per_s"] = steps / total
@@ -139,7 +143,8 @@ def markdown(rows: list[dict[str, Any]]) -> str:
     lines = [head, "|---|---:|" + "---:|" * (len(PARTS) + 2)]
     for r in rows:
         cells = [f"{r[f'{k}_ms']:.0f} ({100 * r['share'][k]:.0f} %)" for k in PARTS]
-        lines.append(f"| {r['algo']} | {r['num_envs']} | " + " | ".join(cells) +
+        name = r["algo"] + (f" ({r['label']})" if r.get("label") else "")
+        lines.append(f"| {name} | {r['num_envs']} | " + " | ".join(cells) +
                      f" | {r['total_ms']:.0f} | {r['env_steps_per_s']:.3g} |")
     return "\n".join(lines) + "\n"
 

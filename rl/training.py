@@ -186,6 +186,7 @@ def make_runner(args: TrainOptions, log_dir: str | None, logger_cfg: Any = "tens
     """The env, agent config and :class:`rl.runner.LandingRunner` of a run (``log_dir=None``: no log writer);
     returns ``(runner, env, agent_cfg)``. The actor's initial mean is the env's hover command unless overridden."""
     from rl.runner import LandingRunner
+    from rl.speed import apply_speed_options
 
     overrides = args.agent_overrides
     agent_cfg = make_agent_cfg(args.algo, **overrides)
@@ -199,7 +200,9 @@ def make_runner(args: TrainOptions, log_dir: str | None, logger_cfg: Any = "tens
     if args.imitation is not None and args.imitation.rl_coef > 0.0:
         rollout_env = TeacherLabelEnv(env, args.imitation.teacher)  # the teacher labels the RL rollouts
     stats_env = LandingStatsEnv(rollout_env, agent_cfg["num_steps_per_env"])
-    return LandingRunner(stats_env, agent_cfg, log_dir=log_dir, device=args.device), env, agent_cfg
+    runner = LandingRunner(stats_env, agent_cfg, log_dir=log_dir, device=args.device)
+    apply_speed_options(runner.alg, agent_cfg)
+    return runner, env, agent_cfg
 
 
 def train(args: TrainOptions):

@@ -5,6 +5,7 @@ where a training iteration's time goes.
     uav-warp-benchmark --num_envs 4096,65536 --scenarios mdp,robust_dr_wind_0-8_latency_0-80ms   # model overhead
     uav-warp-benchmark --num_envs 1024 --compare_env sim.deterministic_contacts=true              # an option's cost
     uav-warp-benchmark --train --algos ppo,rpo_full --num_envs 4096,16384 --out docs/benchmarks/train_profile.json
+    uav-warp-benchmark --train --algos rpo_full --num_envs 4096 --agent fused_optimizer=true   # a speed option
 
 See :mod:`tasks.benchmark` (simulator) and :mod:`rl.profile` (``--train``) for what is timed.
 """
@@ -31,6 +32,9 @@ def build_parser() -> CliParser:
                          "forward/backward, optimizer, logging) instead of the simulator")
     ap.add_argument("--algos", default="ppo,rpo_full",
                     help="with --train: comma-separated algos (default ppo,rpo_full)")
+    ap.add_argument("--agent", nargs="+", default=[], metavar="KEY=VALUE",
+                    help="with --train: agent config overrides (dotted keys, as uav-warp-train --agent), e.g. the "
+                         "speed options --agent fused_optimizer=true torch_compile_mode=default")
     ap.add_argument("--iterations", type=int, default=3,
                     help="with --train: timed iterations after one warm-up iteration; the median is reported "
                          "(default 3)")
@@ -63,6 +67,8 @@ def main(argv=None) -> dict:
     if not scenarios:
         ap.error("--scenarios: give at least one scenario")
     compare = _compare(ap, args.compare_env, scenarios[0])
+    if args.agent and not args.train:
+        ap.error("--agent applies to --train only")
     if args.train:
         if compare:
             ap.error("--compare_env times the env step; it does not apply to --train")
@@ -101,10 +107,21 @@ def _train_profile(ap, args, counts, device, argv) -> dict:
         ap.error(f"--algos: unknown {bad or 'empty list'}; valid: {', '.join(ALGOS)}")
     if args.iterations < 1:
         ap.error(f"--iterations must be >= 1 (got {args.iterations})")
+    from rl.cli.common import parse_overrides
+    from rl.configs import make_agent_cfg
+
+    overrides = parse_overrides(args.agent, "--agent", ap)
+    for algo in algos:
+        try:
+            make_agent_cfg(algo, **overrides)
+        except ValueError as e:
+            ap.error(f"--agent {e}")
+    label = " ".join(args.agent)
     rows = []
     for algo in algos:
         for n in counts:
-            rows.append(profile_training(algo, n, str(device), iterations=args.iterations))
+            rows.append(profile_training(algo, n, str(device), iterations=args.iterations,
+                                         agent_overrides=overrides, label=label))
             print(f"{algo} {n} envs: {rows[-1]['total_ms']:.0f} ms per iteration", flush=True)
     from tasks.benchmark import device_name
 
