@@ -127,7 +127,7 @@ def _fmt(d: dict) -> str:
 
 
 def evaluate(
-    checkpoint: str | None,
+    checkpoint: str | dict | None,
     scenarios: list[str],
     trials: int = 100,
     seed: int = 0,
@@ -143,6 +143,9 @@ def evaluate(
 ) -> dict[str, Any]:
     """Evaluate ``controller`` (default: the policy in ``checkpoint``) on each scenario; returns play.json's dict.
 
+    ``checkpoint``: a file, or a dict of the form :func:`rl.checkpoint.load_checkpoint` returns (a policy held in
+    memory, e.g. by a running training: see :mod:`rl.periodic_eval`).
+
     ``per_trial``: if given, filled with scenario -> per-trial rows (what ``trials.csv`` holds).
     ``usd``: record the first ``usd_envs`` trials of each scenario to this stage (``<stem>_<scenario><ext>``
     when several scenarios run); ``plot_dir``: write ``<scenario>_paths.png`` per scenario and, for several
@@ -157,12 +160,13 @@ def evaluate(
     if controller == "policy":
         if checkpoint is None:
             raise ValueError("the policy controller needs a checkpoint")
-        ckpt = load_checkpoint(checkpoint, map_location=device)  # loaded once for all scenarios
+        # loaded once for all scenarios
+        ckpt = checkpoint if isinstance(checkpoint, dict) else load_checkpoint(checkpoint, map_location=device)
         overrides = stored_env_overrides(ckpt["env_cfg"], overrides, log)
     apply_overrides(LandingEnvCfg(), overrides)  # a wrong key or type fails before any env is built
     result: dict[str, Any] = {
         "scenarios": {},
-        "checkpoint": checkpoint,
+        "checkpoint": ckpt["path"] if isinstance(checkpoint, dict) else checkpoint,
         "controller": controller,
         "seed": seed,
         "trials": trials,

@@ -11,6 +11,10 @@
 - ``summary.json``: what started it (``init_from`` / ``resume``, agent overrides, observation frame, behaviour
   cloning), iterations, env steps, wall time, steps/s, final success / crash rates.
 
+With :attr:`TrainOptions.evaluation` the policy is evaluated on held-out validation trials every N iterations
+(:mod:`rl.periodic_eval`): ``evaluations.json``, ``Eval/*`` scalars, the best as ``policy_best.pt`` and the
+summary's ``evaluation`` entry.
+
 With :attr:`TrainOptions.imitation` a teacher controller is first cloned into the actor (:mod:`rl.imitation`);
 its env steps and wall time are reported apart from RL's (``summary["imitation"]``).
 
@@ -36,6 +40,7 @@ from rl.checkpoint import SMALL_FORMAT, CheckpointError, load_checkpoint, read_c
 from rl.configs import DEFAULT_ALGO, make_agent_cfg
 from rl.curriculum import CurriculumCfg, apply_stages_until, attach_curriculum
 from rl.episode_stats import LandingStatsEnv
+from rl.periodic_eval import EvalCfg, PeriodicEvaluator
 from rl.imitation import (ImitationCfg, TeacherLabelEnv, clone_teacher, freeze_actor_during_warmup,
                           keep_imitation_in_rl, set_action_std)
 from uav_warp import atomic
@@ -69,6 +74,9 @@ class TrainOptions:
     ``resume``."""
     curriculum: CurriculumCfg | None = None
     """Env options that change at given iterations (:mod:`rl.curriculum`); None: none."""
+    evaluation: EvalCfg | None = None
+    """Held-out validation trials every N iterations, the best kept as ``policy_best.pt``
+    (:mod:`rl.periodic_eval`); None: none."""
     dist: dict[str, Any] = field(default_factory=lambda: {"rank": 0, "local_rank": 0, "world_size": 1,
                                                           "is_main": True})
     """Multi-GPU rank settings (:func:`distributed_setup`)."""
@@ -262,6 +270,12 @@ def train(args: TrainOptions):
             write_json(os.path.join(log_dir, "params", "curriculum.json"), args.curriculum.to_dict())
         attach_curriculum(runner.alg, env, args.curriculum, runner.current_learning_iteration)
 
+    evaluator = None
+    if args.evaluation is not None and dist["is_main"]:
+        evaluator = PeriodicEvaluator(runner, env, args.evaluation, runner.current_learning_iteration,
+                                      runner.current_learning_iteration + args.max_iterations - 1, log_dir)
+        write_json(os.path.join(log_dir, "params", "evaluation.json"), args.evaluation.to_dict())
+
     # Count completed policy updates (exact even when interrupted mid-iteration).
     updates = {"n": 0}
     alg_update = runner.alg.update
@@ -272,6 +286,8 @@ def train(args: TrainOptions):
         return out
 
     runner.alg.update = counting_update  # type: ignore[method-assign]
+    if evaluator is not None:
+        evaluator.attach()  # after the counter: an evaluation follows a counted update
 
     interrupted = False
     checkpoint = None
@@ -333,6 +349,7 @@ def train(args: TrainOptions):
         "mean_episode_reward": statistics.mean(runner.logger.rewbuffer) if runner.logger.rewbuffer else None,
         "mean_step_reward_first": stats["mean_step_reward_first"],
         "mean_step_reward_last": stats["mean_step_reward_last"],
+        "evaluation": evaluator.summary() if evaluator is not None else None,
         "interrupted": interrupted,
         "checkpoint": checkpoint,
         "small_checkpoint": small,

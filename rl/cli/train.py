@@ -28,8 +28,10 @@ from rl.cli.common import CliParser, check_env_overrides, parse_overrides, resol
 from rl.configs import ALGOS, DEFAULT_ALGO, make_agent_cfg
 from rl.curriculum import CurriculumCfg, CurriculumStage
 from rl.imitation import imitation_cfg
+from rl.periodic_eval import EvalCfg
 from rl.training import TrainError, TrainOptions, check_resumable, distributed_setup, train
 from tasks import scenario_sensor_cfg
+from tasks.scenarios import expand_scenarios
 from tasks.landing import LIVE_FIELDS, TASKS
 
 LOGGERS = ("tensorboard", "wandb")
@@ -74,6 +76,21 @@ def build_parser() -> CliParser:
     p.add_argument("--agent", nargs="+", default=[], metavar="KEY=VALUE",
                    help="agent config overrides with dotted keys, e.g. --agent algorithm.learning_rate=3e-4 "
                         "actor.distribution_cfg.init_std=0.3 num_steps_per_env=24")
+    p.add_argument("--eval_every", type=int, default=0, metavar="N",
+                   help="evaluate the policy on held-out validation trials after every N-th iteration and the last "
+                        "(rl.periodic_eval; default 0: off); the best is kept as policy_best.pt")
+    p.add_argument("--eval_scenarios", default=None,
+                   help="with --eval_every: comma-separated scenarios of the validation trials (default: --scenario)")
+    p.add_argument("--eval_trials", type=int, default=100, help="with --eval_every: trials per scenario (default 100)")
+    p.add_argument("--eval_seed", type=int, default=11,
+                   help="with --eval_every: held-out seed of the validation trials (default 11; the tables use test "
+                        "seeds 1 and 2)")
+    p.add_argument("--eval_metric", default="successes",
+                   help="with --eval_every: what policy_best.pt maximises, successes (paper landings) or "
+                        "safe_landings, summed over the scenarios (default successes)")
+    p.add_argument("--eval_target", type=float, default=0.98,
+                   help="with --eval_every: success rate every scenario must reach to report the training time to "
+                        "first reach it (default 0.98)")
     p.add_argument("--curriculum", nargs="+", default=[], metavar="ITER:KEY=VALUE",
                    help="reward weights that change at a learning iteration of the run (rl.curriculum), e.g. "
                         "--curriculum 500:soft_landing.safe_landing_bonus=800 (KEY: a soft_landing.* field)")
@@ -158,6 +175,7 @@ def parse_args(argv: list[str] | None = None) -> TrainOptions:
             imitation = imitation_cfg(a.teacher, **bc)
         except ValueError as e:
             parser.error(f"{'--teacher' if str(e).startswith('teacher must') else '--bc'}: {e}")
+    evaluation = parse_evaluation(a, parser)
     try:
         dist, device, seed = distributed_setup(a.distributed, a.device, a.seed)
         device = resolve_device(device)
@@ -181,7 +199,34 @@ def parse_args(argv: list[str] | None = None) -> TrainOptions:
     return TrainOptions(num_envs=a.num_envs, algo=a.algo, scenario=a.scenario, max_iterations=a.max_iterations,
                         seed=seed, device=device, run_name=a.run_name, log_dir=a.log_dir, init_from=a.init_from,
                         resume=a.resume, logger=a.logger, env_overrides=env_overrides,
-                        agent_overrides=agent_overrides, imitation=imitation, curriculum=curriculum, dist=dist)
+                        agent_overrides=agent_overrides, imitation=imitation, curriculum=curriculum,
+                        evaluation=evaluation, dist=dist)
+
+
+def parse_evaluation(a: argparse.Namespace, parser: argparse.ArgumentParser) -> EvalCfg | None:
+    """The ``--eval_*`` options as an :class:`~rl.periodic_eval.EvalCfg` (None without ``--eval_every``)."""
+    given = [f"--eval_{k}" for k, default in (("scenarios", None), ("trials", 100), ("seed", 11),
+                                                ("metric", "successes"), ("target", 0.98))
+             if getattr(a, f"eval_{k}") != default]
+    if a.eval_every < 0:
+        parser.error(f"--eval_every must be >= 0 (got {a.eval_every})")
+    if a.eval_every == 0:
+        if given:
+            parser.error(f"{given[0]} needs --eval_every")
+        return None
+    try:
+        scenarios = expand_scenarios(a.eval_scenarios) if a.eval_scenarios else [a.scenario]
+        for s in scenarios:
+            scenario_sensor_cfg(s)
+    except ValueError as e:
+        parser.error(f"--eval_scenarios: {e}")
+    cfg = EvalCfg(every=a.eval_every, scenarios=tuple(scenarios), trials=a.eval_trials, seed=a.eval_seed,
+                  metric=a.eval_metric, target=a.eval_target)
+    try:
+        cfg.validate()
+    except ValueError as e:
+        parser.error(str(e))
+    return cfg
 
 
 def _merge(base: dict, top: dict) -> dict:

@@ -1,0 +1,218 @@
+"""Held-out evaluation during training: the current policy on validation trials every N iterations.
+
+With ``uav-warp-train --eval_every N`` the actor is evaluated after the update of every N-th iteration and of the
+last one, on held-out trials of a *validation* seed (default 11; the published tables use test seeds 1 and 2),
+exactly as ``uav-warp-play`` evaluates a checkpoint of that iteration (:func:`rl.evaluate.evaluate` on a copy of
+the weights: deterministic mean action, the run's env configuration, ``trials`` envs per scenario, every trial's
+first episode). Nothing of the training changes: the copy has its own recurrent state, the evaluation envs are
+separate, and torch's random state is restored afterwards, so a run with evaluations takes the same training
+steps as one without.
+
+Per evaluation the run records (``evaluations.json`` in the log dir, the summary's ``evaluation`` entry, and
+TensorBoard ``Eval/<scenario>/success_rate``, ``Eval/<scenario>/safe_landing_rate``, ``Eval/successes``,
+``Eval/safe_landings``):
+
+* ``iteration``, ``env_steps`` (training env steps so far);
+* ``train_time_s``: wall time since the start of the learning loop *without* the evaluations' own time — the
+  time a run without them would have taken to get there;
+* per scenario every metric ``uav-warp-play`` reports (``play.json``: landings, safe landings, failure modes,
+  touchdown speed, ...), and the paper's landings (``successes``) and ``safe_landings`` summed.
+
+The evaluation with the highest count of ``metric`` summed over the scenarios (the later one on ties, as
+:func:`rl.selection.pick`) is kept as the small checkpoint ``policy_best.pt``; ``first_reached`` is the first
+evaluation where every scenario's success rate is at least ``target``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import torch
+
+from rl.selection import METRICS
+from uav_warp.atomic import write_json
+
+EVALUATIONS_FILE = "evaluations.json"
+
+
+@dataclass
+class EvalCfg:
+    """When and on what a training run evaluates its policy (``uav-warp-train --eval_*``)."""
+
+    every: int
+    """Evaluate after every this many learning iterations (and after the last one)."""
+
+    scenarios: tuple[str, ...]
+    """Scenario names of the validation trials (each ``trials`` envs)."""
+
+    trials: int = 100
+    """Held-out trials (parallel envs) per scenario."""
+
+    seed: int = 11
+    """Env seed and held-out trajectory seed of the trials: a validation seed (the published tables use 1 and 2)."""
+
+    metric: str = "successes"
+    """What ``policy_best.pt`` maximises: ``successes`` (the paper's landings) or ``safe_landings``, summed over
+    the scenarios."""
+
+    target: float = 0.98
+    """Success rate (paper metric) every scenario must reach for ``first_reached``, in [0, 1]."""
+
+    def validate(self) -> None:
+        if self.every < 1:
+            raise ValueError(f"--eval_every must be >= 1 (got {self.every})")
+        if not self.scenarios:
+            raise ValueError("--eval_scenarios: give at least one scenario")
+        if self.trials < 1:
+            raise ValueError(f"--eval_trials must be >= 1 (got {self.trials})")
+        if self.metric not in METRICS:
+            raise ValueError(f"--eval_metric must be one of {', '.join(METRICS)} (got {self.metric!r})")
+        if not 0.0 <= self.target <= 1.0:
+            raise ValueError(f"--eval_target must be in [0, 1] (got {self.target})")
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["scenarios"] = list(self.scenarios)
+        return d
+
+
+def _cloned(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    return {k: v.detach().clone() for k, v in state.items()}
+
+
+class PeriodicEvaluator:
+    """Evaluates ``runner``'s actor after the updates of the iterations :meth:`due` selects (see the module).
+
+    ``start_iteration``: the iteration the coming first update belongs to (0, or the one after a resumed
+    checkpoint); ``last_iteration``: the run's final iteration (always evaluated). ``log_dir`` None: nothing is
+    written (no ``policy_best.pt``, no file), the records are kept in :attr:`records` only.
+    """
+
+    def __init__(self, runner, env, cfg: EvalCfg, start_iteration: int, last_iteration: int,
+                 log_dir: str | None, log=print) -> None:
+        cfg.validate()
+        self.runner, self.env, self.cfg = runner, env, cfg
+        self.next_iteration = start_iteration
+        self.last_iteration = last_iteration
+        self.log_dir = log_dir
+        self.log = log
+        self.records: list[dict[str, Any]] = self._previous_records(start_iteration)
+        self.eval_time_s = 0.0
+        self.t_start = time.perf_counter()
+
+    # -- hooking into the run --------------------------------------------------------------------
+
+    def attach(self) -> None:
+        """Wrap ``runner.alg.update`` so that the due evaluations follow their iteration's update; starts the
+        clock of ``train_time_s``."""
+        alg = self.runner.alg
+        update = alg.update
+
+        def update_then_evaluate():
+            out = update()
+            it = self.next_iteration
+            self.next_iteration += 1
+            if self.due(it):
+                self.evaluate(it)
+            return out
+
+        alg.update = update_then_evaluate  # type: ignore[method-assign]
+        self.t_start = time.perf_counter()
+
+    def due(self, iteration: int) -> bool:
+        return (iteration + 1) % self.cfg.every == 0 or iteration == self.last_iteration
+
+    # -- one evaluation --------------------------------------------------------------------------
+
+    def evaluate(self, iteration: int) -> dict[str, Any]:
+        """Evaluate the current actor as iteration ``iteration``'s policy; record, log and keep the best."""
+        from rl.evaluate import evaluate
+        from rl.training import env_cfg_dict
+
+        t0 = time.perf_counter()
+        train_time = t0 - self.t_start - self.eval_time_s
+        alg = self.runner.alg
+        policy = {"kind": "memory", "path": f"<training iteration {iteration}>",
+                  "actor_state_dict": _cloned(alg._raw_actor.state_dict()),
+                  "critic_state_dict": _cloned(alg._raw_critic.state_dict()),
+                  "agent_cfg": self.runner.cfg, "env_cfg": env_cfg_dict(self.env), "iter": iteration}
+        device = torch.device(self.runner.device)
+        with torch.random.fork_rng(devices=[device] if device.type == "cuda" else []):
+            result = evaluate(policy, list(self.cfg.scenarios), trials=self.cfg.trials, seed=self.cfg.seed,
+                              device=str(device), log=lambda msg: None)
+        per = result["scenarios"]  # per scenario: uav-warp-play's metrics (play.json)
+        steps = getattr(self.runner.env, "_steps", 0) * self.env.num_envs
+        record = {"iteration": iteration, "env_steps": steps, "train_time_s": train_time,
+                  "successes": sum(int(p["successes"]) for p in per.values()),
+                  "safe_landings": sum(int(p["safe_landings"]) for p in per.values()),
+                  "trials": self.cfg.trials * len(per), "per_scenario": per}
+        self.records.append(record)
+        best = self.best
+        if self.log_dir is not None and best is record:
+            from rl.checkpoint import save_small_checkpoint
+
+            save_small_checkpoint(os.path.join(self.log_dir, "policy_best.pt"), alg._raw_actor, alg._raw_critic,
+                                  self.runner.cfg, policy["env_cfg"], iteration,
+                                  infos={"eval": {**self.cfg.to_dict(), "record": record}})
+        self.eval_time_s += time.perf_counter() - t0
+        record["eval_time_s"] = time.perf_counter() - t0
+        self._log(record, best is record)
+        return record
+
+    @property
+    def best(self) -> dict[str, Any] | None:
+        """The record with the most ``metric`` (the later one on ties); None before the first evaluation."""
+        m = self.cfg.metric
+        return max(reversed(self.records), key=lambda r: r[m], default=None) if self.records else None
+
+    @property
+    def first_reached(self) -> dict[str, Any] | None:
+        """The first record whose every scenario reached ``target`` success rate; None if none did."""
+        for r in self.records:
+            if all(p["success_rate"] >= self.cfg.target for p in r["per_scenario"].values()):
+                return r
+        return None
+
+    def summary(self) -> dict[str, Any]:
+        """What the run's summary and ``evaluations.json`` hold."""
+        best, first = self.best, self.first_reached
+        return {**self.cfg.to_dict(), "records": self.records,
+                "best_iteration": None if best is None else best["iteration"],
+                "first_reached_iteration": None if first is None else first["iteration"],
+                "first_reached_train_time_s": None if first is None else first["train_time_s"],
+                "eval_time_s": self.eval_time_s}
+
+    # -- output ----------------------------------------------------------------------------------
+
+    def _log(self, record: dict[str, Any], is_best: bool) -> None:
+        it, n = record["iteration"], record["trials"]
+        writer = self.runner.logger.writer
+        if writer is not None:
+            for s, p in record["per_scenario"].items():
+                writer.add_scalar(f"Eval/{s}/success_rate", p["success_rate"], it)
+                writer.add_scalar(f"Eval/{s}/safe_landing_rate", p["safe_landing_rate"], it)
+            writer.add_scalar("Eval/successes", record["successes"], it)
+            writer.add_scalar("Eval/safe_landings", record["safe_landings"], it)
+        if self.log_dir is not None:
+            write_json(os.path.join(self.log_dir, EVALUATIONS_FILE), self.summary(), indent=1)
+        rows = ", ".join(f"{s} {p['successes']}/{p['safe_landings']}" for s, p in record["per_scenario"].items())
+        self.log(f"[eval] iteration {it}: landed {record['successes']}/{n}, safe {record['safe_landings']}/{n} "
+                 f"({rows}; seed {self.cfg.seed}) after {record['train_time_s']:.1f} s of training"
+                 + ("; kept as policy_best.pt" if is_best and self.log_dir is not None else ""))
+
+    def _previous_records(self, start_iteration: int) -> list[dict[str, Any]]:
+        """A resumed run's earlier records (same log dir and settings), so that best and first stay run-wide."""
+        path = os.path.join(self.log_dir, EVALUATIONS_FILE) if self.log_dir else None
+        if start_iteration == 0 or path is None or not os.path.exists(path):
+            return []
+        with open(path) as f:
+            old = json.load(f)
+        same = all(old.get(k) == v for k, v in self.cfg.to_dict().items() if k != "every")
+        return [r for r in old.get("records", []) if r["iteration"] < start_iteration] if same else []
+
+
+__all__ = ["EVALUATIONS_FILE", "EvalCfg", "PeriodicEvaluator"]

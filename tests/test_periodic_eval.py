@@ -1,0 +1,107 @@
+"""Held-out evaluation during training (``uav-warp-train --eval_every``, :mod:`rl.periodic_eval`)."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import pytest
+import torch
+
+from rl import evaluate as rl_evaluate
+from rl import training
+from rl.checkpoint import load_checkpoint
+from rl.cli import train
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+EPISODE_S = 6.0
+SCENARIOS = ["mdp", "flicker_0.3"]
+
+pytestmark = pytest.mark.usefixtures("single_torch_thread")
+
+
+def _argv(log_dir, iterations: int = 2, evaluate: bool = True, extra=()) -> list[str]:
+    argv = ["--num_envs", "32", "--algo", "rpo_full", "--max_iterations", str(iterations), "--seed", "0",
+            "--device", "cpu", "--episode_length_s", str(EPISODE_S), "--log_dir", str(log_dir),
+            "--init_from", os.path.join(ROOT, "checkpoints", "rpo_full_mdp.pt"), *extra]
+    if evaluate:
+        argv += ["--eval_every", "1", "--eval_trials", "8", "--eval_scenarios", ",".join(SCENARIOS),
+                 "--eval_metric", "safe_landings"]
+    return argv
+
+
+@pytest.fixture(scope="module")
+def evaluated_run(tmp_path_factory):
+    """A landing policy fine-tuned for 2 iterations with an evaluation after each, and the same run without."""
+    root = tmp_path_factory.mktemp("periodic_eval")
+    with_eval, _ = training.train(train.parse_args(_argv(root / "with")))
+    without, _ = training.train(train.parse_args(_argv(root / "without", evaluate=False)))
+    return with_eval, without
+
+
+def _replay(path: str) -> dict:
+    return rl_evaluate.evaluate(path, SCENARIOS, trials=8, seed=11, device="cpu", log=lambda m: None)["scenarios"]
+
+
+def test_each_evaluation_is_what_play_reports_for_that_iteration(evaluated_run):
+    """The last evaluation is play's result for the run's final policy, metric for metric; policy_best.pt is the
+    record with the most safe landings (later on ties) and replays to exactly that record."""
+    summary, _ = evaluated_run
+    ev = summary["evaluation"]
+    records = ev["records"]
+    assert [r["iteration"] for r in records] == [0, 1]
+    assert json.load(open(os.path.join(summary["log_dir"], "evaluations.json"))) == json.loads(json.dumps(ev))
+    assert _replay(summary["small_checkpoint"]) == json.loads(json.dumps(records[-1]["per_scenario"]))
+    for r in records:
+        assert r["successes"] == sum(p["successes"] for p in r["per_scenario"].values())
+        assert r["safe_landings"] == sum(p["safe_landings"] for p in r["per_scenario"].values())
+        assert r["trials"] == 8 * len(SCENARIOS) and r["env_steps"] == 32 * 16 * (r["iteration"] + 1)
+    assert sum(r["successes"] for r in records) > 0  # a landing policy: the check compares real landings
+    best = max(reversed(records), key=lambda r: r["safe_landings"])
+    assert ev["best_iteration"] == best["iteration"]
+    kept = load_checkpoint(os.path.join(summary["log_dir"], "policy_best.pt"))
+    assert kept["iter"] == best["iteration"]
+    assert _replay(os.path.join(summary["log_dir"], "policy_best.pt")) == json.loads(json.dumps(best["per_scenario"]))
+    assert 0.0 < records[0]["train_time_s"] < records[1]["train_time_s"] and ev["eval_time_s"] > 0.0
+    first = next((r for r in records if all(p["success_rate"] >= 0.98 for p in r["per_scenario"].values())), None)
+    assert ev["first_reached_iteration"] == (None if first is None else first["iteration"])
+
+
+def test_evaluations_change_nothing_in_the_training(evaluated_run):
+    """The run with evaluations ends with bit-identical weights and the same training statistics."""
+    with_eval, without = evaluated_run
+    a = torch.load(with_eval["small_checkpoint"], weights_only=False)
+    b = torch.load(without["small_checkpoint"], weights_only=False)
+    for key in ("actor_state_dict", "critic_state_dict"):
+        assert all(torch.equal(a[key][k], b[key][k]) for k in a[key])
+    assert with_eval["mean_step_reward_last"] == without["mean_step_reward_last"]
+    assert without["evaluation"] is None
+
+
+def test_a_resumed_run_keeps_its_earlier_evaluations(tmp_path):
+    log_dir = tmp_path / "run"
+    first, _ = training.train(train.parse_args(_argv(log_dir, iterations=2, extra=["--agent", "save_interval=1"])))
+    resumed, _ = training.train(train.parse_args(
+        ["--resume", str(log_dir), "--max_iterations", "1", "--device", "cpu", "--num_envs", "32", "--algo", "rpo_full",
+         "--episode_length_s", str(EPISODE_S), "--eval_every", "1", "--eval_trials", "8", "--eval_scenarios",
+         ",".join(SCENARIOS), "--eval_metric", "safe_landings"]))
+    its = [r["iteration"] for r in resumed["evaluation"]["records"]]
+    assert its == [0, 1, 2]
+    assert resumed["evaluation"]["records"][:2] == json.loads(json.dumps(first["evaluation"]["records"]))
+
+
+@pytest.mark.parametrize("argv, option", [
+    (["--eval_every", "-1"], "--eval_every"),
+    (["--eval_every", "10", "--eval_trials", "0"], "--eval_trials"),
+    (["--eval_every", "10", "--eval_metric", "reward"], "--eval_metric"),
+    (["--eval_every", "10", "--eval_target", "1.5"], "--eval_target"),
+    (["--eval_every", "10", "--eval_scenarios", "fog"], "--eval_scenarios"),
+    (["--eval_seed", "3"], "--eval_seed"),
+    (["--eval_scenarios", "mdp"], "--eval_scenarios"),
+])
+def test_bad_evaluation_options_name_the_option(capsys, argv, option):
+    with pytest.raises(SystemExit) as exc:
+        train.parse_args(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert option in err.strip().splitlines()[-1]
