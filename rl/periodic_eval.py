@@ -1,7 +1,8 @@
 """Held-out evaluation during training: the current policy on validation trials every N iterations.
 
-With ``uav-warp-train --eval_every N`` the actor is evaluated after the update of every N-th iteration and of the
-last one, on held-out trials of a *validation* seed (default 11; the published tables use test seeds 1 and 2),
+With ``uav-warp-train --eval_every N`` the actor is evaluated after the update of every iteration that is a
+multiple of N (from ``--eval_start`` on; the iterations whose ``model_<it>.pt`` rsl_rl saves when N is a multiple
+of its ``save_interval``) and of the last one, on held-out trials of a *validation* seed (default 11; the published tables use test seeds 1 and 2),
 exactly as ``uav-warp-play`` evaluates a checkpoint of that iteration (:func:`rl.evaluate.evaluate` on a copy of
 the weights: deterministic mean action, the run's env configuration, ``trials`` envs per scenario, every trial's
 first episode). Nothing of the training changes: the copy has its own recurrent state, the evaluation envs are
@@ -44,10 +45,13 @@ class EvalCfg:
     """When and on what a training run evaluates its policy (``uav-warp-train --eval_*``)."""
 
     every: int
-    """Evaluate after every this many learning iterations (and after the last one)."""
+    """Evaluate after the iterations that are multiples of this (and after the last one)."""
 
     scenarios: tuple[str, ...]
     """Scenario names of the validation trials (each ``trials`` envs)."""
+
+    start: int = 0
+    """First iteration evaluated (the last one always is)."""
 
     trials: int = 100
     """Held-out trials (parallel envs) per scenario."""
@@ -67,6 +71,8 @@ class EvalCfg:
             raise ValueError(f"--eval_every must be >= 1 (got {self.every})")
         if not self.scenarios:
             raise ValueError("--eval_scenarios: give at least one scenario")
+        if self.start < 0:
+            raise ValueError(f"--eval_start must be >= 0 (got {self.start})")
         if self.trials < 1:
             raise ValueError(f"--eval_trials must be >= 1 (got {self.trials})")
         if self.metric not in METRICS:
@@ -124,7 +130,9 @@ class PeriodicEvaluator:
         self.t_start = time.perf_counter()
 
     def due(self, iteration: int) -> bool:
-        return (iteration + 1) % self.cfg.every == 0 or iteration == self.last_iteration
+        if iteration == self.last_iteration:
+            return True
+        return iteration >= self.cfg.start and iteration % self.cfg.every == 0
 
     # -- one evaluation --------------------------------------------------------------------------
 

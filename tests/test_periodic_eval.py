@@ -12,6 +12,7 @@ from rl import evaluate as rl_evaluate
 from rl import training
 from rl.checkpoint import load_checkpoint
 from rl.cli import train
+from rl.periodic_eval import EvalCfg, PeriodicEvaluator
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 EPISODE_S = 6.0
@@ -92,6 +93,7 @@ def test_a_resumed_run_keeps_its_earlier_evaluations(tmp_path):
 
 @pytest.mark.parametrize("argv, option", [
     (["--eval_every", "-1"], "--eval_every"),
+    (["--eval_every", "10", "--eval_start", "-1"], "--eval_start"),
     (["--eval_every", "10", "--eval_trials", "0"], "--eval_trials"),
     (["--eval_every", "10", "--eval_metric", "reward"], "--eval_metric"),
     (["--eval_every", "10", "--eval_target", "1.5"], "--eval_target"),
@@ -105,3 +107,11 @@ def test_bad_evaluation_options_name_the_option(capsys, argv, option):
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert option in err.strip().splitlines()[-1]
+
+
+def test_the_evaluated_iterations_are_the_multiples_from_the_start_and_the_last():
+    """--eval_every 100 --eval_start 500 in a 1000-iteration run: 500, 600, ..., 900 (the iterations whose
+    model_<it>.pt rsl_rl saves) and 999, the last."""
+    ev = PeriodicEvaluator.__new__(PeriodicEvaluator)
+    ev.cfg, ev.last_iteration = EvalCfg(every=100, start=500, scenarios=("mdp",)), 999
+    assert [it for it in range(1000) if ev.due(it)] == [500, 600, 700, 800, 900, 999]

@@ -77,8 +77,11 @@ def build_parser() -> CliParser:
                    help="agent config overrides with dotted keys, e.g. --agent algorithm.learning_rate=3e-4 "
                         "actor.distribution_cfg.init_std=0.3 num_steps_per_env=24")
     p.add_argument("--eval_every", type=int, default=0, metavar="N",
-                   help="evaluate the policy on held-out validation trials after every N-th iteration and the last "
+                   help="evaluate the policy on held-out validation trials after the iterations that are multiples "
+                        "of N and the last "
                         "(rl.periodic_eval; default 0: off); the best is kept as policy_best.pt")
+    p.add_argument("--eval_start", type=int, default=0, metavar="IT",
+                   help="with --eval_every: first iteration evaluated (default 0; the last one always is)")
     p.add_argument("--eval_scenarios", default=None,
                    help="with --eval_every: comma-separated scenarios of the validation trials (default: --scenario)")
     p.add_argument("--eval_trials", type=int, default=100, help="with --eval_every: trials per scenario (default 100)")
@@ -205,7 +208,7 @@ def parse_args(argv: list[str] | None = None) -> TrainOptions:
 
 def parse_evaluation(a: argparse.Namespace, parser: argparse.ArgumentParser) -> EvalCfg | None:
     """The ``--eval_*`` options as an :class:`~rl.periodic_eval.EvalCfg` (None without ``--eval_every``)."""
-    given = [f"--eval_{k}" for k, default in (("scenarios", None), ("trials", 100), ("seed", 11),
+    given = [f"--eval_{k}" for k, default in (("start", 0), ("scenarios", None), ("trials", 100), ("seed", 11),
                                                 ("metric", "successes"), ("target", 0.98))
              if getattr(a, f"eval_{k}") != default]
     if a.eval_every < 0:
@@ -220,8 +223,8 @@ def parse_evaluation(a: argparse.Namespace, parser: argparse.ArgumentParser) -> 
             scenario_sensor_cfg(s)
     except ValueError as e:
         parser.error(f"--eval_scenarios: {e}")
-    cfg = EvalCfg(every=a.eval_every, scenarios=tuple(scenarios), trials=a.eval_trials, seed=a.eval_seed,
-                  metric=a.eval_metric, target=a.eval_target)
+    cfg = EvalCfg(every=a.eval_every, start=a.eval_start, scenarios=tuple(scenarios), trials=a.eval_trials,
+                  seed=a.eval_seed, metric=a.eval_metric, target=a.eval_target)
     try:
         cfg.validate()
     except ValueError as e:
