@@ -14,8 +14,9 @@ TensorBoard ``Eval/<scenario>/success_rate``, ``Eval/<scenario>/safe_landing_rat
 ``Eval/safe_landings``):
 
 * ``iteration``, ``env_steps`` (training env steps so far);
-* ``train_time_s``: wall time since the start of the learning loop *without* the evaluations' own time — the
-  time a run without them would have taken to get there;
+* ``train_time_s``: wall time since the start of this process's learning loop (after any behaviour cloning)
+  *without* the evaluations' own time — the time a run without them would have taken to get there (rsl_rl's
+  console "learning time" of an evaluated iteration includes the evaluation);
 * per scenario every metric ``uav-warp-play`` reports (``play.json``: landings, safe landings, failure modes,
   touchdown speed, ...), and the paper's landings (``successes``) and ``safe_landings`` summed.
 
