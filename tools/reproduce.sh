@@ -19,7 +19,10 @@
 # imitation term kept in the RL loss (TEACHER_ARGS), one command per seed: TEACHER_ITERS iterations (default 500)
 # with the default safe-landing bonus, then BONUS_ITERS more (default 500; 0: none) with the bonus raised to BONUS
 # (default 800) by the reward curriculum (--curriculum, a 50-update critic warm-up after the switch); evaluated
-# and spread alike.
+# and spread alike. ROBUST_VALIDATION (default "mdp,flicker_0.3,flicker_0.5,noise_0.2"; empty: off): those runs
+# also evaluate themselves on 100 validation trials (seed 11) of these rows every 100 iterations from
+# TEACHER_ITERS on and at the end (--eval_every), and the policy with the most safe landings there
+# (policy_best.pt) is the one evaluated.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-logs/reproduce}
@@ -44,6 +47,10 @@ BONUS=${BONUS:-800}
 BONUS_ITERS=${BONUS_ITERS:-500}
 CURRICULUM=""
 [ "$BONUS_ITERS" -gt 0 ] && CURRICULUM="--curriculum $TEACHER_ITERS:soft_landing.safe_landing_bonus=$BONUS --curriculum_warmup 50"
+ROBUST_VALIDATION=${ROBUST_VALIDATION-"mdp,flicker_0.3,flicker_0.5,noise_0.2"}
+VALIDATION_ARGS=""
+[ -n "$ROBUST_VALIDATION" ] && VALIDATION_ARGS="--eval_every 100 --eval_start $TEACHER_ITERS \
+--eval_scenarios $ROBUST_VALIDATION --eval_metric safe_landings"
 EVAL_SEED2=${EVAL_SEED2:-2}
 export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
 rows() { python -c "import tasks; print(' '.join(n for n in tasks.$1 if n != 'mdp'))" 2>/dev/null; }
@@ -73,7 +80,9 @@ robust() {  # algo seed [name iterations extra train args...]
   local name=${3:-"$1_robust_s$2"} iters=${4:-$ROBUST_ITERS}
   python tools/train.py --num_envs "$NUM_ENVS" --algo "$1" --scenario robust --task soft_landing \
     --max_iterations "$iters" --seed "$2" --device "$DEVICE" --log_dir "$OUT/logs/$name" "${@:5}"
-  cp "$OUT/logs/$name/policy_small.pt" "$OUT/checkpoints/$name.pt"
+  local kept=policy_small.pt
+  [ -f "$OUT/logs/$name/policy_best.pt" ] && kept=policy_best.pt  # chosen on validation trials (--eval_every)
+  cp "$OUT/logs/$name/$kept" "$OUT/checkpoints/$name.pt"
   local e
   for e in "$EVAL_SEED" "$EVAL_SEED2"; do
     python tools/play.py --checkpoint "$OUT/checkpoints/$name.pt" --scenarios table2 --trials "$TRIALS" \
@@ -86,9 +95,10 @@ if [ "$ROBUST" = 1 ] || [ "$ROBUST_ONLY" = 1 ]; then
   robust ppo "$first"
   python -m rl.spread --out "$OUT/robust_spread.md" "$OUT"/play/rpo_full_robust_s*_seed"$EVAL_SEED"/play.json
   if [ "$ROBUST_TEACHER" = 1 ]; then
-    # shellcheck disable=SC2086  # TEACHER_ARGS and CURRICULUM are lists of arguments
+    # shellcheck disable=SC2086  # VALIDATION_ARGS, CURRICULUM and TEACHER_ARGS are lists of arguments
     for s in $ROBUST_SEEDS; do
-      robust rpo_full "$s" "rpo_full_robust_teacher_s$s" "$((TEACHER_ITERS + BONUS_ITERS))" $CURRICULUM $TEACHER_ARGS
+      robust rpo_full "$s" "rpo_full_robust_teacher_s$s" "$((TEACHER_ITERS + BONUS_ITERS))" $VALIDATION_ARGS \
+        $CURRICULUM $TEACHER_ARGS
     done
     for e in "$EVAL_SEED" "$EVAL_SEED2"; do
       python -m rl.spread --out "$OUT/robust_teacher_spread_seed$e.md" \
