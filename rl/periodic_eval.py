@@ -2,12 +2,12 @@
 
 With ``uav-warp-train --eval_every N`` the actor is evaluated after the update of every iteration that is a
 multiple of N (from ``--eval_start`` on; the iterations whose ``model_<it>.pt`` rsl_rl saves when N is a multiple
-of its ``save_interval``) and of the last one, on held-out trials of a *validation* seed (default 11; the published tables use test seeds 1 and 2),
-exactly as ``uav-warp-play`` evaluates a checkpoint of that iteration (:func:`rl.evaluate.evaluate` on a copy of
-the weights: deterministic mean action, the run's env configuration, ``trials`` envs per scenario, every trial's
-first episode). Nothing of the training changes: the copy has its own recurrent state, the evaluation envs are
-separate, and torch's random state is restored afterwards, so a run with evaluations takes the same training
-steps as one without.
+of its ``save_interval``) and of the last one, on held-out trials of a *validation* seed (default 11; the
+published tables use test seeds 1 and 2), exactly as ``uav-warp-play`` evaluates a checkpoint of that iteration
+(:func:`rl.evaluate.evaluate` on a copy of the weights: deterministic mean action, the run's env configuration,
+``trials`` envs per scenario, every trial's first episode). Nothing of the training changes: the copy has its own
+recurrent state, the evaluation envs are separate, and torch's random state is restored afterwards, so a run with
+evaluations takes the same training steps as one without.
 
 Per evaluation the run records (``evaluations.json`` in the log dir, the summary's ``evaluation`` entry, and
 TensorBoard ``Eval/<scenario>/success_rate``, ``Eval/<scenario>/safe_landing_rate``, ``Eval/successes``,
