@@ -1,0 +1,67 @@
+#!/usr/bin/env bash
+# The GPU figures of docs/benchmarks.md and docs/reliability.md in one go, on one CUDA device:
+#   1. the training-iteration profile of ppo and rpo_full at 4096 and 16384 envs, then each speed option at 4096;
+#   2. determinism on CUDA: the same evaluation twice with the env step as a CUDA graph and twice eager (hashes of
+#      play.json, trials.csv, ...), and the same 3-iteration training twice (largest weight difference);
+#   3. the soak at 65536 envs (6 families x STEPS control steps; STEPS=2600 is ~1 B env steps), for the time left.
+#
+#   bash tools/gpu_figures.sh OUT_DIR            # BUDGET_S (default 3000) bounds the whole run
+#
+# Results land in OUT_DIR (JSON, logs, hashes); progress.txt says what finished and when.
+set -u
+cd "$(dirname "$0")/.."
+O=${1:?usage: tools/gpu_figures.sh OUT_DIR}
+mkdir -p "$O"
+BUDGET_S=${BUDGET_S:-3000}
+STEPS=${STEPS:-2600}
+DEV=${DEVICE:-cuda:0}
+T0=$(date +%s)
+el() { echo $(( $(date +%s) - T0 )); }
+note() { echo "$* $(el)s" >> "$O/progress.txt"; }
+{ nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader
+  git rev-parse HEAD 2>/dev/null
+  python -c "import torch, warp, newton; print(torch.__version__, warp.__version__, newton.__version__)"; } \
+  > "$O/machine.txt" 2>&1
+
+timeout 170 python tools/benchmark.py --train --algos ppo,rpo_full --num_envs 4096,16384 --iterations 3 \
+  --device "$DEV" --out "$O/train_profile.json" > "$O/log_profile.txt" 2>&1
+note "profile rc=$?"
+i=0
+for opt in "fused_optimizer=true" "matmul_tf32=true" "algorithm.use_mixed_precision=true" \
+    "torch_compile_mode=default" "fused_optimizer=true matmul_tf32=true torch_compile_mode=default"; do
+  i=$((i + 1))
+  # shellcheck disable=SC2086  # opt is a list of KEY=VALUE arguments
+  timeout 100 python tools/benchmark.py --train --algos rpo_full,ppo --num_envs 4096 --iterations 3 --device "$DEV" \
+    --agent $opt --out "$O/train_profile_option$i.json" >> "$O/log_profile.txt" 2>&1
+  note "option$i ($opt) rc=$?"
+done
+
+for mode in graph eager; do
+  extra=(); [ "$mode" = eager ] && extra=(--env sim.use_cuda_graph=false)
+  for r in 1 2; do
+    timeout 90 python tools/play.py --checkpoint checkpoints/rpo_full_mdp.pt --scenarios mdp,flicker_0.3 --trials 100 \
+      --seed 1 --device "$DEV" --out "$O/determinism/${mode}_$r" --quiet "${extra[@]}" > "$O/log_determinism.txt" 2>&1
+    note "play $mode $r rc=$?"
+  done
+done
+(cd "$O/determinism" && sha256sum ./*/*) > "$O/determinism_hashes.txt" 2>&1
+for r in 1 2; do
+  timeout 90 python tools/train.py --algo rpo_full --num_envs 4096 --max_iterations 3 --seed 0 --device "$DEV" \
+    --log_dir "$O/determinism/train_$r" > "$O/determinism/train_$r.log" 2>&1
+  note "train $r rc=$?"
+done
+python - "$O/determinism" > "$O/determinism_training.txt" 2>&1 <<'PY'
+import sys
+import torch
+d = sys.argv[1]
+a, b = (torch.load(f"{d}/train_{r}/model_2.pt", weights_only=False) for r in (1, 2))
+for k in ("actor_state_dict", "critic_state_dict"):
+    print(k, "largest |difference|", max((a[k][n].float() - b[k][n].float()).abs().max().item() for n in a[k]))
+PY
+
+left=$(( BUDGET_S - $(el) - 20 ))
+note "soak with ${left}s left"
+timeout "$left" python tools/soak.py --num_envs 65536 --steps "$STEPS" --device "$DEV" --out "$O/soak_cuda.json" \
+  > "$O/log_soak.txt" 2>&1
+note "soak rc=$?"
+cat "$O/progress.txt"
