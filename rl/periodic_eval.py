@@ -35,7 +35,7 @@ from typing import Any
 
 import torch
 
-from rl.selection import METRICS
+from rl.selection import METRICS, pick
 from uav_warp.atomic import write_json
 
 EVALUATIONS_FILE = "evaluations.json"
@@ -85,10 +85,6 @@ class EvalCfg:
         d = asdict(self)
         d["scenarios"] = list(self.scenarios)
         return d
-
-
-def _cloned(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-    return {k: v.detach().clone() for k, v in state.items()}
 
 
 class PeriodicEvaluator:
@@ -145,9 +141,10 @@ class PeriodicEvaluator:
         t0 = time.perf_counter()
         train_time = t0 - self.t_start - self.eval_time_s
         alg = self.runner.alg
+        # The evaluation's actor loads (copies) these weights; training does not run while it flies.
         policy = {"kind": "memory", "path": f"<training iteration {iteration}>",
-                  "actor_state_dict": _cloned(alg._raw_actor.state_dict()),
-                  "critic_state_dict": _cloned(alg._raw_critic.state_dict()),
+                  "actor_state_dict": alg._raw_actor.state_dict(),
+                  "critic_state_dict": alg._raw_critic.state_dict(),
                   "agent_cfg": self.runner.cfg, "env_cfg": env_cfg_dict(self.env), "iter": iteration}
         device = torch.device(self.runner.device)
         with torch.random.fork_rng(devices=[device] if device.type == "cuda" else []):
@@ -167,16 +164,18 @@ class PeriodicEvaluator:
             save_small_checkpoint(os.path.join(self.log_dir, "policy_best.pt"), alg._raw_actor, alg._raw_critic,
                                   self.runner.cfg, policy["env_cfg"], iteration,
                                   infos={"eval": {**self.cfg.to_dict(), "record": record}})
-        self.eval_time_s += time.perf_counter() - t0
         record["eval_time_s"] = time.perf_counter() - t0
+        self.eval_time_s += record["eval_time_s"]
         self._log(record, best is record)
         return record
 
     @property
     def best(self) -> dict[str, Any] | None:
         """The record with the most ``metric`` (the later one on ties); None before the first evaluation."""
-        m = self.cfg.metric
-        return max(reversed(self.records), key=lambda r: r[m], default=None) if self.records else None
+        if not self.records:
+            return None
+        by_iteration = {r["iteration"]: r for r in self.records}
+        return by_iteration[pick({it: r[self.cfg.metric] for it, r in by_iteration.items()})]
 
     @property
     def first_reached(self) -> dict[str, Any] | None:

@@ -208,9 +208,8 @@ def parse_args(argv: list[str] | None = None) -> TrainOptions:
 
 def parse_evaluation(a: argparse.Namespace, parser: argparse.ArgumentParser) -> EvalCfg | None:
     """The ``--eval_*`` options as an :class:`~rl.periodic_eval.EvalCfg` (None without ``--eval_every``)."""
-    given = [f"--eval_{k}" for k, default in (("start", 0), ("scenarios", None), ("trials", 100), ("seed", 11),
-                                                ("metric", "successes"), ("target", 0.98))
-             if getattr(a, f"eval_{k}") != default]
+    given = [f"--eval_{k}" for k in ("start", "scenarios", "trials", "seed", "metric", "target")
+             if getattr(a, f"eval_{k}") != parser.get_default(f"eval_{k}")]
     if a.eval_every < 0:
         parser.error(f"--eval_every must be >= 0 (got {a.eval_every})")
     if a.eval_every == 0:
