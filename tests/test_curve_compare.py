@@ -1,0 +1,55 @@
+"""Learning-curve comparison of two groups of runs (:mod:`rl.curve_compare`) on event files written here."""
+
+from __future__ import annotations
+
+import pytest
+
+from rl import curve_compare
+
+
+def _run(tmp_path, name: str, offset: float, n: int = 100):
+    from torch.utils.tensorboard import SummaryWriter
+
+    d = tmp_path / name
+    w = SummaryWriter(str(d))
+    for it in range(n):
+        w.add_scalar("Train/mean_reward", it + offset, it)
+        w.add_scalar("Landing/success_rate", min(1.0, it / 100 + offset / 100), it)
+    w.close()
+    return str(d)
+
+
+def test_points_inside_the_reference_spread_count_and_windows_average(tmp_path):
+    a = [_run(tmp_path, f"a{i}", o) for i, o in enumerate((-2.0, 0.0, 2.0))]
+    b_in = [_run(tmp_path, f"b{i}", o) for i, o in enumerate((-1.0, 0.0, 1.5))]
+    b_out = [_run(tmp_path, f"c{i}", o) for i, o in enumerate((5.0, 6.0, 7.0))]
+    text = curve_compare.main(["--a", *a, "--b", *b_in, "--every", "25", "--window", "5",
+                               "--names", "base", "bf16", "--out", str(tmp_path / "c.md")])
+    assert "4 of 4 points of bf16 within base's spread" in text
+    assert (tmp_path / "c.md").read_text() == text
+    # iteration 24 averages iterations 20..24 (mean 22) plus each run's offset
+    assert "| 24 | 22 [20, 24] | 22.2 [21, 23.5] | yes |" in text
+    runs = [{p: curve_compare.read_scalars(curve_compare.event_file(p)) for p in g} for g in (a, b_out)]
+    res = curve_compare.compare(*runs, every=25, window=5)
+    assert res["Train/mean_reward"]["within"] == 0 and res["Train/mean_reward"]["points"] == 4
+
+
+def test_only_iterations_every_run_reached_are_compared(tmp_path):
+    a = [_run(tmp_path, "a", 0.0, n=100)]
+    b = [_run(tmp_path, "b", 0.0, n=60)]
+    runs = [{p: curve_compare.read_scalars(curve_compare.event_file(p)) for p in g} for g in (a, b)]
+    res = curve_compare.compare(*runs, every=25, window=5)
+    assert [r["iteration"] for r in res["Landing/success_rate"]["rows"]] == [24, 49]
+
+
+def test_bad_inputs_name_the_option(tmp_path, capsys):
+    a = _run(tmp_path, "a", 0.0)
+    with pytest.raises(SystemExit):
+        curve_compare.main(["--a", a, "--b", a, "--every", "0"])
+    assert "--every" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        curve_compare.main(["--a", a, "--b", str(tmp_path / "nothing")])
+    assert "no events.out.tfevents" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        curve_compare.main(["--a", a, "--b", a, "--tags", "Train/nope"])
+    assert "Train/nope" in capsys.readouterr().err
