@@ -186,10 +186,29 @@ def bench_one(num_envs: int, device: torch.device, steps: int, warmup: int, repe
     return res
 
 
+def cpu_model() -> str:
+    """The CPU's model name (``/proc/cpuinfo`` on Linux) and, where the CPU has them, the bf16 matrix units that
+    ``algorithm.use_mixed_precision`` uses on the CPU (``amx_bf16``, ``avx512_bf16``)."""
+    name, flags = platform.processor() or platform.machine(), set()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            for line in f:
+                key, _, value = line.partition(":")
+                if key.strip() == "model name":
+                    name = value.strip()
+                elif key.strip() == "flags":
+                    flags = set(value.split())
+                    break
+    except OSError:
+        pass
+    units = [u for u in ("amx_bf16", "avx512_bf16") if u in flags]
+    return name + (f"; {', '.join(units)}" if units else "")
+
+
 def device_name(device: torch.device) -> str:
     if device.type == "cuda":
         return torch.cuda.get_device_name(device)
-    return f"CPU ({platform.processor() or platform.machine()}, {os.cpu_count()} cores)"
+    return f"CPU ({cpu_model()}, {os.cpu_count()} cores)"
 
 
 def run_benchmark(counts: list[int], device: torch.device, steps: int = 200, warmup: int = 20, repeats: int = 3,
