@@ -6,10 +6,10 @@
 Each run is a log dir of ``uav-warp-train`` (its ``events.out.tfevents.*`` file) or an event file. For every tag
 (default ``Train/mean_reward`` and ``Landing/success_rate``) and every ``every``-th learning iteration the curve is
 averaged over the ``window`` iterations up to it (TensorBoard's per-iteration values are noisy), then summarised
-per group as the mean and the min-max over its runs. A point of group B is *within A's spread* when B's mean lies
-inside A's min-max there; the summary counts those points per tag. With three seeds per group that is the
-run-to-run noise the comparison can resolve: a change that leaves every B mean inside A's spread is not
-distinguishable from a different seed.
+per group as the mean and the min-max over its runs. At each point B's mean lies *inside* A's min-max, *above* or
+*below* it; the summary counts each per tag. With three seeds per group that is the run-to-run noise the comparison
+can resolve: a change whose B means all lie inside A's spread is not distinguishable from a different seed, and
+one whose means lie below it at many points learns worse.
 """
 
 from __future__ import annotations
@@ -21,6 +21,9 @@ import statistics
 from typing import Any
 
 from rl.tables import CURVE_TAGS, read_scalars
+
+SIDES = ("inside", "above", "below")
+"""Where group B's mean lies against group A's min-max at a point."""
 
 
 def event_file(path: str) -> str:
@@ -41,9 +44,9 @@ def windowed(steps: list[int], values: list[float], at: int, window: int) -> flo
 
 def compare(runs_a: dict[str, dict], runs_b: dict[str, dict], tags=CURVE_TAGS, every: int = 50,
             window: int = 10) -> dict[str, Any]:
-    """Per tag, the rows ``{"iteration", "a": [per run], "b": [per run], "within": bool}`` at every ``every``-th
-    iteration that every run reached, and ``{"within": k, "points": n}``. ``runs_*`` map a run name to
-    :func:`rl.tables.read_scalars`' ``{tag: (steps, values)}``."""
+    """Per tag, the rows ``{"iteration", "a": [per run], "b": [per run], "b_vs_a": "inside" | "above" | "below"}``
+    at every ``every``-th iteration that every run reached, and the count of each of the three with ``points``.
+    ``runs_*`` map a run name to :func:`rl.tables.read_scalars`' ``{tag: (steps, values)}``."""
     if every < 1 or window < 1:
         raise ValueError(f"every and window must be >= 1 (got every={every}, window={window})")
     out: dict[str, Any] = {}
@@ -58,20 +61,23 @@ def compare(runs_a: dict[str, dict], runs_b: dict[str, dict], tags=CURVE_TAGS, e
             b = [windowed(*r[tag], it, window) for r in runs_b.values()]
             if None in a or None in b:
                 continue
-            rows.append({"iteration": it, "a": a, "b": b, "within": min(a) <= statistics.fmean(b) <= max(a)})
-        out[tag] = {"rows": rows, "within": sum(r["within"] for r in rows), "points": len(rows)}
+            mean_b = statistics.fmean(b)
+            where = "below" if mean_b < min(a) else "above" if mean_b > max(a) else "inside"
+            rows.append({"iteration": it, "a": a, "b": b, "b_vs_a": where})
+        out[tag] = {"rows": rows, "points": len(rows), **{k: sum(r["b_vs_a"] == k for r in rows) for k in SIDES}}
     return out
 
 
 def markdown(result: dict[str, Any], name_a: str = "A", name_b: str = "B") -> str:
     lines = []
     for tag, res in result.items():
-        lines += [f"**{tag}** (mean [min, max] over runs; {res['within']} of {res['points']} points of {name_b} "
-                  f"within {name_a}'s spread)", "",
-                  f"| iteration | {name_a} | {name_b} | within |", "|---:|---:|---:|:---:|"]
+        counts = ", ".join(f"{res[k]} {k}" for k in SIDES)
+        lines += [f"**{tag}** (mean [min, max] over runs; {name_b}'s mean against {name_a}'s min-max at "
+                  f"{res['points']} points: {counts})", "",
+                  f"| iteration | {name_a} | {name_b} | {name_b}'s mean |", "|---:|---:|---:|:---:|"]
         for r in res["rows"]:
             cells = [f"{statistics.fmean(x):.3g} [{min(x):.3g}, {max(x):.3g}]" for x in (r["a"], r["b"])]
-            lines.append(f"| {r['iteration']} | {cells[0]} | {cells[1]} | {'yes' if r['within'] else 'no'} |")
+            lines.append(f"| {r['iteration']} | {cells[0]} | {cells[1]} | {r['b_vs_a']} |")
         lines.append("")
     return "\n".join(lines)
 

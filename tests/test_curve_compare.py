@@ -25,13 +25,15 @@ def test_points_inside_the_reference_spread_count_and_windows_average(tmp_path):
     b_out = [_run(tmp_path, f"c{i}", o) for i, o in enumerate((5.0, 6.0, 7.0))]
     text = curve_compare.main(["--a", *a, "--b", *b_in, "--every", "25", "--window", "5",
                                "--names", "base", "bf16", "--out", str(tmp_path / "c.md")])
-    assert "4 of 4 points of bf16 within base's spread" in text
+    assert "bf16's mean against base's min-max at 4 points: 4 inside, 0 above, 0 below" in text
     assert (tmp_path / "c.md").read_text() == text
     # iteration 24 averages iterations 20..24 (mean 22) plus each run's offset
-    assert "| 24 | 22 [20, 24] | 22.2 [21, 23.5] | yes |" in text
+    assert "| 24 | 22 [20, 24] | 22.2 [21, 23.5] | inside |" in text
     runs = [{p: curve_compare.read_scalars(curve_compare.event_file(p)) for p in g} for g in (a, b_out)]
     res = curve_compare.compare(*runs, every=25, window=5)
-    assert res["Train/mean_reward"]["within"] == 0 and res["Train/mean_reward"]["points"] == 4
+    assert res["Train/mean_reward"]["above"] == 4 and res["Train/mean_reward"]["points"] == 4
+    res = curve_compare.compare(runs[1], runs[0], every=25, window=5)
+    assert res["Train/mean_reward"]["below"] == 4 and res["Train/mean_reward"]["inside"] == 0
 
 
 def test_only_iterations_every_run_reached_are_compared(tmp_path):
