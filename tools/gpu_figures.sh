@@ -3,9 +3,12 @@
 #   1. the training-iteration profile of ppo and rpo_full at 4096 and 16384 envs, then each speed option at 4096;
 #   2. determinism on CUDA: the same evaluation twice with the env step as a CUDA graph and twice eager (hashes of
 #      play.json, trials.csv, ...), and the same 3-iteration training twice (largest weight difference);
-#   3. the soak at 65536 envs (6 families x STEPS control steps; STEPS=2600 is ~1 B env steps), for the time left.
+#   3. the MDP recipe end to end (4096 envs x 500 iterations) with validation every 20 iterations: env steps per
+#      second and the training time to 98 of 100 validation landings, with the defaults and with E2E_AGENT;
+#   4. the soak at 65536 envs (6 families x STEPS control steps; STEPS=2600 is ~1 B env steps), for the time left.
 #
 #   bash tools/gpu_figures.sh OUT_DIR            # BUDGET_S (default 3000) bounds the whole run
+#   PARTS="e2e determinism" bash tools/gpu_figures.sh OUT_DIR   # some of: profile options determinism e2e soak
 #
 # Results land in OUT_DIR (JSON, logs, hashes); progress.txt says what finished and when.
 set -u
@@ -15,6 +18,9 @@ mkdir -p "$O"
 BUDGET_S=${BUDGET_S:-3000}
 STEPS=${STEPS:-2600}
 DEV=${DEVICE:-cuda:0}
+PARTS=${PARTS:-profile options determinism e2e soak}
+E2E_AGENT=${E2E_AGENT:-fused_optimizer=true algorithm.use_mixed_precision=true}
+has() { [[ " $PARTS " == *" $1 "* ]]; }
 T0=$(date +%s)
 el() { echo $(( $(date +%s) - T0 )); }
 note() { echo "$* $(el)s" >> "$O/progress.txt"; }
@@ -23,11 +29,13 @@ note() { echo "$* $(el)s" >> "$O/progress.txt"; }
   python -c "import torch, warp, newton; print(torch.__version__, warp.__version__, newton.__version__)"; } \
   > "$O/machine.txt" 2>&1
 
-timeout 170 python tools/benchmark.py --train --algos ppo,rpo_full --num_envs 4096,16384 --iterations 3 \
-  --device "$DEV" --out "$O/train_profile.json" > "$O/log_profile.txt" 2>&1
-note "profile rc=$?"
+if has profile; then
+  timeout 170 python tools/benchmark.py --train --algos ppo,rpo_full --num_envs 4096,16384 --iterations 3 \
+    --device "$DEV" --out "$O/train_profile.json" > "$O/log_profile.txt" 2>&1
+  note "profile rc=$?"
+fi
 i=0
-for opt in "fused_optimizer=true" "matmul_tf32=true" "algorithm.use_mixed_precision=true" \
+has options && for opt in "fused_optimizer=true" "matmul_tf32=true" "algorithm.use_mixed_precision=true" \
     "torch_compile_mode=default" "fused_optimizer=true matmul_tf32=true torch_compile_mode=default"; do
   i=$((i + 1))
   # shellcheck disable=SC2086  # opt is a list of KEY=VALUE arguments
@@ -36,7 +44,7 @@ for opt in "fused_optimizer=true" "matmul_tf32=true" "algorithm.use_mixed_precis
   note "option$i ($opt) rc=$?"
 done
 
-for mode in graph eager; do
+has determinism && for mode in graph eager; do
   extra=(); [ "$mode" = eager ] && extra=(--env sim.use_cuda_graph=false)
   for r in 1 2; do
     timeout 90 python tools/play.py --checkpoint checkpoints/rpo_full_mdp.pt --scenarios mdp,flicker_0.3 --trials 100 \
@@ -44,13 +52,13 @@ for mode in graph eager; do
     note "play $mode $r rc=$?"
   done
 done
-(cd "$O/determinism" && sha256sum ./*/*) > "$O/determinism_hashes.txt" 2>&1
-for r in 1 2; do
+has determinism && (cd "$O/determinism" && sha256sum ./*/*) > "$O/determinism_hashes.txt" 2>&1
+has determinism && for r in 1 2; do
   timeout 90 python tools/train.py --algo rpo_full --num_envs 4096 --max_iterations 3 --seed 0 --device "$DEV" \
     --log_dir "$O/determinism/train_$r" > "$O/determinism/train_$r.log" 2>&1
   note "train $r rc=$?"
 done
-python - "$O/determinism" > "$O/determinism_training.txt" 2>&1 <<'PY'
+has determinism && python - "$O/determinism" > "$O/determinism_training.txt" 2>&1 <<'PY'
 import sys
 import torch
 d = sys.argv[1]
@@ -59,9 +67,30 @@ for k in ("actor_state_dict", "critic_state_dict"):
     print(k, "largest |difference|", max((a[k][n].float() - b[k][n].float()).abs().max().item() for n in a[k]))
 PY
 
-left=$(( BUDGET_S - $(el) - 20 ))
-note "soak with ${left}s left"
-timeout "$left" python tools/soak.py --num_envs 65536 --steps "$STEPS" --device "$DEV" --out "$O/soak_cuda.json" \
-  > "$O/log_soak.txt" 2>&1
-note "soak rc=$?"
+if has e2e; then
+  for run in default options; do
+    agent=(); [ "$run" = options ] && read -r -a agent <<< "--agent $E2E_AGENT"
+    left=$(( BUDGET_S - $(el) - 20 ))
+    [ "$left" -lt 120 ] && { note "e2e $run skipped"; continue; }
+    timeout "$left" python tools/train.py --num_envs "${E2E_ENVS:-4096}" --max_iterations "${E2E_ITERS:-500}" --seed 0 --device "$DEV" \
+      --log_dir "$O/e2e_$run" --eval_every 20 --eval_scenarios mdp "${agent[@]}" > "$O/log_e2e_$run.txt" 2>&1
+    note "e2e $run rc=$?"
+    python - "$O/e2e_$run/summary.json" >> "$O/e2e.txt" 2>&1 <<'PY'
+import json, sys
+s = json.load(open(sys.argv[1]))
+e = s.get("evaluation") or {}
+print(sys.argv[1], "wall", s["wall_time_s"], "env steps/s", s["steps_per_s"], "first 98/100 at iteration",
+      e.get("first_reached_iteration"), "train time", e.get("first_reached_train_time_s"))
+PY
+    rm -f "$O"/e2e_"$run"/model_*.pt
+  done
+fi
+
+if has soak; then
+  left=$(( BUDGET_S - $(el) - 20 ))
+  note "soak with ${left}s left"
+  timeout "$left" python tools/soak.py --num_envs 65536 --steps "$STEPS" --device "$DEV" --out "$O/soak_cuda.json" \
+    > "$O/log_soak.txt" 2>&1
+  note "soak rc=$?"
+fi
 cat "$O/progress.txt"
