@@ -72,7 +72,8 @@ if has e2e; then
     agent=(); [ "$run" = options ] && read -r -a agent <<< "--agent $E2E_AGENT"
     left=$(( BUDGET_S - $(el) - 20 ))
     [ "$left" -lt 120 ] && { note "e2e $run skipped"; continue; }
-    timeout "$left" python tools/train.py --num_envs "${E2E_ENVS:-4096}" --max_iterations "${E2E_ITERS:-500}" --seed 0 --device "$DEV" \
+    timeout "$left" python tools/train.py --num_envs "${E2E_ENVS:-4096}" --max_iterations "${E2E_ITERS:-500}" \
+      --seed 0 --device "$DEV" \
       --log_dir "$O/e2e_$run" --eval_every 20 --eval_scenarios mdp "${agent[@]}" > "$O/log_e2e_$run.txt" 2>&1
     note "e2e $run rc=$?"
     python - "$O/e2e_$run/summary.json" >> "$O/e2e.txt" 2>&1 <<'PY'
