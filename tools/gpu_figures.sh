@@ -8,7 +8,7 @@
 #   4. the soak at 65536 envs (6 families x STEPS control steps; STEPS=2600 is ~1 B env steps), for the time left.
 #
 #   bash tools/gpu_figures.sh OUT_DIR            # BUDGET_S (default 3000) bounds the whole run
-#   PARTS="e2e determinism" bash tools/gpu_figures.sh OUT_DIR   # some of: profile options determinism e2e soak
+#   PARTS="e2e determinism" bash tools/gpu_figures.sh OUT_DIR   # these parts, in this order
 #
 # Results land in OUT_DIR (JSON, logs, hashes); progress.txt says what finished and when.
 set -u
@@ -20,7 +20,12 @@ STEPS=${STEPS:-2600}
 DEV=${DEVICE:-cuda:0}
 PARTS=${PARTS:-profile options determinism e2e soak}
 E2E_AGENT=${E2E_AGENT:-fused_optimizer=true algorithm.use_mixed_precision=true}
-has() { [[ " $PARTS " == *" $1 "* ]]; }
+for part in $PARTS; do
+  case "$part" in
+    profile | options | determinism | e2e | soak) ;;
+    *) echo "tools/gpu_figures.sh: unknown part '$part' in PARTS (profile options determinism e2e soak)" >&2; exit 2 ;;
+  esac
+done
 T0=$(date +%s)
 el() { echo $(( $(date +%s) - T0 )); }
 note() { echo "$* $(el)s" >> "$O/progress.txt"; }
@@ -29,36 +34,42 @@ note() { echo "$* $(el)s" >> "$O/progress.txt"; }
   python -c "import torch, warp, newton; print(torch.__version__, warp.__version__, newton.__version__)"; } \
   > "$O/machine.txt" 2>&1
 
-if has profile; then
+part_profile() {
   timeout 170 python tools/benchmark.py --train --algos ppo,rpo_full --num_envs 4096,16384 --iterations 3 \
     --device "$DEV" --out "$O/train_profile.json" > "$O/log_profile.txt" 2>&1
   note "profile rc=$?"
-fi
-i=0
-has options && for opt in "fused_optimizer=true" "matmul_tf32=true" "algorithm.use_mixed_precision=true" \
-    "torch_compile_mode=default" "fused_optimizer=true matmul_tf32=true torch_compile_mode=default"; do
-  i=$((i + 1))
-  # shellcheck disable=SC2086  # opt is a list of KEY=VALUE arguments
-  timeout 100 python tools/benchmark.py --train --algos rpo_full,ppo --num_envs 4096 --iterations 3 --device "$DEV" \
-    --agent $opt --out "$O/train_profile_option$i.json" >> "$O/log_profile.txt" 2>&1
-  note "option$i ($opt) rc=$?"
-done
+}
 
-has determinism && for mode in graph eager; do
-  extra=(); [ "$mode" = eager ] && extra=(--env sim.use_cuda_graph=false)
-  for r in 1 2; do
-    timeout 90 python tools/play.py --checkpoint checkpoints/rpo_full_mdp.pt --scenarios mdp,flicker_0.3 --trials 100 \
-      --seed 1 --device "$DEV" --out "$O/determinism/${mode}_$r" --quiet "${extra[@]}" > "$O/log_determinism.txt" 2>&1
-    note "play $mode $r rc=$?"
+part_options() {
+  local i=0 opt
+  for opt in "fused_optimizer=true" "matmul_tf32=true" "algorithm.use_mixed_precision=true" \
+      "torch_compile_mode=default" "fused_optimizer=true matmul_tf32=true torch_compile_mode=default"; do
+    i=$((i + 1))
+    # shellcheck disable=SC2086  # opt is a list of KEY=VALUE arguments
+    timeout 100 python tools/benchmark.py --train --algos rpo_full,ppo --num_envs 4096 --iterations 3 \
+      --device "$DEV" --agent $opt --out "$O/train_profile_option$i.json" >> "$O/log_profile.txt" 2>&1
+    note "option$i ($opt) rc=$?"
   done
-done
-has determinism && (cd "$O/determinism" && sha256sum ./*/*) > "$O/determinism_hashes.txt" 2>&1
-has determinism && for r in 1 2; do
-  timeout 90 python tools/train.py --algo rpo_full --num_envs 4096 --max_iterations 3 --seed 0 --device "$DEV" \
-    --log_dir "$O/determinism/train_$r" > "$O/determinism/train_$r.log" 2>&1
-  note "train $r rc=$?"
-done
-has determinism && python - "$O/determinism" > "$O/determinism_training.txt" 2>&1 <<'PY'
+}
+
+part_determinism() {
+  local mode r extra
+  for mode in graph eager; do
+    extra=(); [ "$mode" = eager ] && extra=(--env sim.use_cuda_graph=false)
+    for r in 1 2; do
+      timeout 90 python tools/play.py --checkpoint checkpoints/rpo_full_mdp.pt --scenarios mdp,flicker_0.3 \
+        --trials 100 --seed 1 --device "$DEV" --out "$O/determinism/${mode}_$r" --quiet "${extra[@]}" \
+        > "$O/log_determinism.txt" 2>&1
+      note "play $mode $r rc=$?"
+    done
+  done
+  (cd "$O/determinism" && sha256sum ./*/*) > "$O/determinism_hashes.txt" 2>&1
+  for r in 1 2; do
+    timeout 90 python tools/train.py --algo rpo_full --num_envs 4096 --max_iterations 3 --seed 0 --device "$DEV" \
+      --log_dir "$O/determinism/train_$r" > "$O/determinism/train_$r.log" 2>&1
+    note "train $r rc=$?"
+  done
+  python - "$O/determinism" > "$O/determinism_training.txt" 2>&1 <<'PY'
 import sys
 import torch
 d = sys.argv[1]
@@ -66,8 +77,10 @@ a, b = (torch.load(f"{d}/train_{r}/model_2.pt", weights_only=False) for r in (1,
 for k in ("actor_state_dict", "critic_state_dict"):
     print(k, "largest |difference|", max((a[k][n].float() - b[k][n].float()).abs().max().item() for n in a[k]))
 PY
+}
 
-if has e2e; then
+part_e2e() {
+  local run left agent
   for run in default options; do
     agent=(); [ "$run" = options ] && read -r -a agent <<< "--agent $E2E_AGENT"
     left=$(( BUDGET_S - $(el) - 20 ))
@@ -85,13 +98,15 @@ print(sys.argv[1], "wall", s["wall_time_s"], "env steps/s", s["steps_per_s"], "f
 PY
     rm -f "$O"/e2e_"$run"/model_*.pt
   done
-fi
+}
 
-if has soak; then
-  left=$(( BUDGET_S - $(el) - 20 ))
+part_soak() {
+  local left=$(( BUDGET_S - $(el) - 20 ))
   note "soak with ${left}s left"
   timeout "$left" python tools/soak.py --num_envs 65536 --steps "$STEPS" --device "$DEV" --out "$O/soak_cuda.json" \
     > "$O/log_soak.txt" 2>&1
   note "soak rc=$?"
-fi
+}
+
+for part in $PARTS; do "part_$part"; done
 cat "$O/progress.txt"
