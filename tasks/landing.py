@@ -106,6 +106,11 @@ class SoftLandingRewardCfg:
     """(``land_detect.end_episode`` only) Paid when the detector ends the episode of a landed UAV: the per-step
     reward it gives up by ending, ``R_max / (1 - gamma) = 4 / (1 - 0.99)`` for the default agent. Without it
     ending the episode would make hovering over the deck worth more than landing."""
+    reward_touchdown_speed: float = 0.0
+    """The touchdown speed relative to the deck [m/s] up to which the reward counts a first contact as safe (for
+    ``safe_landing_bonus``) and above which ``touchdown_penalty`` applies. 0: the metric's ``safe_touchdown_speed``.
+    A value below it asks the policy for a margin under the metric's threshold, so that the spread of its
+    touchdowns stays inside the metric's (docs/results.md §10)."""
 
     def validate(self) -> None:
         for name in ("touchdown_penalty", "safe_landing_bonus", "approach_speed_penalty", "rest_bonus",
@@ -116,6 +121,9 @@ class SoftLandingRewardCfg:
         if not (0.0 <= self.speed_envelope_slope <= 100.0):
             raise ValueError(f"SoftLandingRewardCfg.speed_envelope_slope must be in [0, 100] 1/s "
                              f"(got {self.speed_envelope_slope})")
+        if not (0.0 <= self.reward_touchdown_speed <= 10.0):
+            raise ValueError(f"SoftLandingRewardCfg.reward_touchdown_speed must be in [0, 10] m/s (0: the metric's "
+                             f"safe_touchdown_speed; got {self.reward_touchdown_speed})")
 
 
 TASKS: dict[str, dict] = {
@@ -320,6 +328,7 @@ class LandingEnv(VecEnv):
         p.safe_tilt = c.safe_touchdown_tilt
         p.reward_mode = REWARDS.index(c.reward)
         p.touchdown_penalty = c.soft_landing.touchdown_penalty
+        p.reward_safe_speed = c.soft_landing.reward_touchdown_speed or c.safe_touchdown_speed
         p.safe_landing_bonus = c.soft_landing.safe_landing_bonus
         p.land_detect = int(c.land_detect.enabled)
         p.land_end = int(c.land_detect.end_episode)

@@ -94,6 +94,7 @@ class TaskParams:
     heading_frame: int
     safe_speed: float
     safe_tilt: float
+    reward_safe_speed: float
     reward_mode: int
     touchdown_penalty: float
     safe_landing_bonus: float
@@ -125,11 +126,13 @@ def pitch_of(q: wp.quat) -> float:
 
 
 @wp.func
-def first_touchdown_kept_safe(lt: wp.int32, td_speed: float, td_tilt: float, p: TaskParams) -> bool:
-    """The first deck contact (speed ``td_speed`` relative to the deck [m/s], tilt ``td_tilt`` [rad]) was within the
-    safe speed and tilt, and the UAV has not left the deck since (latches ``lt``): the safe-landing condition
-    without its landed / stayed part."""
-    return (lt & LATCH_LEFT_DECK) == 0 and td_speed <= p.safe_speed and td_tilt <= p.safe_tilt
+def first_touchdown_kept_safe(lt: wp.int32, td_speed: float, td_tilt: float, max_speed: float,
+                              p: TaskParams) -> bool:
+    """The first deck contact (speed ``td_speed`` relative to the deck [m/s], tilt ``td_tilt`` [rad]) was within
+    ``max_speed`` [m/s] and the safe tilt, and the UAV has not left the deck since (latches ``lt``): the
+    safe-landing condition without its landed / stayed part (``max_speed``: the metric's ``safe_speed`` or the
+    reward's ``reward_safe_speed``)."""
+    return (lt & LATCH_LEFT_DECK) == 0 and td_speed <= max_speed and td_tilt <= p.safe_tilt
 
 
 @wp.func
@@ -206,8 +209,9 @@ def step_kernel(
 
     The soft-landing reward divides R by ``1 + envelope_gain * max(0, |v - v_deck| - (safe_speed + envelope_slope
     * |d|))`` and adds, every step, ``-approach_speed_penalty * |v - v_deck| / (1 + |d|^2)``, and once
-    each ``-touchdown_penalty * max(0, v_td - safe_speed)`` at the first deck contact, ``+safe_landing_bonus`` when
-    the detector fires after a first contact within the safe speed and tilt without a break from the deck, and
+    each ``-touchdown_penalty * max(0, v_td - reward_safe_speed)`` at the first deck contact, ``+safe_landing_bonus``
+    when the detector fires after a first contact within ``reward_safe_speed`` and the safe tilt without a break from
+    the deck, and
     ``+rest_bonus`` when ``land_end`` ends a landed episode."""
     e = wp.tid()
     f = flags[e]
@@ -251,7 +255,7 @@ def step_kernel(
             up = wp.quat_rotate(q, wp.vec3(0.0, 0.0, 1.0))
             latch_vals[e, 3] = wp.acos(wp.clamp(up[2], -1.0, 1.0))
             if soft:
-                rew = rew - p.touchdown_penalty * wp.max(0.0, rel_speed - p.safe_speed)
+                rew = rew - p.touchdown_penalty * wp.max(0.0, rel_speed - p.reward_safe_speed)
         if (f & EVENT_LANDED) != 0 and (lt & LATCH_LANDED) == 0:
             lt = lt | LATCH_LANDED
             latch_vals[e, 1] = env_time[e]
@@ -261,7 +265,8 @@ def step_kernel(
         if rt >= p.settle_time - 1.0e-6 and (lt & LATCH_SETTLED) == 0:
             lt = lt | LATCH_SETTLED
             first_safe = ((lt & LATCH_LANDED) != 0
-                          and first_touchdown_kept_safe(lt, latch_vals[e, 0], latch_vals[e, 3], p))
+                          and first_touchdown_kept_safe(lt, latch_vals[e, 0], latch_vals[e, 3], p.reward_safe_speed,
+                                                        p))
             if soft and first_safe:
                 rew = rew + p.safe_landing_bonus
             if p.land_end != 0:
@@ -286,7 +291,7 @@ def step_kernel(
         landed = (lt & LATCH_LANDED) != 0
         touched = (lt & LATCH_TOUCHED) != 0
         stayed = landed and (trunc or settled_end) and (f & EVENT_ON_DECK) != 0
-        safe = stayed and first_touchdown_kept_safe(lt, latch_vals[e, 0], latch_vals[e, 3], p)
+        safe = stayed and first_touchdown_kept_safe(lt, latch_vals[e, 0], latch_vals[e, 3], p.safe_speed, p)
         nan = wp.nan
         record[e, REC_LANDED] = wp.where(landed, 1.0, 0.0)
         record[e, REC_CRASHED] = wp.where(crashed and not nonfinite, 1.0, 0.0)
@@ -484,12 +489,13 @@ def land_state_kernel(
     critic: wp.array2d[float],
 ):
     """The critic's land-detector state (``tasks.observations.LAND_STATE_SPECS``) from column ``ofs``: touched the
-    deck, first touchdown within the safe speed and tilt and not off the deck since, landed, settled (each 0 or 1),
-    and the rest timer / ``settle_time``."""
+    deck, first touchdown within the reward's safe speed (``reward_safe_speed``: what the bonus will be paid for) and
+    the safe tilt and not off the deck since, landed, settled (each 0 or 1), and the rest timer / ``settle_time``."""
     e = wp.tid()
     lt = latch[e]
     touched = (lt & LATCH_TOUCHED) != 0
-    safe_so_far = touched and first_touchdown_kept_safe(lt, latch_vals[e, 0], latch_vals[e, 3], p)
+    safe_so_far = touched and first_touchdown_kept_safe(lt, latch_vals[e, 0], latch_vals[e, 3],
+                                                        p.reward_safe_speed, p)
     critic[e, ofs] = wp.where(touched, 1.0, 0.0)
     critic[e, ofs + 1] = wp.where(safe_so_far, 1.0, 0.0)
     critic[e, ofs + 2] = wp.where((lt & LATCH_LANDED) != 0, 1.0, 0.0)

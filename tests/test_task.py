@@ -320,6 +320,40 @@ def test_soft_landing_reward_terms_and_the_motor_cut_off():
     assert rec["stayed_on_deck"][0]
 
 
+def test_reward_touchdown_speed_moves_the_rewards_threshold_and_not_the_metrics():
+    """``soft_landing.reward_touchdown_speed`` below the soft touchdown's speed: the reward treats that touchdown as
+    too fast (penalty from the new threshold, no bonus when the detector fires) while the metric still counts it a
+    safe landing; out-of-range values are rejected by name."""
+    act = torch.tensor([[-0.6] * 4, [-1.0] * 4])
+    probe = _two_touchdowns(2.0, reward="soft_landing", land_detect={"enabled": True})
+    for _ in range(200):
+        probe.step(act.clone())
+    v_soft, v_hard = probe.last_episode["touchdown_speed"].tolist()
+    assert 0.0 < v_soft < 0.5 < v_hard
+    margin = 0.5 * v_soft
+    soft = _two_touchdowns(2.0, reward="soft_landing", land_detect={"enabled": True},
+                           soft_landing={"reward_touchdown_speed": margin})
+    paper = _two_touchdowns(2.0)
+    diffs = []
+    for _ in range(200):
+        _, r_soft, _, _ = soft.step(act.clone())
+        _, r_paper, _, _ = paper.step(act.clone())
+        diffs.append(r_soft - r_paper)
+    diffs = torch.stack(diffs)
+    rec = soft.last_episode
+    assert rec["touchdown_speed"].tolist() == pytest.approx([v_soft, v_hard], rel=1e-5)
+    assert rec["safe_landing"].tolist() == [True, False]  # the metric keeps safe_touchdown_speed = 0.5
+    settle = int(round(soft.cfg.land_detect.settle_time / soft.cfg.sim.dt)) - 1  # env 0's detector fires here
+    for e, v in ((0, v_soft), (1, v_hard)):
+        until_settled = diffs[: settle + 1, e]  # then env 0's motors are cut and the two envs part
+        nonzero = until_settled[until_settled.abs() > 1e-3]
+        assert nonzero.numel() == 1  # the touchdown penalty only: no safe-landing bonus for env 0 either
+        assert nonzero.item() == pytest.approx(-100.0 * (v - margin), rel=1e-4)
+    for bad in (-0.1, 11.0):
+        with pytest.raises(ValueError, match="reward_touchdown_speed"):
+            make_env("mdp", num_envs=2, device="cpu", soft_landing={"reward_touchdown_speed": bad})
+
+
 def test_critic_land_state_follows_the_land_detector():
     """``critic_land_state``: the critic's ``land_state`` columns hold the latches the soft-landing reward pays on —
     touched, first touchdown safe so far, landed, settled — and the rest timer / settle_time; the soft touchdown
