@@ -64,3 +64,16 @@ def reset_all(world, pos=(0.0, 0.0, 5.0)):
     world.reset_envs(wp.ones(n, dtype=wp.bool, device=dev), wp.array(pose, dtype=wp.transform, device=dev), zeros,
                      wp.zeros(n, dtype=wp.vec3, device=dev), wp.zeros(n, dtype=wp.int32, device=dev),
                      wp.zeros(n, dtype=float, device=dev), wp.zeros(n, dtype=float, device=dev))
+
+
+def collect_rollout(runner) -> None:
+    """One rollout of an rsl_rl ``OnPolicyRunner`` into its algorithm's storage, returns computed (what
+    ``OnPolicyRunner.learn`` does before ``alg.update()``)."""
+    alg, env = runner.alg, runner.env
+    obs = env.get_observations()
+    alg.train_mode()
+    with torch.inference_mode():
+        for _ in range(runner.cfg["num_steps_per_env"]):
+            obs, rewards, dones, extras = env.step(alg.act(obs))
+            alg.process_env_step(obs, rewards, dones, extras)
+        alg.compute_returns(obs)

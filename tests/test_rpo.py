@@ -11,6 +11,7 @@ from rsl_rl.env import VecEnv
 from rsl_rl.models import MLPModel
 from rsl_rl.runners import OnPolicyRunner
 
+from helpers import collect_rollout
 from rl.configs import make_agent_cfg
 from rl.distributions import BoundedGaussianDistribution
 from rl.rpo import RPO, RPOGaussianDistribution
@@ -53,19 +54,6 @@ def _runner(algo: str = "rpo", alpha: float = 0.5, num_envs: int = 16, steps: in
     if algo == "ppo":
         cfg["algorithm"].pop("rpo_alpha")
     return OnPolicyRunner(FakeLandingEnv(num_envs), cfg, log_dir=None, device="cpu")
-
-
-def _collect(runner: OnPolicyRunner) -> None:
-    """One rollout into the algorithm's storage (what OnPolicyRunner.learn does before update())."""
-    alg, env = runner.alg, runner.env
-    obs = env.get_observations()
-    alg.train_mode()
-    with torch.inference_mode():
-        for _ in range(runner.cfg["num_steps_per_env"]):
-            actions = alg.act(obs)
-            obs, rewards, dones, extras = env.step(actions)
-            alg.process_env_step(obs, rewards, dones, extras)
-        alg.compute_returns(obs)
 
 
 def _instrument(alg):
@@ -120,7 +108,7 @@ def test_rollout_log_probs_are_unshifted_gaussian():
 def test_shift_active_only_inside_update(algo):
     runner = _runner(algo, alpha=0.5, num_mini_batches=2, num_learning_epochs=1)
     alg = runner.alg
-    _collect(runner)
+    collect_rollout(runner)
     calls = _instrument(alg)
     alg.update()
     enabled, shifted, unshifted = calls["log_prob"][0]
@@ -141,7 +129,7 @@ def test_kl_and_lr_schedule_unaffected_by_alpha():
     kls, lrs = {}, {}
     for alpha in (0.0, 0.5):
         runner = _runner(alpha=alpha, num_mini_batches=2, num_learning_epochs=1)
-        _collect(runner)
+        collect_rollout(runner)
         calls = _instrument(runner.alg)
         runner.alg.update()
         kls[alpha], lrs[alpha] = calls["kl"][0], runner.alg.learning_rate

@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
+from helpers import collect_rollout
 from rl.configs import make_agent_cfg
 from rl.training import TrainOptions, make_runner
 
@@ -56,25 +57,13 @@ def test_matmul_tf32_sets_torch_precision_for_the_process():
         torch.set_float32_matmul_precision(before)
 
 
-def _rollout_and_update(runner, cfg):
-    alg, env = runner.alg, runner.env
-    obs = env.get_observations()
-    alg.train_mode()
-    with torch.inference_mode():
-        for _ in range(cfg["num_steps_per_env"]):
-            obs, rewards, dones, extras = env.step(alg.act(obs))
-            alg.process_env_step(obs, rewards, dones, extras)
-        alg.compute_returns(obs)
-    return alg.update()
-
-
 @pytest.mark.parametrize("mixed", [False, True])
 def test_mixed_precision_runs_the_update_in_bf16_and_keeps_float32_weights(mixed):
     """rsl_rl's autocast takes the device type from the algorithm's device, so the option acts on the CPU too
     (where it pays on CPUs with AMX or AVX512-BF16; docs/benchmarks.md): the update's LSTM and MLP products run in
     bf16, the rollout's and the stored weights stay float32."""
     torch.manual_seed(0)
-    runner, cfg = _runner(algorithm={"use_mixed_precision": mixed})
+    runner, _ = _runner(algorithm={"use_mixed_precision": mixed})
     seen: dict[str, set] = {"rollout": set(), "update": set()}
     phase = ["rollout"]
 
@@ -93,7 +82,8 @@ def test_mixed_precision_runs_the_update_in_bf16_and_keeps_float32_weights(mixed
         return update()
 
     runner.alg.update = tagged_update
-    losses = _rollout_and_update(runner, cfg)
+    collect_rollout(runner)
+    losses = runner.alg.update()
     assert seen["rollout"] == {torch.float32}
     assert seen["update"] == ({torch.bfloat16} if mixed else {torch.float32})
     assert all(torch.isfinite(torch.as_tensor(v)) for v in losses.values())
