@@ -106,6 +106,11 @@ class SoftLandingRewardCfg:
     """(``land_detect.end_episode`` only) Paid when the detector ends the episode of a landed UAV: the per-step
     reward it gives up by ending, ``R_max / (1 - gamma) = 4 / (1 - 0.99)`` for the default agent. Without it
     ending the episode would make hovering over the deck worth more than landing."""
+    rest_bonus_safe_only: bool = False
+    """Pay ``rest_bonus`` only when the landing it ends is safe (the condition of ``safe_landing_bonus``); False pays
+    it for any landed UAV the detector stops. With False, ending an episode sooner discounts its value less, so a
+    fast touchdown that settles earns the stake near the deck early; True leaves a fast touchdown with nothing for
+    the episode's remaining time (docs/task.md §4)."""
     reward_touchdown_speed: float = 0.0
     """The touchdown speed relative to the deck [m/s] up to which the reward counts a first contact as safe (for
     ``safe_landing_bonus``) and above which ``touchdown_penalty`` applies. 0: the metric's ``safe_touchdown_speed``.
@@ -333,6 +338,7 @@ class LandingEnv(VecEnv):
         p.land_detect = int(c.land_detect.enabled)
         p.land_end = int(c.land_detect.end_episode)
         p.rest_bonus = c.soft_landing.rest_bonus
+        p.rest_safe_only = int(c.soft_landing.rest_bonus_safe_only)
         p.approach_speed_penalty = c.soft_landing.approach_speed_penalty
         p.envelope_gain = c.soft_landing.speed_envelope_gain
         p.envelope_slope = c.soft_landing.speed_envelope_slope

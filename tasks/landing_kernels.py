@@ -101,6 +101,7 @@ class TaskParams:
     land_detect: int
     land_end: int
     rest_bonus: float
+    rest_safe_only: int
     approach_speed_penalty: float
     envelope_gain: float
     envelope_slope: float
@@ -211,7 +212,8 @@ def step_kernel(
     * |d|))`` and adds, every step, ``-approach_speed_penalty * |v - v_deck| / (1 + |d|^2)``, and once
     each ``-touchdown_penalty * max(0, v_td - reward_safe_speed)`` at the first deck contact, ``+safe_landing_bonus``
     when the detector fires after a first contact within ``reward_safe_speed`` and the safe tilt without a break from
-    the deck, and ``+rest_bonus`` when ``land_end`` ends a landed episode."""
+    the deck, and ``+rest_bonus`` when ``land_end`` ends a landed episode (with ``rest_safe_only``: only when that
+    first contact was safe as for the bonus)."""
     e = wp.tid()
     f = flags[e]
     ep = episode_length[e] + 1
@@ -270,7 +272,7 @@ def step_kernel(
                 rew = rew + p.safe_landing_bonus
             if p.land_end != 0:
                 settled_end = True
-                if soft and (lt & LATCH_LANDED) != 0:
+                if soft and (lt & LATCH_LANDED) != 0 and (p.rest_safe_only == 0 or first_safe):
                     rew = rew + p.rest_bonus
         latch[e] = lt
     reward[e] = wp.where(bad_action, 0.0, rew)

@@ -408,6 +408,35 @@ def test_land_detector_can_end_the_episode_with_the_rest_bonus():
         make_env("mdp", num_envs=2, device="cpu", soft_landing={"rest_bonus": -1.0})
 
 
+def test_rest_bonus_safe_only_pays_the_rest_bonus_for_safe_landings_only():
+    """``soft_landing.rest_bonus_safe_only``: both scripted touchdowns settle and the detector ends both episodes;
+    by default each gets ``rest_bonus`` at its end, with the option only the soft one does (the hard one, landed
+    at 1.5 m/s, ends with nothing); the metric and every other step's reward are unchanged."""
+    kw = dict(reward="soft_landing", land_detect={"enabled": True, "end_episode": True})
+    runs = {only: _two_touchdowns(3.0, soft_landing={"rest_bonus": 300.0, "rest_bonus_safe_only": only}, **kw)
+            for only in (False, True)}
+    act = torch.tensor([[-0.6] * 4, [-1.0] * 4])
+    rewards, ended = {False: [], True: []}, {}
+    for i in range(300):
+        for only, env in runs.items():
+            _, r, done, _ = env.step(act.clone())
+            rewards[only].append(r.clone())
+            for e in done.nonzero().flatten().tolist():
+                ended.setdefault((only, e), (i, env.last_episode["safe_landing"][e].item(),
+                                             env.last_episode["landed"][e].item()))
+        if len(ended) == 4:
+            break
+    assert len(ended) == 4, "both scripted touchdowns should settle and end within 3 s"
+    for only in (False, True):
+        assert ended[(only, 0)][1:] == (True, True) and ended[(only, 1)][1:] == (False, True)
+        assert ended[(only, 0)][0] == ended[(False, 0)][0] and ended[(only, 1)][0] == ended[(False, 1)][0]
+    diff = torch.stack(rewards[False]) - torch.stack(rewards[True])
+    end_hard = ended[(False, 1)][0]
+    assert diff[:, 0].abs().max() < 1e-3  # the safe landing: rest bonus either way
+    assert diff[end_hard, 1].item() == pytest.approx(300.0, abs=1e-3)
+    assert diff[:end_hard, 1].abs().max() < 1e-3
+
+
 @pytest.mark.parametrize("graph", [False, True])
 def test_reward_weights_changed_while_the_env_runs_apply_from_the_next_step(graph):
     """``LandingEnv.update_cfg`` (the training curriculum's hook) halfway through the scripted soft touchdown: the
