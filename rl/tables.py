@@ -22,6 +22,10 @@ from uav_warp.atomic import write_text
 
 TABLE2_COLUMNS = ("ppo", "rpo_full", "lee_ekf", "lee_ekf_gated")
 ABLATION_COLUMNS = ("ppo", "rpo", "rpo_critic", "rpo_lstm", "rpo_full")
+ROBUST_SCENARIO = "robust"
+ROBUST_COLUMNS = tuple(f"{a}_{ROBUST_SCENARIO}" for a in reversed(ALGOS))
+"""Table-2 columns of one policy per algorithm trained on ``--scenario robust`` and flown on every row; in the
+table only where they have results."""
 
 REFERENCE_TABLE2 = {  # successful landings out of 100 (the reference paper's Table 2): PPO, RPO-LSTM, Lee-EKF
     "mdp": (100, 100, 100), "flicker_0.3": (82, 100, 37), "flicker_0.4": (41, 100, 18),
@@ -70,6 +74,19 @@ def curriculum_start(summary: dict) -> str | None:
 BUDGET_KEYS = ("algo", "scenario", "device", "num_envs", "iterations")
 
 
+def table_column(algo: str, scenario: str) -> str:
+    """The table column of a policy trained on ``scenario``: the algorithm's, or ``<algo>_robust`` for the one
+    policy of ``--scenario robust``."""
+    return f"{algo}_{ROBUST_SCENARIO}" if scenario == ROBUST_SCENARIO else algo
+
+
+def budget_cells(s: dict) -> list[tuple[str, str]]:
+    """The ``(column, row)`` cells a training record's policy fills: its own row, or every Table-2 row for the
+    robust policy."""
+    col = table_column(s["algo"], s["scenario"])
+    return [(col, r) for r in TABLE2_ROWS] if s["scenario"] == ROBUST_SCENARIO else [(col, s["scenario"])]
+
+
 def budget_tag(s: dict) -> str:
     """``"GPU 4096x500"`` of a training record (a train summary or a manifest entry); ``", from <row>"`` is
     appended for a curriculum (:func:`curriculum_start`)."""
@@ -79,7 +96,8 @@ def budget_tag(s: dict) -> str:
 
 
 def load_budgets(dirs: list[str]) -> dict[tuple[str, str], str]:
-    """``{(algo, scenario): tag}`` from the train summaries ``*_summary.json`` in ``dirs`` (a later dir wins)."""
+    """``{(column, row): tag}`` from the train summaries ``*_summary.json`` in ``dirs`` (a later dir wins; see
+    :func:`budget_cells`)."""
     budgets = {}
     for d in dirs:
         for path in sorted(glob.glob(os.path.join(d, "*_summary.json"))):
@@ -87,7 +105,7 @@ def load_budgets(dirs: list[str]) -> dict[tuple[str, str], str]:
                 s = json.load(f)
             if not set(BUDGET_KEYS) <= s.keys():
                 raise ValueError(f"{path}: not a train summary.json")
-            budgets[(s["algo"], s["scenario"])] = budget_tag(s)
+            budgets.update(dict.fromkeys(budget_cells(s), budget_tag(s)))
     return budgets
 
 
@@ -111,16 +129,18 @@ def load_manifest(path: str) -> dict:
 
 
 def manifest_budgets(manifest: dict) -> dict[tuple[str, str], str]:
-    """``{(algo, scenario): tag}`` of the manifest's checkpoints whose training is known."""
-    return {(e["algo"], e["scenario"]): budget_tag(e) for e in manifest["checkpoints"].values()
-            if e.get("budget_known", True)}
+    """``{(column, row): tag}`` of the manifest's checkpoints whose training is known (:func:`budget_cells`)."""
+    return {cell: budget_tag(e) for e in manifest["checkpoints"].values() if e.get("budget_known", True)
+            for cell in budget_cells(e)}
 
 
 def build_table(rows, columns, results: dict[str, dict[str, dict]], reference: dict, ref_names,
-                budgets: dict[tuple[str, str], str] | None = None) -> dict:
+                budgets: dict[tuple[str, str], str] | None = None, optional=()) -> dict:
     """``{"columns": [...], "rows": [{"scenario", <col>: cell, "ref <name>": n}]}``; with ``budgets`` a
     learned cell reads ``"94/100 [GPU 4096x500]"``. Where the results hold the safe-landing count, the safe
-    landings of all columns follow the paper-metric columns as ``"<col> safe"``."""
+    landings of all columns follow the paper-metric columns as ``"<col> safe"``. An ``optional`` column is in
+    the table only where it has a result."""
+    columns = [c for c in columns if c not in optional or results.get(c)]
     entries = [e for c in columns for e in results.get(c, {}).values()]
     with_safe = any("safe_landings" in e for e in entries)
     out = []
@@ -253,8 +273,8 @@ def plot_curves(curves: dict, path: str, tags=CURVE_TAGS) -> str:
 def write_tables(results: dict[str, dict[str, dict]], budgets: dict[tuple[str, str], str], out: str) -> dict:
     """Table 2 and the ablation from ``{column: {scenario: play.json entry}}`` into ``out`` (Markdown + CSV)."""
     os.makedirs(out, exist_ok=True)
-    t2 = build_table(TABLE2_ROWS, TABLE2_COLUMNS, results, REFERENCE_TABLE2, ("PPO", "RPO-LSTM", "Lee-EKF"),
-                     budgets)
+    t2 = build_table(TABLE2_ROWS, (*TABLE2_COLUMNS[:2], *ROBUST_COLUMNS, *TABLE2_COLUMNS[2:]), results,
+                     REFERENCE_TABLE2, ("PPO", "RPO-LSTM", "Lee-EKF"), budgets, optional=ROBUST_COLUMNS)
     ab = build_table(ABLATION_ROWS, ABLATION_COLUMNS, results, REFERENCE_ABLATION,
                      ("PPO", "RPO", "RPO+Critic", "RPO+LSTM", "Full"), budgets)
     write_table(t2, os.path.join(out, "table2"))

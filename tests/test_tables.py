@@ -149,6 +149,51 @@ def test_tables_from_a_manifest_evaluate_each_checkpoint(tmp_path):
     assert entry["checkpoint"].endswith("rpo_mdp.pt")
 
 
+def test_the_robust_policy_fills_every_table2_row_and_entries_reevaluate_one_checkpoint(tmp_path):
+    """A manifest entry trained on ``robust`` is one policy flown on every Table-2 row, in its own
+    ``rpo_full_robust`` column with its budget tag on each row; ``--entries`` evaluates only the named entry and
+    reads the others from the earlier run's play.json, refusing one of other trials or seed by file name."""
+    import shutil
+
+    from rl.cli.tables import evaluate_manifest, manifest_jobs
+    from rl.tables import TABLE2_ROWS, manifest_budgets
+
+    shutil.copy(os.path.join(ROOT, "checkpoints", "rpo_mdp.pt"), tmp_path / "rpo_mdp.pt")
+    budget = {"device": "cpu", "num_envs": 64, "iterations": 2}
+    manifest = {"format": "uav-warp/manifest/1", "checkpoints": {
+        "rpo_mdp": {"file": "rpo_mdp.pt", "algo": "rpo", "scenario": "mdp", **budget},
+        "rpo_full_robust": {"file": "rpo_full_robust.pt", "algo": "rpo_full", "scenario": "robust", **budget}}}
+    (tmp_path / "m.json").write_text(json.dumps(manifest))
+    jobs = {j[0]: j for j in manifest_jobs(manifest, str(tmp_path), lee_ekf=False)}
+    assert jobs["rpo_full_robust"][3:] == (list(TABLE2_ROWS), "rpo_full_robust")
+    assert jobs["rpo_mdp"][3:] == (["mdp"], "rpo")
+    tags = manifest_budgets(manifest)
+    assert all(tags[("rpo_full_robust", r)] == "CPU 64x2" for r in TABLE2_ROWS) and ("rpo_full", "robust") not in tags
+
+    out = tmp_path / "t"
+    earlier = out / "play" / "rpo_full_robust" / "play.json"
+    earlier.parent.mkdir(parents=True)
+    cells = {r: {"trials": 2, "successes": i % 3, "safe_landings": 0} for i, r in enumerate(TABLE2_ROWS)}
+    earlier.write_text(json.dumps({"trials": 2, "seed": 1, "scenarios": cells}))
+    results = evaluate_manifest(str(tmp_path / "m.json"), trials=2, seed=1, device="cpu", out=str(out),
+                                lee_ekf=False, entries=["rpo_mdp"], log=lambda m: None)
+    assert results["rpo_full_robust"] == cells and results["rpo"]["mdp"]["trials"] == 2
+    assert (out / "play" / "rpo_mdp" / "play.json").is_file()
+    with pytest.raises(ValueError, match="'rpo_nope' is not in the manifest"):
+        evaluate_manifest(str(tmp_path / "m.json"), 2, 1, "cpu", str(out), lee_ekf=False, entries=["rpo_nope"])
+    with pytest.raises(ValueError, match=r"rpo_full_robust.play\.json holds 2 trials at seed 1 .* not 2 at seed 2"):
+        evaluate_manifest(str(tmp_path / "m.json"), 2, 2, "cpu", str(out), lee_ekf=False, entries=["rpo_mdp"])
+
+    table = main(["--rpo_full", str(out / "play" / "rpo_mdp" / "play.json"), "--rpo_full_robust", str(earlier),
+                  "--out", str(tmp_path / "tab")])["table2"]
+    cols = table["columns"]
+    assert cols.index("rpo_full") < cols.index("rpo_full_robust") < cols.index("lee_ekf")
+    assert "rpo_full_robust safe" in cols and "ppo_robust" not in cols
+    assert [row["rpo_full_robust"] for row in table["rows"]] == [f"{i % 3}/2" for i in range(len(TABLE2_ROWS))]
+    plain = main(["--rpo_full", str(out / "play" / "rpo_mdp" / "play.json"), "--out", str(tmp_path / "tab2")])
+    assert not any(c.endswith("_robust") for c in plain["table2"]["columns"])
+
+
 def test_safe_landings_follow_the_paper_metric_columns(tmp_path):
     p = tmp_path / "a.json"
     p.write_text(json.dumps({"scenarios": {"mdp": {"trials": 100, "successes": 99, "safe_landings": 71}}}))

@@ -1,9 +1,14 @@
 """``uav-warp-tables`` / ``python tools/tables.py``: the results tables and training-curve figures.
 
-From the committed checkpoints (evaluates each manifest entry on its scenario and the Lee-EKF baseline in both
-modes on the Table-2 rows, then tabulates; CPU, about an hour on 2 cores)::
+From the committed checkpoints (evaluates each manifest entry on its scenario, the ``robust`` policy and the
+Lee-EKF baseline in both modes on every Table-2 row, then tabulates; CPU, about an hour on 2 cores)::
 
     uav-warp-tables --manifest checkpoints/MANIFEST.json --trials 100 --seed 1 --device cpu --out docs/tables
+
+After adding or replacing one checkpoint, ``--entries NAME`` evaluates only that entry and reads every other cell
+from the earlier run's ``docs/tables/play/<name>/play.json``::
+
+    uav-warp-tables --manifest checkpoints/MANIFEST.json --trials 100 --seed 1 --device cpu --out docs/tables --entries rpo_full_robust
 
 From existing play.json files (each ``--<column>`` takes one or more; their scenarios are merged, a later file
 wins), with budget tags from train summaries::
@@ -23,10 +28,11 @@ import sys
 
 from rl.cli.common import CliParser, resolve_device, run
 from uav_warp.atomic import write_json, write_text
-from rl.tables import (ABLATION_COLUMNS, TABLE2_COLUMNS, TABLE2_ROWS, load_budgets, load_curves, load_manifest,
-                       load_results, manifest_budgets, plot_curves, plot_scenario_curves, to_markdown, write_tables)
+from rl.tables import (ABLATION_COLUMNS, ROBUST_COLUMNS, ROBUST_SCENARIO, TABLE2_COLUMNS, TABLE2_ROWS, load_budgets,
+                       load_curves, load_manifest, load_results, manifest_budgets, plot_curves, plot_scenario_curves,
+                       table_column, to_markdown, write_tables)
 
-COLUMNS = tuple(sorted(set(TABLE2_COLUMNS) | set(ABLATION_COLUMNS)))
+COLUMNS = tuple(sorted(set(TABLE2_COLUMNS) | set(ABLATION_COLUMNS) | set(ROBUST_COLUMNS)))
 LEE_EKF_COLUMNS = {"lee_ekf": "lee_ekf:naive", "lee_ekf_gated": "lee_ekf:gated"}
 
 
@@ -38,6 +44,9 @@ def build_parser() -> CliParser:
     ap.add_argument("--seed", type=int, default=1, help="--manifest: held-out trial seed (default 1, the test seed)")
     ap.add_argument("--device", default="auto", help="--manifest: cpu, cuda[:i] or auto")
     ap.add_argument("--no_lee_ekf", action="store_true", help="--manifest: leave the Lee-EKF columns out")
+    ap.add_argument("--entries", nargs="+", default=None, metavar="NAME",
+                    help="--manifest: evaluate only these entries (manifest names, lee_ekf, lee_ekf_gated) and read "
+                         "every other cell from <out>/play/<name>/play.json of an earlier --manifest run")
     for c in COLUMNS:
         ap.add_argument(f"--{c}", nargs="+", default=[], metavar="PLAY_JSON", help=f"play.json file(s) of {c}")
     ap.add_argument("--summaries", nargs="+", default=[], metavar="DIR",
@@ -50,20 +59,39 @@ def build_parser() -> CliParser:
     return ap
 
 
+def manifest_jobs(manifest: dict, base: str, lee_ekf: bool = True) -> list[tuple]:
+    """``(name, controller, checkpoint, scenarios, column)`` of every evaluation a manifest's tables need: each
+    checkpoint on its scenario (the ``robust`` policy on every Table-2 row) and the Lee-EKF on the Table-2 rows."""
+    jobs = [(name, "policy", os.path.join(base, e["file"]),
+             list(TABLE2_ROWS) if e["scenario"] == ROBUST_SCENARIO else [e["scenario"]],
+             table_column(e["algo"], e["scenario"]))
+            for name, e in sorted(manifest["checkpoints"].items())]
+    if lee_ekf:
+        jobs += [(col, ctrl, None, list(TABLE2_ROWS), col) for col, ctrl in LEE_EKF_COLUMNS.items()]
+    return jobs
+
+
 def evaluate_manifest(manifest_path: str, trials: int, seed: int, device: str, out: str, lee_ekf: bool = True,
-                      log=print) -> dict[str, dict[str, dict]]:
-    """Evaluate every manifest checkpoint on its scenario (and the Lee-EKF on the Table-2 rows); writes each
-    play.json under ``out/play/<name>/`` and returns ``{column: {scenario: play.json entry}}``."""
+                      log=print, entries: list[str] | None = None) -> dict[str, dict[str, dict]]:
+    """Evaluate every manifest checkpoint on its scenario (the ``robust`` policy on every Table-2 row, and the
+    Lee-EKF there too); writes each play.json under ``out/play/<name>/`` and returns ``{column: {scenario: play.json
+    entry}}``. With ``entries`` only those are evaluated and the others are read from ``out/play/<name>/play.json``,
+    which must hold the same trials and seed (``ValueError`` naming the file otherwise)."""
     from rl.evaluate import evaluate
     from tasks.evaluation import write_outputs
 
     manifest = load_manifest(manifest_path)
-    base = os.path.dirname(os.path.abspath(manifest_path))
     results: dict[str, dict[str, dict]] = {c: {} for c in COLUMNS}
-    jobs = [(name, "policy", os.path.join(base, e["file"]), [e["scenario"]], e["algo"])
-            for name, e in sorted(manifest["checkpoints"].items())]
-    if lee_ekf:
-        jobs += [(col, ctrl, None, list(TABLE2_ROWS), col) for col, ctrl in LEE_EKF_COLUMNS.items()]
+    jobs = manifest_jobs(manifest, os.path.dirname(os.path.abspath(manifest_path)), lee_ekf)
+    if entries is not None:
+        unknown = sorted(set(entries) - {j[0] for j in jobs})
+        if unknown:
+            raise ValueError(f"--entries: {unknown[0]!r} is not in the manifest (or a Lee-EKF column); valid: "
+                             f"{', '.join(j[0] for j in jobs)}")
+        for name, _, _, scenarios, column in (j for j in jobs if j[0] not in entries):
+            results[column].update(_earlier_cells(os.path.join(out, "play", name, "play.json"), scenarios, trials,
+                                                  seed))
+        jobs = [j for j in jobs if j[0] in entries]
     for i, (name, controller, path, scenarios, column) in enumerate(jobs, 1):
         log(f"[tables] {i}/{len(jobs)} {name}: {', '.join(scenarios)}")
         per_trial: dict = {}
@@ -75,6 +103,18 @@ def evaluate_manifest(manifest_path: str, trials: int, seed: int, device: str, o
         if column in results:
             results[column].update(r["scenarios"])
     return results
+
+
+def _earlier_cells(path: str, scenarios: list[str], trials: int, seed: int) -> dict[str, dict]:
+    """The ``scenarios`` of an earlier evaluation's play.json, checked against this run's trials and seed."""
+    if not os.path.isfile(path):
+        raise ValueError(f"--entries: no earlier evaluation {path} (evaluate that entry too, or run without --entries)")
+    with open(path, encoding="utf-8") as f:
+        data = json.load(f)
+    if (data.get("trials"), data.get("seed")) != (trials, seed) or not set(scenarios) <= set(data["scenarios"]):
+        raise ValueError(f"--entries: {path} holds {data.get('trials')} trials at seed {data.get('seed')} on "
+                         f"{', '.join(data['scenarios'])}, not {trials} at seed {seed} on {', '.join(scenarios)}")
+    return {s: data["scenarios"][s] for s in scenarios}
 
 
 def main(argv=None) -> dict:
@@ -93,6 +133,8 @@ def main(argv=None) -> dict:
             ap.error(f"--summaries: no such directory {d!r}")
     if args.trials < 1:
         ap.error(f"--trials must be >= 1 (got {args.trials})")
+    if args.entries is not None and args.manifest is None:
+        ap.error("--entries needs --manifest")
     manifest = None
     if args.manifest is not None:
         if any(getattr(args, c) for c in COLUMNS):
@@ -108,9 +150,14 @@ def main(argv=None) -> dict:
     except (OSError, ValueError) as e:
         ap.error(str(e))
     if manifest is not None:
-        results = evaluate_manifest(args.manifest, args.trials, args.seed, args.device, args.out,
-                                    lee_ekf=not args.no_lee_ekf,
-                                    log=lambda msg: print(msg, file=sys.stderr, flush=True))
+        try:
+            results = evaluate_manifest(args.manifest, args.trials, args.seed, args.device, args.out,
+                                        lee_ekf=not args.no_lee_ekf, entries=args.entries,
+                                        log=lambda msg: print(msg, file=sys.stderr, flush=True))
+        except ValueError as e:
+            if not str(e).startswith("--entries"):
+                raise
+            ap.error(str(e))
         budgets = {**budgets, **manifest_budgets(manifest)}
     out = write_tables(results, budgets, args.out)
     if args.curves:
