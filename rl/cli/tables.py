@@ -8,7 +8,7 @@ Lee-EKF baseline in both modes on every Table-2 row, then tabulates; CPU, about 
 After adding or replacing one checkpoint, ``--entries NAME`` evaluates only that entry and reads every other cell
 from the earlier run's ``docs/tables/play/<name>/play.json``::
 
-    uav-warp-tables --manifest checkpoints/MANIFEST.json --trials 100 --seed 1 --device cpu --out docs/tables \
+    uav-warp-tables --manifest checkpoints/MANIFEST.json --trials 100 --seed 1 --device cpu --out docs/tables \\
         --entries rpo_full_robust
 
 From existing play.json files (each ``--<column>`` takes one or more; their scenarios are merged, a later file
