@@ -106,6 +106,12 @@ class SoftLandingRewardCfg:
     """(``land_detect.end_episode`` only) Paid when the detector ends the episode of a landed UAV: the per-step
     reward it gives up by ending, ``R_max / (1 - gamma) = 4 / (1 - 0.99)`` for the default agent. Without it
     ending the episode would make hovering over the deck worth more than landing."""
+    safe_landing_bonus_grade: float = 0.0
+    """Share of ``safe_landing_bonus`` lost per unit of touchdown speed over the reward's safe speed: the bonus paid
+    is ``safe_landing_bonus * (1 - safe_landing_bonus_grade * v_td / v_safe)`` (v_td: first-contact speed relative
+    to the deck, v_safe: ``reward_touchdown_speed`` or the metric's) [1]. 0: the whole bonus for any safe touchdown;
+    0.5: the whole at rest, half at v_safe. A lump sum paid later is worth less under the discount, so a
+    constant bonus pays for hurrying down; a graded one pays back for touching down slower (docs/task.md §4)."""
     rest_bonus_safe_only: bool = False
     """Pay ``rest_bonus`` only when the landing it ends is safe (the condition of ``safe_landing_bonus``); False pays
     it for any landed UAV the detector stops. With False, ending an episode sooner discounts its value less, so a
@@ -126,6 +132,9 @@ class SoftLandingRewardCfg:
         if not (0.0 <= self.speed_envelope_slope <= 100.0):
             raise ValueError(f"SoftLandingRewardCfg.speed_envelope_slope must be in [0, 100] 1/s "
                              f"(got {self.speed_envelope_slope})")
+        if not (0.0 <= self.safe_landing_bonus_grade <= 1.0):
+            raise ValueError(f"SoftLandingRewardCfg.safe_landing_bonus_grade must be in [0, 1] "
+                             f"(got {self.safe_landing_bonus_grade})")
         if not (0.0 <= self.reward_touchdown_speed <= 10.0):
             raise ValueError(f"SoftLandingRewardCfg.reward_touchdown_speed must be in [0, 10] m/s (0: the metric's "
                              f"safe_touchdown_speed; got {self.reward_touchdown_speed})")
@@ -335,6 +344,7 @@ class LandingEnv(VecEnv):
         p.touchdown_penalty = c.soft_landing.touchdown_penalty
         p.reward_safe_speed = c.soft_landing.reward_touchdown_speed or c.safe_touchdown_speed
         p.safe_landing_bonus = c.soft_landing.safe_landing_bonus
+        p.bonus_grade = c.soft_landing.safe_landing_bonus_grade
         p.land_detect = int(c.land_detect.enabled)
         p.land_end = int(c.land_detect.end_episode)
         p.rest_bonus = c.soft_landing.rest_bonus

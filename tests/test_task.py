@@ -408,6 +408,27 @@ def test_land_detector_can_end_the_episode_with_the_rest_bonus():
         make_env("mdp", num_envs=2, device="cpu", soft_landing={"rest_bonus": -1.0})
 
 
+def test_graded_safe_landing_bonus_falls_with_the_touchdown_speed():
+    """``soft_landing.safe_landing_bonus_grade``: the scripted soft touchdown's bonus is ``200 * (1 - grade * v_td /
+    0.5)`` at the detector's step, with the rest bonus on top; out-of-range grades are rejected by name."""
+    grade = 0.5
+    env = _two_touchdowns(3.0, reward="soft_landing", land_detect={"enabled": True, "end_episode": True},
+                          soft_landing={"rest_bonus": 300.0, "safe_landing_bonus_grade": grade})
+    paper = _two_touchdowns(3.0)
+    act = torch.tensor([[-0.6] * 4, [-1.0] * 4])
+    settle = int(round(env.cfg.land_detect.settle_time / env.cfg.sim.dt)) - 1
+    for _ in range(settle + 1):
+        _, r, done, _ = env.step(act.clone())
+        _, r_paper, _, _ = paper.step(act.clone())
+    assert done[0] and env.last_episode["safe_landing"][0]
+    v_td = env.last_episode["touchdown_speed"][0].item()
+    assert 0.0 < v_td < 0.5
+    assert (r - r_paper)[0].item() == pytest.approx(200.0 * (1.0 - grade * v_td / 0.5) + 300.0, abs=1e-3)
+    for bad in (-0.1, 1.5):
+        with pytest.raises(ValueError, match="safe_landing_bonus_grade"):
+            make_env("mdp", num_envs=2, device="cpu", soft_landing={"safe_landing_bonus_grade": bad})
+
+
 def test_rest_bonus_safe_only_pays_the_rest_bonus_for_safe_landings_only():
     """``soft_landing.rest_bonus_safe_only``: both scripted touchdowns settle and the detector ends both episodes;
     by default each gets ``rest_bonus`` at its end, with the option only the soft one does (the hard one, landed
