@@ -125,13 +125,21 @@ def test_the_manifest_lists_every_checkpoint_with_its_hash_and_reproduces_the_ta
                 if isinstance(cell, str) and "[" in cell:
                     cells[(col, row["scenario"])] = cell
     budgets = manifest_budgets(manifest)
+    robust = 0
     for name, e in manifest["checkpoints"].items():
         data = open(os.path.join(ROOT, "checkpoints", e["file"]), "rb").read()
         assert hashlib.sha256(data).hexdigest() == e["sha256"], name
+        if e["scenario"] == "robust":  # one policy, every Table-2 row: the test counts per row
+            robust += 1
+            for r in TABLE2_ROWS:
+                key = (f"{e['algo']}_robust", r)
+                assert cells[key] == f"{e['test']['successes'][r]}/{e['test']['trials']} [{budgets[key]}]", name
+            continue
         key = (e["algo"], e["scenario"])
         if key in cells:
             assert cells[key] == f"{e['test']['successes']}/{e['test']['trials']} [{budgets[key]}]", name
-    assert len(cells) == 29  # 20 learned Table-2 cells + 15 ablation cells, 6 of them (ppo, rpo_full) in both
+    # 20 learned Table-2 cells + 15 ablation cells, 6 of them (ppo, rpo_full) in both; 10 per robust policy
+    assert len(cells) == 29 + 10 * robust
 
 
 def test_tables_from_a_manifest_evaluate_each_checkpoint(tmp_path):
