@@ -29,35 +29,42 @@ done
 T0=$(date +%s)
 el() { echo $(( $(date +%s) - T0 )); }
 note() { echo "$* $(el)s" >> "$O/progress.txt"; }
+# cap CAP_S: the seconds a command may take, at most CAP_S and what BUDGET_S leaves (20 s kept for the summary);
+# prints nothing when under 10 s are left, so that the caller skips the command
+cap() { local left=$(( BUDGET_S - $(el) - 20 )); [ "$left" -ge 10 ] && echo $(( left < $1 ? left : $1 )); }
 { nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader
   git rev-parse HEAD 2>/dev/null
   python -c "import torch, warp, newton; print(torch.__version__, warp.__version__, newton.__version__)"; } \
   > "$O/machine.txt" 2>&1
 
 part_profile() {
-  timeout 170 python tools/benchmark.py --train --algos ppo,rpo_full --num_envs 4096,16384 --iterations 3 \
+  local t
+  t=$(cap 170) || { note "profile skipped"; return; }
+  timeout "$t" python tools/benchmark.py --train --algos ppo,rpo_full --num_envs 4096,16384 --iterations 3 \
     --device "$DEV" --out "$O/train_profile.json" > "$O/log_profile.txt" 2>&1
   note "profile rc=$?"
 }
 
 part_options() {
-  local i=0 opt
+  local i=0 opt t
   for opt in "fused_optimizer=true" "matmul_tf32=true" "algorithm.use_mixed_precision=true" \
       "torch_compile_mode=default" "fused_optimizer=true matmul_tf32=true torch_compile_mode=default"; do
     i=$((i + 1))
+    t=$(cap 100) || { note "option$i skipped"; continue; }
     # shellcheck disable=SC2086  # opt is a list of KEY=VALUE arguments
-    timeout 100 python tools/benchmark.py --train --algos rpo_full,ppo --num_envs 4096 --iterations 3 \
+    timeout "$t" python tools/benchmark.py --train --algos rpo_full,ppo --num_envs 4096 --iterations 3 \
       --device "$DEV" --agent $opt --out "$O/train_profile_option$i.json" >> "$O/log_profile.txt" 2>&1
     note "option$i ($opt) rc=$?"
   done
 }
 
 part_determinism() {
-  local mode r extra
+  local mode r extra t
   for mode in graph eager; do
     extra=(); [ "$mode" = eager ] && extra=(--env sim.use_cuda_graph=false)
     for r in 1 2; do
-      timeout 90 python tools/play.py --checkpoint checkpoints/rpo_full_mdp.pt --scenarios mdp,flicker_0.3 \
+      t=$(cap 90) || { note "play $mode $r skipped"; continue; }
+      timeout "$t" python tools/play.py --checkpoint checkpoints/rpo_full_mdp.pt --scenarios mdp,flicker_0.3 \
         --trials 100 --seed 1 --device "$DEV" --out "$O/determinism/${mode}_$r" --quiet "${extra[@]}" \
         > "$O/log_determinism.txt" 2>&1
       note "play $mode $r rc=$?"
@@ -65,7 +72,8 @@ part_determinism() {
   done
   (cd "$O/determinism" && sha256sum ./*/*) > "$O/determinism_hashes.txt" 2>&1
   for r in 1 2; do
-    timeout 90 python tools/train.py --algo rpo_full --num_envs 4096 --max_iterations 3 --seed 0 --device "$DEV" \
+    t=$(cap 90) || { note "train $r skipped"; continue; }
+    timeout "$t" python tools/train.py --algo rpo_full --num_envs 4096 --max_iterations 3 --seed 0 --device "$DEV" \
       --log_dir "$O/determinism/train_$r" > "$O/determinism/train_$r.log" 2>&1
     note "train $r rc=$?"
   done
