@@ -212,8 +212,8 @@ def step_kernel(
     The soft-landing reward divides R by ``1 + envelope_gain * max(0, |v - v_deck| - (safe_speed + envelope_slope
     * |d|))`` and adds, every step, ``-approach_speed_penalty * |v - v_deck| / (1 + |d|^2)``, and once
     each ``-touchdown_penalty * max(0, v_td - reward_safe_speed)`` at the first deck contact, ``+safe_landing_bonus
-    * (1 - bonus_grade * v_td / reward_safe_speed)`` when the detector fires after a first contact within ``reward_safe_speed`` and the safe tilt without a break from
-    the deck, and ``+rest_bonus`` when ``land_end`` ends a landed episode (with ``rest_safe_only``: only when that
+    * (1 - bonus_grade * v_td / reward_safe_speed)`` when the detector fires after a first contact within
+    ``reward_safe_speed`` and the safe tilt without a break from the deck, and ``+rest_bonus`` when ``land_end`` ends a landed episode (with ``rest_safe_only``: only when that
     first contact was safe as for the bonus)."""
     e = wp.tid()
     f = flags[e]
