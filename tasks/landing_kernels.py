@@ -213,8 +213,8 @@ def step_kernel(
     * |d|))`` and adds, every step, ``-approach_speed_penalty * |v - v_deck| / (1 + |d|^2)``, and once
     each ``-touchdown_penalty * max(0, v_td - reward_safe_speed)`` at the first deck contact, ``+safe_landing_bonus
     * (1 - bonus_grade * v_td / reward_safe_speed)`` when the detector fires after a first contact within
-    ``reward_safe_speed`` and the safe tilt without a break from the deck, and ``+rest_bonus`` when ``land_end`` ends a landed episode (with ``rest_safe_only``: only when that
-    first contact was safe as for the bonus)."""
+    ``reward_safe_speed`` and the safe tilt without a break from the deck, and ``+rest_bonus`` when ``land_end``
+    ends a landed episode (with ``rest_safe_only``: only when that first contact was safe as for the bonus)."""
     e = wp.tid()
     f = flags[e]
     ep = episode_length[e] + 1

@@ -386,22 +386,29 @@ def test_critic_land_state_follows_the_land_detector():
     assert torch.all(env.get_observations()["critic"][:, cols] == 0)
 
 
-def test_land_detector_can_end_the_episode_with_the_rest_bonus():
-    """``land_detect.end_episode``: the scripted soft touchdown ends, terminated (not a time-out), at the step the
-    detector fires, with the safe-landing bonus plus ``rest_bonus``, and counts as a safe landing that stayed; a
-    negative ``rest_bonus`` is rejected by name."""
+def _soft_touchdown_to_the_detector(**soft_landing):
+    """The scripted touchdowns under ``soft_landing`` with ``land_detect.end_episode``, stepped to the step the
+    detector ends env 0's episode (asserting that it ends there and not before): the env, env 0's reward there
+    minus the paper reward's, and that step's extras."""
     env = _two_touchdowns(3.0, reward="soft_landing", land_detect={"enabled": True, "end_episode": True},
-                          soft_landing={"rest_bonus": 300.0})
+                          soft_landing=soft_landing)
     paper = _two_touchdowns(3.0)
     act = torch.tensor([[-0.6] * 4, [-1.0] * 4])
     settle = int(round(env.cfg.land_detect.settle_time / env.cfg.sim.dt)) - 1
     for i in range(settle + 1):
         _, r, done, extras = env.step(act.clone())
         _, r_paper, _, _ = paper.step(act.clone())
-        if i < settle:
-            assert not done[0]
-    assert done[0] and not extras["time_outs"][0]
-    assert (r - r_paper)[0].item() == pytest.approx(200.0 + 300.0, abs=1e-3)
+        assert bool(done[0]) == (i == settle)
+    return env, (r - r_paper)[0].item(), extras
+
+
+def test_land_detector_can_end_the_episode_with_the_rest_bonus():
+    """``land_detect.end_episode``: the scripted soft touchdown ends, terminated (not a time-out), at the step the
+    detector fires, with the safe-landing bonus plus ``rest_bonus``, and counts as a safe landing that stayed; a
+    negative ``rest_bonus`` is rejected by name."""
+    env, extra, extras = _soft_touchdown_to_the_detector(rest_bonus=300.0)
+    assert not extras["time_outs"][0]
+    assert extra == pytest.approx(200.0 + 300.0, abs=1e-3)
     rec = env.last_episode
     assert rec["safe_landing"][0] and rec["stayed_on_deck"][0] and not rec["time_out"][0]
     with pytest.raises(ValueError, match="rest_bonus"):
@@ -412,18 +419,11 @@ def test_graded_safe_landing_bonus_falls_with_the_touchdown_speed():
     """``soft_landing.safe_landing_bonus_grade``: the scripted soft touchdown's bonus is ``200 * (1 - grade * v_td /
     0.5)`` at the detector's step, with the rest bonus on top; out-of-range grades are rejected by name."""
     grade = 0.5
-    env = _two_touchdowns(3.0, reward="soft_landing", land_detect={"enabled": True, "end_episode": True},
-                          soft_landing={"rest_bonus": 300.0, "safe_landing_bonus_grade": grade})
-    paper = _two_touchdowns(3.0)
-    act = torch.tensor([[-0.6] * 4, [-1.0] * 4])
-    settle = int(round(env.cfg.land_detect.settle_time / env.cfg.sim.dt)) - 1
-    for _ in range(settle + 1):
-        _, r, done, _ = env.step(act.clone())
-        _, r_paper, _, _ = paper.step(act.clone())
-    assert done[0] and env.last_episode["safe_landing"][0]
+    env, extra, _ = _soft_touchdown_to_the_detector(rest_bonus=300.0, safe_landing_bonus_grade=grade)
+    assert env.last_episode["safe_landing"][0]
     v_td = env.last_episode["touchdown_speed"][0].item()
     assert 0.0 < v_td < 0.5
-    assert (r - r_paper)[0].item() == pytest.approx(200.0 * (1.0 - grade * v_td / 0.5) + 300.0, abs=1e-3)
+    assert extra == pytest.approx(200.0 * (1.0 - grade * v_td / 0.5) + 300.0, abs=1e-3)
     for bad in (-0.1, 1.5):
         with pytest.raises(ValueError, match="safe_landing_bonus_grade"):
             make_env("mdp", num_envs=2, device="cpu", soft_landing={"safe_landing_bonus_grade": bad})
