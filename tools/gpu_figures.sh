@@ -29,9 +29,12 @@ done
 T0=$(date +%s)
 el() { echo $(( $(date +%s) - T0 )); }
 note() { echo "$* $(el)s" >> "$O/progress.txt"; }
-# cap CAP_S: the seconds a command may take, at most CAP_S and what BUDGET_S leaves (20 s kept for the summary);
-# prints nothing when under 10 s are left, so that the caller skips the command
-cap() { local left=$(( BUDGET_S - $(el) - 20 )); [ "$left" -ge 10 ] && echo $(( left < $1 ? left : $1 )); }
+# cap MAX_S [MIN_S]: the seconds a command may take, at most MAX_S and what BUDGET_S leaves (20 s kept for the
+# summary); prints nothing and fails when under MIN_S (default 10) are left, so that the caller skips the command
+cap() {
+  local left=$(( BUDGET_S - $(el) - 20 ))
+  [ "$left" -ge "${2:-10}" ] && echo $(( left < $1 ? left : $1 ))
+}
 { nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader
   git rev-parse HEAD 2>/dev/null
   python -c "import torch, warp, newton; print(torch.__version__, warp.__version__, newton.__version__)"; } \
@@ -91,8 +94,7 @@ part_e2e() {
   local run left agent
   for run in default options; do
     agent=(); [ "$run" = options ] && read -r -a agent <<< "--agent $E2E_AGENT"
-    left=$(( BUDGET_S - $(el) - 20 ))
-    [ "$left" -lt 120 ] && { note "e2e $run skipped"; continue; }
+    left=$(cap "$BUDGET_S" 120) || { note "e2e $run skipped"; continue; }
     timeout "$left" python tools/train.py --num_envs "${E2E_ENVS:-4096}" --max_iterations "${E2E_ITERS:-500}" \
       --seed 0 --device "$DEV" \
       --log_dir "$O/e2e_$run" --eval_every 20 --eval_scenarios mdp "${agent[@]}" > "$O/log_e2e_$run.txt" 2>&1
@@ -109,7 +111,8 @@ PY
 }
 
 part_soak() {
-  local left=$(( BUDGET_S - $(el) - 20 ))
+  local left
+  left=$(cap "$BUDGET_S") || { note "soak skipped"; return; }
   note "soak with ${left}s left"
   timeout "$left" python tools/soak.py --num_envs 65536 --steps "$STEPS" --device "$DEV" --out "$O/soak_cuda.json" \
     > "$O/log_soak.txt" 2>&1
