@@ -80,11 +80,16 @@ def table_column(algo: str, scenario: str) -> str:
     return f"{algo}_{ROBUST_SCENARIO}" if scenario == ROBUST_SCENARIO else algo
 
 
+def table_rows(scenario: str) -> list[str]:
+    """The table rows a policy trained on ``scenario`` is evaluated on: its own, or every Table-2 row for the one
+    policy of ``--scenario robust``."""
+    return list(TABLE2_ROWS) if scenario == ROBUST_SCENARIO else [scenario]
+
+
 def budget_cells(s: dict) -> list[tuple[str, str]]:
-    """The ``(column, row)`` cells a training record's policy fills: its own row, or every Table-2 row for the
-    robust policy."""
+    """The ``(column, row)`` cells a training record's policy fills (:func:`table_column`, :func:`table_rows`)."""
     col = table_column(s["algo"], s["scenario"])
-    return [(col, r) for r in TABLE2_ROWS] if s["scenario"] == ROBUST_SCENARIO else [(col, s["scenario"])]
+    return [(col, r) for r in table_rows(s["scenario"])]
 
 
 def budget_tag(s: dict) -> str:

@@ -111,7 +111,7 @@ def test_the_manifest_lists_every_checkpoint_with_its_hash_and_reproduces_the_ta
     that are exactly the ones of the published tables."""
     import hashlib
 
-    from rl.tables import load_manifest, manifest_budgets
+    from rl.tables import load_manifest, manifest_budgets, table_column
 
     manifest = load_manifest(os.path.join(ROOT, "checkpoints", "MANIFEST.json"))
     files = sorted(f for f in os.listdir(os.path.join(ROOT, "checkpoints")) if f.endswith(".pt"))
@@ -132,7 +132,7 @@ def test_the_manifest_lists_every_checkpoint_with_its_hash_and_reproduces_the_ta
         if e["scenario"] == "robust":  # one policy, every Table-2 row: the test counts per row
             robust += 1
             for r in TABLE2_ROWS:
-                key = (f"{e['algo']}_robust", r)
+                key = (table_column(e["algo"], e["scenario"]), r)
                 assert cells[key] == f"{e['test']['successes'][r]}/{e['test']['trials']} [{budgets[key]}]", name
             continue
         key = (e["algo"], e["scenario"])

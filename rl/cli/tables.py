@@ -29,9 +29,9 @@ import sys
 
 from rl.cli.common import CliParser, resolve_device, run
 from uav_warp.atomic import write_json, write_text
-from rl.tables import (ABLATION_COLUMNS, ROBUST_COLUMNS, ROBUST_SCENARIO, TABLE2_COLUMNS, TABLE2_ROWS, load_budgets,
-                       load_curves, load_manifest, load_results, manifest_budgets, plot_curves, plot_scenario_curves,
-                       table_column, to_markdown, write_tables)
+from rl.tables import (ABLATION_COLUMNS, ROBUST_COLUMNS, TABLE2_COLUMNS, TABLE2_ROWS, load_budgets, load_curves,
+                       load_manifest, load_results, manifest_budgets, plot_curves, plot_scenario_curves, table_column,
+                       table_rows, to_markdown, write_tables)
 
 COLUMNS = tuple(sorted(set(TABLE2_COLUMNS) | set(ABLATION_COLUMNS) | set(ROBUST_COLUMNS)))
 LEE_EKF_COLUMNS = {"lee_ekf": "lee_ekf:naive", "lee_ekf_gated": "lee_ekf:gated"}
@@ -63,8 +63,7 @@ def build_parser() -> CliParser:
 def manifest_jobs(manifest: dict, base: str, lee_ekf: bool = True) -> list[tuple]:
     """``(name, controller, checkpoint, scenarios, column)`` of every evaluation a manifest's tables need: each
     checkpoint on its scenario (the ``robust`` policy on every Table-2 row) and the Lee-EKF on the Table-2 rows."""
-    jobs = [(name, "policy", os.path.join(base, e["file"]),
-             list(TABLE2_ROWS) if e["scenario"] == ROBUST_SCENARIO else [e["scenario"]],
+    jobs = [(name, "policy", os.path.join(base, e["file"]), table_rows(e["scenario"]),
              table_column(e["algo"], e["scenario"]))
             for name, e in sorted(manifest["checkpoints"].items())]
     if lee_ekf:
