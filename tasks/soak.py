@@ -13,6 +13,11 @@ and hover plus noise. After every step it checks that
 and that the resident memory does not grow while stepping (``step_growth_mib``). Calls with actions of the wrong
 dtype, shape or type are made too and must raise without changing the env.
 
+With a ``time_limit_s``, each scenario gets an equal share of the time still left when it starts and stops after
+``steps`` or at the end of its share, whichever comes first, so that every family is soaked within the limit
+(building a scenario's two envs counts against its share; once the limit is spent, the scenarios left are skipped);
+the report gives the steps each scenario ran (``steps_run``) and all counts refer to those steps.
+
 Both envs sort their contacts (``SimCfg.deterministic_contacts``): the solver sums each body's contact corrections
 in contact-buffer order, and unsorted that order depends on how many of the *other* envs' shape pairs overlap, so a
 faulty env's reset could change a healthy env's trajectory in the last bits (measured: 1 step in 2 M at 4096 envs
@@ -57,6 +62,10 @@ class SoakReport:
     healthy_mismatches: int = 0
     """Steps at which an env that never received a fault differed from its clean twin."""
     bad_calls_rejected: int = 0
+    time_limit_s: float | None = None
+    """The wall-time limit of the run [s], or None (every scenario runs ``steps_per_scenario`` steps)."""
+    steps_run: list[int] = field(default_factory=list)
+    """Control steps each scenario ran (fewer than ``steps_per_scenario`` where its time share ended first)."""
     rss_mib: list[float] = field(default_factory=list)
     """Resident memory after each scenario [MiB] (each scenario builds two new envs)."""
     step_growth_mib: list[float] = field(default_factory=list)
@@ -116,18 +125,29 @@ def _bad_calls(env) -> int:
 
 
 def soak(num_envs: int = 256, steps: int = 800, scenarios=DEFAULT_SCENARIOS, device: str = "cpu",
-         fault_fraction: float = 0.05, fault_rate: float = 0.02, seed: int = 0, log=print) -> SoakReport:
+         fault_fraction: float = 0.05, fault_rate: float = 0.02, seed: int = 0, log=print,
+         time_limit_s: float | None = None) -> SoakReport:
     """Run the soak (module docstring); ``fault_fraction`` of the envs receive NaN / inf bursts, each of them on
-    ``fault_rate`` of the steps."""
+    ``fault_rate`` of the steps; ``time_limit_s`` [s] bounds the wall time (module docstring)."""
     if not (0.0 <= fault_fraction <= 1.0 and 0.0 <= fault_rate <= 1.0):
         raise ValueError("fault_fraction and fault_rate must be in [0, 1]")
-    rep = SoakReport(num_envs, steps, list(scenarios), str(device))
+    if time_limit_s is not None and not time_limit_s > 0:
+        raise ValueError(f"time_limit_s must be > 0 seconds or None (got {time_limit_s})")
+    rep = SoakReport(num_envs, steps, list(scenarios), str(device), time_limit_s=time_limit_s)
     t0 = time.perf_counter()
     dev = torch.device(device)
     faulty_envs = torch.zeros(num_envs, dtype=torch.bool, device=dev)
     faulty_envs[: max(1, int(round(fault_fraction * num_envs)))] = fault_fraction > 0
     faulty_envs = faulty_envs[torch.randperm(num_envs, generator=torch.Generator().manual_seed(seed)).to(dev)]
-    for scenario in scenarios:
+    for i, scenario in enumerate(scenarios):
+        deadline = math.inf
+        if time_limit_s is not None:
+            left = t0 + time_limit_s - time.perf_counter()
+            if left <= 0:  # the limit is spent: the scenarios left are not built
+                rep.steps_run.append(0)
+                log(f"[soak] {scenario}: skipped, the time limit is spent")
+                continue
+            deadline = time.perf_counter() + left / (len(scenarios) - i)
         faulty, clean = (make_env(scenario, num_envs=num_envs, device=device, seed=seed, episode_length_s=4.0,
                                   sim=SimCfg(deterministic_contacts=True)) for _ in range(2))
         hover = faulty.cfg.quadrotor.hover_action
@@ -136,7 +156,11 @@ def soak(num_envs: int = 256, steps: int = 800, scenarios=DEFAULT_SCENARIOS, dev
         injected_here = 0
         rep.bad_calls_rejected += _bad_calls(faulty)
         rss_start = rss_mib()
+        ran = 0
         for k in range(steps):
+            if time.perf_counter() > deadline:
+                break
+            ran = k + 1
             if k == steps // 10:
                 rss_start = rss_mib()
             a = adversarial_actions(k, num_envs, gen, hover, dev)
@@ -156,14 +180,15 @@ def soak(num_envs: int = 256, steps: int = 800, scenarios=DEFAULT_SCENARIOS, dev
                                                              (done_f, done_c)))
             rep.healthy_mismatches += 0 if same else 1
         rep.step_growth_mib.append(rss_mib() - rss_start)
-        counted = int(float(ext_f["log"]["nonfinite_actions"]))
+        counted = int(float(ext_f["log"]["nonfinite_actions"])) if ran else 0  # no step: its share went on the build
         rep.faults_injected += injected_here
         rep.faults_counted += counted
         rep.faults_lost += max(0, injected_here - counted)
-        rep.env_steps += steps * num_envs
+        rep.env_steps += ran * num_envs
+        rep.steps_run.append(ran)
         del faulty, clean
         rep.rss_mib.append(rss_mib())
-        log(f"[soak] {scenario}: {steps * num_envs} env steps, faults injected {injected_here}, counted {counted}; "
+        log(f"[soak] {scenario}: {ran} steps, {ran * num_envs} env steps, faults injected {injected_here}, counted {counted}; "
             f"leaked {rep.leaked_nonfinite}, healthy mismatches {rep.healthy_mismatches}, "
             f"rss {rep.rss_mib[-1]:.0f} MiB")
     rep.wall_s = time.perf_counter() - t0

@@ -12,7 +12,7 @@ import os
 import pytest
 import torch
 
-from rl.cli import benchmark, export_usd, pick_checkpoint, play, tables, train
+from rl.cli import benchmark, export_usd, pick_checkpoint, play, soak, tables, train
 from rl.configs import make_agent_cfg
 from tasks import make_env
 
@@ -122,6 +122,13 @@ CASES = [
     (benchmark, ["--train", "--compare_env", "sim.deterministic_contacts=true"], "--compare_env"),
     (export_usd, ["--out", "{bad}/usd", "--quadrotor", "{bad}/none.toml"], "--quadrotor"),
     (export_usd, ["--out", "{bad}/usd", "--quadrotor", "{bad}/bad.toml"], "--quadrotor"),
+    (soak, ["--num_envs", "0"], "--num_envs"),
+    (soak, ["--steps", "0"], "--steps"),
+    (soak, ["--fault_fraction", "1.5"], "--fault_fraction"),
+    (soak, ["--fault_rate", "-0.1"], "--fault_rate"),
+    (soak, ["--time_limit_s", "0"], "--time_limit_s"),
+    (soak, ["--scenarios", "rain"], "rain"),
+    (soak, ["--device", "gpu"], "gpu"),
 ]
 
 
@@ -191,7 +198,7 @@ def test_env_step_rejects_wrong_shape_naming_it():
 def _typed_options():
     """(program, option) of every int / float option of every program."""
     out = []
-    for program in (train, play, pick_checkpoint, tables, benchmark, export_usd):
+    for program in (train, play, pick_checkpoint, tables, benchmark, export_usd, soak):
         parser = program.build_parser() if hasattr(program, "build_parser") else None
         if parser is None:
             continue
@@ -207,7 +214,7 @@ TYPED = _typed_options()
 @pytest.mark.parametrize("program, option", TYPED, ids=[f"{p.__name__.split('.')[-1]}:{o}" for p, o in TYPED])
 def test_every_numeric_option_rejects_a_non_number_naming_it(program, option, capsys):
     required = {train: [], play: ["--checkpoint", CKPT], pick_checkpoint: ["--log_dir", ".", "--scenario", "mdp"],
-                tables: ["--out", "x"], benchmark: [], export_usd: ["--out", "x"]}[program]
+                tables: ["--out", "x"], benchmark: [], export_usd: ["--out", "x"], soak: []}[program]
     with pytest.raises(SystemExit) as exc:
         program.main(required + [option, "not-a-number"])
     lines = capsys.readouterr().err.strip().splitlines()

@@ -222,6 +222,25 @@ def test_short_soak_loses_and_leaks_nothing():
     assert rep.memory_growth_mib < 16.0, rep.step_growth_mib
 
 
+def test_a_time_limited_soak_shares_the_time_among_its_scenarios_and_counts_only_the_steps_it_ran():
+    import time
+
+    from tasks.soak import soak
+
+    scenarios = ["mdp", "flicker_0.3_rates"]
+    t0 = time.perf_counter()
+    rep = soak(num_envs=32, steps=100_000, scenarios=scenarios, device="cpu", fault_fraction=0.25, fault_rate=0.1,
+               log=lambda m: None, time_limit_s=10.0)
+    wall = time.perf_counter() - t0
+    assert wall < 10.0 + 2.0, wall  # one step past each share at most, and the report
+    assert len(rep.steps_run) == 2 and all(0 < k < 100_000 for k in rep.steps_run), rep.steps_run
+    assert rep.env_steps == 32 * sum(rep.steps_run) and rep.time_limit_s == 10.0
+    assert rep.faults_injected > 0 and rep.faults_counted == rep.faults_injected
+    assert rep.faults_lost == rep.faults_not_reset == rep.leaked_nonfinite == rep.healthy_mismatches == 0
+    with pytest.raises(ValueError, match="time_limit_s"):
+        soak(num_envs=4, steps=1, scenarios=["mdp"], time_limit_s=0.0)
+
+
 # --------------------------------------------------------------------------------------------------- determinism
 def test_the_same_evaluation_twice_writes_byte_identical_files(tmp_path):
     import os

@@ -5,10 +5,12 @@
 #      play.json, trials.csv, ...), and the same 3-iteration training twice (largest weight difference);
 #   3. the MDP recipe end to end (4096 envs x 500 iterations) with validation every 20 iterations: env steps per
 #      second and the training time to 98 of 100 validation landings, with the defaults and with E2E_AGENT;
-#   4. the soak at 65536 envs (6 families x STEPS control steps; STEPS=2600 is ~1 B env steps), for the time left.
+#   4. the soak at 65536 envs (6 families x STEPS control steps; STEPS=2600 is ~1 B env steps), for SOAK_S seconds
+#      or the time left, whichever is less (the soak shares its time among the families and reports the steps run).
 #
 #   bash tools/gpu_figures.sh OUT_DIR            # BUDGET_S (default 3000) bounds the whole run
 #   PARTS="e2e determinism" bash tools/gpu_figures.sh OUT_DIR   # these parts, in this order
+#   COMMIT=<sha> ...                              # the commit recorded in machine.txt (default: git HEAD of the copy)
 #
 # Results land in OUT_DIR (JSON, logs, hashes); progress.txt says what finished and when.
 set -u
@@ -36,7 +38,7 @@ cap() {
   [ "$left" -ge "${2:-10}" ] && echo $(( left < $1 ? left : $1 ))
 }
 { nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader
-  git rev-parse HEAD 2>/dev/null
+  echo "commit ${COMMIT:-$(git rev-parse HEAD 2>/dev/null) (git HEAD of this copy)}"
   python -c "import torch, warp, newton; print(torch.__version__, warp.__version__, newton.__version__)"; } \
   > "$O/machine.txt" 2>&1
 
@@ -112,10 +114,11 @@ PY
 
 part_soak() {
   local left
-  left=$(cap "$BUDGET_S") || { note "soak skipped"; return; }
-  note "soak with ${left}s left"
-  timeout "$left" python tools/soak.py --num_envs 65536 --steps "$STEPS" --device "$DEV" --out "$O/soak_cuda.json" \
-    > "$O/log_soak.txt" 2>&1
+  left=$(cap "${SOAK_S:-$BUDGET_S}" 60) || { note "soak skipped"; return; }
+  note "soak with ${left}s"
+  # the soak stops itself 30 s before the limit (writing its report); the timeout is the backstop
+  timeout "$left" python tools/soak.py --num_envs 65536 --steps "$STEPS" --device "$DEV" --time_limit_s $((left - 30)) \
+    --out "$O/soak_cuda.json" > "$O/log_soak.txt" 2>&1
   note "soak rc=$?"
 }
 

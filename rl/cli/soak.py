@@ -24,6 +24,9 @@ def build_parser() -> CliParser:
     p.add_argument("--scenarios", default=",".join(DEFAULT_SCENARIOS), help="comma-separated scenario names")
     p.add_argument("--fault_fraction", type=float, default=0.05, help="fraction of envs with NaN/inf bursts")
     p.add_argument("--fault_rate", type=float, default=0.02, help="fraction of steps a faulty env gets a burst")
+    p.add_argument("--time_limit_s", type=float, default=None,
+                   help="bound the wall time [s]: each scenario gets an equal share of the time left and may run "
+                        "fewer than --steps (the report's steps_run); default: no limit")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="auto", help="cpu, cuda[:i] or auto (default)")
     p.add_argument("--out", default=None, help="write the report as JSON here")
@@ -39,18 +42,20 @@ def main(argv=None) -> int:
     for name in ("fault_fraction", "fault_rate"):
         if not 0.0 <= getattr(a, name) <= 1.0:
             p.error(f"--{name} must be in [0, 1] (got {getattr(a, name)})")
+    if a.time_limit_s is not None and not a.time_limit_s > 0:
+        p.error(f"--time_limit_s must be > 0 seconds (got {a.time_limit_s})")
     try:
         scenarios = expand_scenarios(a.scenarios)
         device = resolve_device(a.device)
     except ValueError as e:
         p.error(str(e))
     rep = soak(a.num_envs, a.steps, scenarios, device, a.fault_fraction, a.fault_rate, a.seed,
-               log=lambda m: print(m, flush=True))
+               log=lambda m: print(m, flush=True), time_limit_s=a.time_limit_s)
     out = rep.to_dict()
     out["command"] = "uav-warp-soak " + " ".join(argv if argv is not None else sys.argv[1:])
     print(json.dumps({k: out[k] for k in ("env_steps", "faults_injected", "faults_counted", "faults_lost",
                                           "faults_not_reset", "leaked_nonfinite", "healthy_mismatches",
-                                          "bad_calls_rejected", "memory_growth_mib", "wall_s", "ok")}, indent=1))
+                                          "bad_calls_rejected", "steps_run", "memory_growth_mib", "wall_s", "ok")}, indent=1))
     if a.out:
         write_text(a.out, json.dumps(out, indent=2) + "\n")
     return 0 if rep.ok else 1
