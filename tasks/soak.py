@@ -21,7 +21,9 @@ the report gives the steps each scenario ran (``steps_run``) and all counts refe
 Both envs sort their contacts (``SimCfg.deterministic_contacts``): the solver sums each body's contact corrections
 in contact-buffer order, and unsorted that order depends on how many of the *other* envs' shape pairs overlap, so a
 faulty env's reset could change a healthy env's trajectory in the last bits (measured: 1 step in 2 M at 4096 envs
-with dynamics randomisation). The bit-identity check is a check of isolation, so it runs with the sort.
+with dynamics randomisation). On CUDA the solver's atomics sum those corrections in scheduling order as well, so
+both envs also compile the solver in Warp's deterministic mode (``SimCfg.deterministic_solver``). The bit-identity
+check is a check of isolation, so it runs with both.
 """
 
 from __future__ import annotations
@@ -149,7 +151,8 @@ def soak(num_envs: int = 256, steps: int = 800, scenarios=DEFAULT_SCENARIOS, dev
                 continue
             deadline = time.perf_counter() + left / (len(scenarios) - i)
         faulty, clean = (make_env(scenario, num_envs=num_envs, device=device, seed=seed, episode_length_s=4.0,
-                                  sim=SimCfg(deterministic_contacts=True)) for _ in range(2))
+                                  sim=SimCfg(deterministic_contacts=True, deterministic_solver=True))
+                          for _ in range(2))
         hover = faulty.cfg.quadrotor.hover_action
         gen = torch.Generator(device=dev).manual_seed(seed)
         touched = torch.zeros(num_envs, dtype=torch.bool, device=dev)

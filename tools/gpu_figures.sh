@@ -1,8 +1,11 @@
 #!/usr/bin/env bash
 # The GPU figures of docs/benchmarks.md and docs/reliability.md in one go, on one CUDA device:
 #   1. the training-iteration profile of ppo and rpo_full at 4096 and 16384 envs, then each speed option at 4096;
-#   2. determinism on CUDA: the same evaluation twice with the env step as a CUDA graph and twice eager (hashes of
-#      play.json, trials.csv, ...), and the same 3-iteration training twice (largest weight difference);
+#   2. determinism on CUDA: the same evaluation twice with the env step as a CUDA graph and twice eager, each also
+#      with sim.deterministic_contacts and sim.deterministic_solver (hashes of play.json, trials.csv, ...; DET_MODES
+#      picks among graph eager graph_det eager_det), and the same 3-iteration training twice (largest weight
+#      difference); the model files of the trainings are deleted after the comparison;
+#   2b. (detcost) the env step with the deterministic contact sort and solver against without, at 4096 and 65536 envs;
 #   3. the MDP recipe end to end (4096 envs x 500 iterations) with validation every 20 iterations: env steps per
 #      second and the training time to 98 of 100 validation landings, with the defaults and with E2E_AGENT;
 #   4. the soak at 65536 envs (6 families x STEPS control steps; STEPS=2600 is ~1 B env steps), for SOAK_S seconds
@@ -24,8 +27,9 @@ PARTS=${PARTS:-profile options determinism e2e soak}
 E2E_AGENT=${E2E_AGENT:-fused_optimizer=true algorithm.use_mixed_precision=true}
 for part in $PARTS; do
   case "$part" in
-    profile | options | determinism | e2e | soak) ;;
-    *) echo "tools/gpu_figures.sh: unknown part '$part' in PARTS (profile options determinism e2e soak)" >&2; exit 2 ;;
+    profile | options | determinism | detcost | e2e | soak) ;;
+    *) echo "tools/gpu_figures.sh: unknown part '$part' in PARTS (profile options determinism detcost e2e soak)" >&2
+       exit 2 ;;
   esac
 done
 T0=$(date +%s)
@@ -65,17 +69,26 @@ part_options() {
 
 part_determinism() {
   local mode r extra t
-  for mode in graph eager; do
-    extra=(); [ "$mode" = eager ] && extra=(--env sim.use_cuda_graph=false)
+  # DET_MODES: graph, eager, and the same with the deterministic contact sort and solver (graph_det, eager_det)
+  for mode in ${DET_MODES:-graph eager graph_det eager_det}; do
+    extra=()
+    case "$mode" in
+      graph) ;;
+      eager) extra=(--env sim.use_cuda_graph=false) ;;
+      graph_det) extra=(--env sim.deterministic_contacts=true sim.deterministic_solver=true) ;;
+      eager_det) extra=(--env sim.use_cuda_graph=false sim.deterministic_contacts=true sim.deterministic_solver=true) ;;
+      *) note "unknown determinism mode $mode"; continue ;;
+    esac
     for r in 1 2; do
       t=$(cap 90) || { note "play $mode $r skipped"; continue; }
       timeout "$t" python tools/play.py --checkpoint checkpoints/rpo_full_mdp.pt --scenarios mdp,flicker_0.3 \
         --trials 100 --seed 1 --device "$DEV" --out "$O/determinism/${mode}_$r" --quiet "${extra[@]}" \
-        > "$O/log_determinism.txt" 2>&1
+        >> "$O/log_determinism.txt" 2>&1
       note "play $mode $r rc=$?"
     done
   done
   (cd "$O/determinism" && sha256sum ./*/*) > "$O/determinism_hashes.txt" 2>&1
+  [ "${DET_TRAIN:-1}" = 1 ] || return  # DET_TRAIN=0: the plays only
   for r in 1 2; do
     t=$(cap 90) || { note "train $r skipped"; continue; }
     timeout "$t" python tools/train.py --algo rpo_full --num_envs 4096 --max_iterations 3 --seed 0 --device "$DEV" \
@@ -90,6 +103,7 @@ a, b = (torch.load(f"{d}/train_{r}/model_2.pt", weights_only=False) for r in (1,
 for k in ("actor_state_dict", "critic_state_dict"):
     print(k, "largest |difference|", max((a[k][n].float() - b[k][n].float()).abs().max().item() for n in a[k]))
 PY
+  rm -f "$O"/determinism/train_*/*.pt
 }
 
 part_e2e() {
@@ -112,8 +126,21 @@ PY
   done
 }
 
+part_detcost() {
+  local t
+  t=$(cap 150) || { note "detcost skipped"; return; }
+  timeout "$t" python tools/benchmark.py --num_envs 4096,65536 --steps 200 --repeats 5 --device "$DEV" \
+    --compare_env sim.deterministic_contacts=true sim.deterministic_solver=true --out "$O/det_cost.json" \
+    > "$O/log_detcost.txt" 2>&1
+  note "detcost rc=$?"
+}
+
 part_soak() {
-  local left
+  local left t
+  # compile the kernels first (a few steps of two families at 64 envs), so that the timed soak's shares go on stepping
+  t=$(cap 200) && timeout "$t" python tools/soak.py --num_envs 64 --steps 3 --device "$DEV" \
+    --scenarios mdp,robust_dr_wind_0-8_latency_0-80ms > "$O/log_soak_warmup.txt" 2>&1
+  note "soak warm-up rc=$?"
   left=$(cap "${SOAK_S:-$BUDGET_S}" 60) || { note "soak skipped"; return; }
   note "soak with ${left}s"
   # the soak stops itself 30 s before the limit (writing its report); the timeout is the backstop

@@ -57,8 +57,14 @@ class SimCfg:
     accumulates each body's contact corrections in buffer order, and without the sort that order depends on the
     other envs' contacts (narrow-phase work queues filled by atomics; on CUDA also on thread scheduling), so an env's
     trajectory can differ in the last bits when other envs change. Sorted, every env's step depends on its own state
-    only. It does not make CUDA runs bit-exact: XPBD adds a body's contact corrections with atomics
-    (docs/reliability.md)."""
+    only. It does not make CUDA runs bit-exact by itself: XPBD adds a body's contact corrections with atomics
+    (``deterministic_solver``, docs/reliability.md)."""
+    deterministic_solver: bool = False
+    """Compile the solver's kernels in Warp's run-to-run deterministic mode (``wp.DeterministicMode.RUN_TO_RUN``,
+    passed to ``SolverXPBD`` / ``SolverMuJoCo`` as ``deterministic``): their floating-point atomics (a body's
+    contact corrections summed one thread per contact) are applied in a fixed order. With ``deterministic_contacts``
+    a CUDA run then repeats bit for bit on the same GPU architecture (docs/reliability.md); on the CPU the kernels
+    run their threads in order anyway. Off by default: it costs step time on CUDA (docs/benchmarks.md)."""
 
     def validate(self) -> None:
         if not (0 < self.dt <= 0.05):
@@ -243,10 +249,11 @@ class World:
 
         self.model = self._build_model()
         self._index_bodies()
+        det = wp.DeterministicMode.RUN_TO_RUN if self.cfg.deterministic_solver else None  # None: wp.config's mode
         if self.cfg.solver == "xpbd":
-            self.solver = newton.solvers.SolverXPBD(self.model, iterations=self.cfg.xpbd_iterations)
+            self.solver = newton.solvers.SolverXPBD(self.model, iterations=self.cfg.xpbd_iterations, deterministic=det)
         else:
-            self.solver = newton.solvers.SolverMuJoCo(self.model, use_mujoco_contacts=False)
+            self.solver = newton.solvers.SolverMuJoCo(self.model, use_mujoco_contacts=False, deterministic=det)
         self.state_0 = self.model.state()
         self.state_1 = self.model.state()
         self.control = self.model.control()
