@@ -260,6 +260,12 @@ class AgentCfg:
     mantissa in the products, accumulation in float32). cuDNN's LSTM already uses TF32 by torch's default. A
     speed option (:mod:`rl.speed`); it changes the arithmetic."""
 
+    recurrent_batches_once: bool = True
+    """Build a recurrent update's mini-batches once per update rather than once per epoch
+    (:mod:`rl.recurrent_batches`): the same tensors in the same order as rsl_rl's generator, without its
+    per-epoch host syncs and copies. On by default since it does not change what is learned; ``false`` runs rsl_rl's
+    own generator."""
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "algo": self.algo,
@@ -277,6 +283,7 @@ class AgentCfg:
             "torch_compile_mode": self.torch_compile_mode,
             "fused_optimizer": self.fused_optimizer,
             "matmul_tf32": self.matmul_tf32,
+            "recurrent_batches_once": self.recurrent_batches_once,
         }
 
 

@@ -5,6 +5,8 @@
   state is lost; a resumed run loads its saved state into the fused optimizer as usual.
 * ``matmul_tf32``: float32 matrix products on CUDA may use TF32 (``torch.set_float32_matmul_precision("high")``).
   Process-wide, like every torch precision switch.
+* ``recurrent_batches_once`` (on by default): the recurrent update's mini-batches built once per update
+  (:mod:`rl.recurrent_batches`); the same mini-batches as rsl_rl's generator.
 
 rsl_rl's own ``torch_compile_mode`` and ``algorithm.use_mixed_precision`` are applied by rsl_rl. Which of these
 change the learned policy, and by how much they shorten an iteration, is measured in docs/benchmarks.md.
@@ -18,7 +20,12 @@ import torch
 
 
 def apply_speed_options(alg, cfg: dict[str, Any]) -> None:
-    """Apply ``cfg["fused_optimizer"]`` and ``cfg["matmul_tf32"]`` to ``alg`` (an rsl_rl ``PPO``) and torch."""
+    """Apply ``cfg["fused_optimizer"]``, ``cfg["matmul_tf32"]`` and ``cfg["recurrent_batches_once"]`` to ``alg`` (an
+    rsl_rl ``PPO``) and torch."""
+    if cfg.get("recurrent_batches_once", True):
+        from rl.recurrent_batches import install
+
+        install(alg.storage)
     if cfg.get("matmul_tf32"):
         torch.set_float32_matmul_precision("high")
     if cfg.get("fused_optimizer"):

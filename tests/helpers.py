@@ -77,3 +77,24 @@ def collect_rollout(runner) -> None:
             obs, rewards, dones, extras = env.step(alg.act(obs))
             alg.process_env_step(obs, rewards, dones, extras)
         alg.compute_returns(obs)
+
+
+def deck_target(env):
+    p = env.platform_state()
+    h = env.cfg.husky.deck_height + env.cfg.quadrotor.gear_height
+    return torch.stack([p[:, 0], p[:, 1], torch.full_like(p[:, 0], h)], 1)
+
+
+def two_touchdowns(episode_length_s: float, **kw):
+    """A 2-env ``mdp`` env (seed 4) whose UAVs start on the deck target: env 0 resting 2 mm above it, env 1 6 cm
+    above it descending at 1.5 m/s relative to the deck; rotors at zero thrust."""
+    from tasks import make_env
+
+    env = make_env("mdp", num_envs=2, device="cpu", seed=4, episode_length_s=episode_length_s, **kw)
+    husky, hv = (x.numpy() for x in env.world.platform_state())
+    tgt = deck_target(env).numpy()
+    vel = hv[:, :3].copy()
+    vel[1, 2] -= 1.5
+    env.world.set_drone_state([0, 1], [tgt[0] + (0, 0, 0.002), tgt[1] + (0, 0, 0.06)], husky[:, 3:7], vel)
+    env.world.thrust.zero_()
+    return env

@@ -271,3 +271,26 @@ def test_the_same_training_twice_gives_identical_losses_and_weights(tmp_path):
     assert losses[0] == losses[1] and len(losses[0]["Loss/value"]) == 3
     a, b = (r[1].alg._raw_actor.state_dict() for r in runs)
     assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_the_deterministic_solver_reaches_newton_and_leaves_cpu_physics_bit_identical():
+    """``sim.deterministic_solver`` compiles XPBD's kernels in Warp's run-to-run mode (what makes CUDA repeat, measured
+    in docs/reliability.md); on the CPU, where threads run in order, two touchdowns on the deck (a UAV resting on its
+    skids, one landing hard) and 1 s on it give the same state bit for bit as without it."""
+    import warp as wp
+    from newton._src.solvers.xpbd import kernels as xpbd_kernels
+
+    from helpers import two_touchdowns
+
+    states = []
+    for det in (False, True):
+        env = two_touchdowns(2.0, sim={"deterministic_contacts": True, "deterministic_solver": det})
+        mode = wp.get_module_options(module=xpbd_kernels)["deterministic"]
+        assert mode == (wp.DeterministicMode.RUN_TO_RUN if det else wp.DeterministicMode.NOT_GUARANTEED)
+        act = torch.tensor([[-0.6] * 4, [-1.0] * 4])
+        on_deck = env.obs_layouts["critic"]["on_deck"].slice
+        for _ in range(100):
+            o, _, _, _ = env.step(act.clone())
+            assert o["critic"][0, on_deck] > 0.5  # the resting UAV stays in contact: the contact kernels run every step
+        states.append(torch.cat([x.clone() for x in env.world.drone_state()], 1))
+    assert torch.equal(states[0], states[1])

@@ -89,3 +89,54 @@ def test_mixed_precision_runs_the_update_in_bf16_and_keeps_float32_weights(mixed
     assert all(torch.isfinite(torch.as_tensor(v)) for v in losses.values())
     params = list(runner.alg.actor.parameters()) + list(runner.alg.critic.parameters())
     assert all(p.dtype == torch.float32 and torch.isfinite(p).all() for p in params)
+
+
+def _fields(batch):
+    hs = [h if isinstance(h, tuple) else (h,) for h in batch.hidden_states if h is not None]
+    return ([batch.observations[k] for k in sorted(batch.observations.keys())]
+            + [batch.actions, batch.values, batch.advantages, batch.returns, batch.old_actions_log_prob, batch.masks]
+            + list(batch.old_distribution_params) + [t for h in hs for t in h])
+
+
+@pytest.mark.parametrize("num_mini_batches", [1, 4])
+def test_recurrent_batches_once_yields_rsl_rls_mini_batches_value_for_value(num_mini_batches):
+    """The LSTM actor's mini-batches, built once per update (``recurrent_batches_once``, the default), against rsl_rl's
+    own generator on the same rollout, which has episodes ending inside it: the same number of batches, and every
+    tensor (padded observations, masks, LSTM states at the trajectory starts, actions, returns, ...) equal."""
+    from rsl_rl.storage import RolloutStorage
+
+    opts = TrainOptions(num_envs=16, algo="rpo_full", max_iterations=1, device="cpu",
+                        env_overrides={"episode_length_s": 0.05})
+    runner, _, cfg = make_runner(opts, log_dir=None)
+    assert cfg["recurrent_batches_once"] is True
+    collect_rollout(runner)
+    storage = runner.alg.storage
+    assert 0 < int(storage.dones.sum()) < storage.dones.numel()  # trajectories of several lengths
+    ours = list(storage.recurrent_mini_batch_generator(num_mini_batches, 3))
+    theirs = list(RolloutStorage.recurrent_mini_batch_generator(storage, num_mini_batches, 3))
+    assert len(ours) == len(theirs) == 3 * num_mini_batches
+    for a, b in zip(ours, theirs):
+        fa, fb = _fields(a), _fields(b)
+        assert len(fa) == len(fb) and all(x.shape == y.shape and torch.equal(x, y) for x, y in zip(fa, fb))
+    assert len({id(b) for b in ours}) == len(ours)  # a new Batch each time: the update may reassign its fields
+
+
+def test_recurrent_batches_once_trains_the_same_weights_as_rsl_rls_generator(tmp_path):
+    """Two iterations of ``rpo_full`` (``uav-warp-train``'s path, seeded) with the once-per-update mini-batches and
+    with rsl_rl's generator (``--agent recurrent_batches_once=false``): identical weights."""
+    from rl import training
+    from rl.cli import train
+    from rl.recurrent_batches import recurrent_batches_once
+
+    weights = []
+    for once in ("true", "false"):
+        argv = ["--num_envs", "16", "--algo", "rpo_full", "--max_iterations", "2", "--seed", "3", "--device", "cpu",
+                "--episode_length_s", "0.5", "--log_dir", str(tmp_path / once), "--agent",
+                f"recurrent_batches_once={once}"]
+        _, runner = training.train(train.parse_args(argv))
+        alg = runner.alg
+        gen = alg.storage.recurrent_mini_batch_generator
+        assert (getattr(gen, "__func__", None) is recurrent_batches_once) == (once == "true")
+        weights.append({**alg.actor.state_dict(), **{f"critic.{k}": v for k, v in alg.critic.state_dict().items()}})
+    assert weights[0].keys() == weights[1].keys()
+    assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])

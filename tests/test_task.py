@@ -7,15 +7,9 @@ import pytest
 import torch
 import warp as wp
 
-from helpers import hover
+from helpers import deck_target, hover, two_touchdowns
 from tasks import CRITIC_DIM, OBS_DIM, make_env
 from tasks.landing_kernels import TILT_PITCH, TILT_UP, YAW_ANGLE, YAW_RATE, landing_reward
-
-
-def deck_target(env):
-    p = env.platform_state()
-    h = env.cfg.husky.deck_height + env.cfg.quadrotor.gear_height
-    return torch.stack([p[:, 0], p[:, 1], torch.full_like(p[:, 0], h)], 1)
 
 
 def quat_rotate_np(q, v):
@@ -278,25 +272,12 @@ def test_safe_landing_counts_a_soft_landing_and_not_a_touch_and_go_or_a_hard_one
     assert extras["log"]["success_rate"].item() == pytest.approx(1.0)
 
 
-def _two_touchdowns(episode_length_s: float, **kw):
-    """A 2-env ``mdp`` env (seed 4) whose UAVs start on the deck target: env 0 resting 2 mm above it, env 1 6 cm
-    above it descending at 1.5 m/s relative to the deck; rotors at zero thrust."""
-    env = make_env("mdp", num_envs=2, device="cpu", seed=4, episode_length_s=episode_length_s, **kw)
-    husky, hv = (x.numpy() for x in env.world.platform_state())
-    tgt = deck_target(env).numpy()
-    vel = hv[:, :3].copy()
-    vel[1, 2] -= 1.5
-    env.world.set_drone_state([0, 1], [tgt[0] + (0, 0, 0.002), tgt[1] + (0, 0, 0.06)], husky[:, 3:7], vel)
-    env.world.thrust.zero_()
-    return env
-
-
 def test_soft_landing_reward_terms_and_the_motor_cut_off():
     """The same scripted episodes under the paper's reward and under ``soft_landing`` with the land detector: a soft
     touchdown that rests (bonus when the detector fires after 1 s, then its motors are cut though the policy still
     commands thrust) and a hard one at 1.5 m/s (the touchdown penalty, no bonus)."""
-    soft = _two_touchdowns(2.0, reward="soft_landing", land_detect={"enabled": True})
-    paper = _two_touchdowns(2.0)
+    soft = two_touchdowns(2.0, reward="soft_landing", land_detect={"enabled": True})
+    paper = two_touchdowns(2.0)
     act = torch.tensor([[-0.6] * 4, [-1.0] * 4])
     diffs, thrust = [], []
     for _ in range(199):
@@ -325,15 +306,15 @@ def test_reward_touchdown_speed_moves_the_rewards_threshold_and_not_the_metrics(
     too fast (penalty from the new threshold, no bonus when the detector fires) while the metric still counts it a
     safe landing; out-of-range values are rejected by name."""
     act = torch.tensor([[-0.6] * 4, [-1.0] * 4])
-    probe = _two_touchdowns(2.0, reward="soft_landing", land_detect={"enabled": True})
+    probe = two_touchdowns(2.0, reward="soft_landing", land_detect={"enabled": True})
     for _ in range(200):
         probe.step(act.clone())
     v_soft, v_hard = probe.last_episode["touchdown_speed"].tolist()
     assert 0.0 < v_soft < 0.5 < v_hard
     margin = 0.5 * v_soft
-    soft = _two_touchdowns(2.0, reward="soft_landing", land_detect={"enabled": True},
+    soft = two_touchdowns(2.0, reward="soft_landing", land_detect={"enabled": True},
                            soft_landing={"reward_touchdown_speed": margin})
-    paper = _two_touchdowns(2.0)
+    paper = two_touchdowns(2.0)
     diffs = []
     for _ in range(200):
         _, r_soft, _, _ = soft.step(act.clone())
@@ -359,8 +340,8 @@ def test_critic_land_state_follows_the_land_detector():
     touched, first touchdown safe so far, landed, settled — and the rest timer / settle_time; the soft touchdown
     stays safe, the hard one is touched and landed but not safe; the policy group is unchanged; a reset clears
     them."""
-    env = _two_touchdowns(3.0, reward="soft_landing", land_detect={"enabled": True}, critic_land_state=True)
-    base = _two_touchdowns(3.0, reward="soft_landing", land_detect={"enabled": True})
+    env = two_touchdowns(3.0, reward="soft_landing", land_detect={"enabled": True}, critic_land_state=True)
+    base = two_touchdowns(3.0, reward="soft_landing", land_detect={"enabled": True})
     cols = env.obs_layouts["critic"]["land_state"].slice
     assert cols.stop == env.obs_layouts["critic"].dim == base.obs_layouts["critic"].dim + 5
     assert env.obs_layouts["policy"].dim == base.obs_layouts["policy"].dim
@@ -390,9 +371,9 @@ def _soft_touchdown_to_the_detector(**soft_landing):
     """The scripted touchdowns under ``soft_landing`` with ``land_detect.end_episode``, stepped to the step the
     detector ends env 0's episode (asserting that it ends there and not before): the env, env 0's reward there
     minus the paper reward's, and that step's extras."""
-    env = _two_touchdowns(3.0, reward="soft_landing", land_detect={"enabled": True, "end_episode": True},
+    env = two_touchdowns(3.0, reward="soft_landing", land_detect={"enabled": True, "end_episode": True},
                           soft_landing=soft_landing)
-    paper = _two_touchdowns(3.0)
+    paper = two_touchdowns(3.0)
     act = torch.tensor([[-0.6] * 4, [-1.0] * 4])
     settle = int(round(env.cfg.land_detect.settle_time / env.cfg.sim.dt)) - 1
     for i in range(settle + 1):
@@ -434,7 +415,7 @@ def test_rest_bonus_safe_only_pays_the_rest_bonus_for_safe_landings_only():
     by default each gets ``rest_bonus`` at its end, with the option only the soft one does (the hard one, landed
     at 1.5 m/s, ends with nothing); the metric and every other step's reward are unchanged."""
     kw = dict(reward="soft_landing", land_detect={"enabled": True, "end_episode": True})
-    runs = {only: _two_touchdowns(3.0, soft_landing={"rest_bonus": 300.0, "rest_bonus_safe_only": only}, **kw)
+    runs = {only: two_touchdowns(3.0, soft_landing={"rest_bonus": 300.0, "rest_bonus_safe_only": only}, **kw)
             for only in (False, True)}
     act = torch.tensor([[-0.6] * 4, [-1.0] * 4])
     rewards, ended = {False: [], True: []}, {}
@@ -465,9 +446,9 @@ def test_reward_weights_changed_while_the_env_runs_apply_from_the_next_step(grap
     that is not a reward weight, or an out-of-range weight, is refused by name and changes nothing."""
     from uav_warp.world import SimCfg
 
-    env = _two_touchdowns(3.0, reward="soft_landing", land_detect={"enabled": True, "end_episode": True},
+    env = two_touchdowns(3.0, reward="soft_landing", land_detect={"enabled": True, "end_episode": True},
                           sim=SimCfg(use_cuda_graph=graph))
-    paper = _two_touchdowns(3.0)
+    paper = two_touchdowns(3.0)
     assert (env._graph is not None) == graph
     act = torch.tensor([[-0.6] * 4, [-1.0] * 4])
     settle = int(round(env.cfg.land_detect.settle_time / env.cfg.sim.dt)) - 1

@@ -23,7 +23,7 @@ mkdir -p "$O"
 BUDGET_S=${BUDGET_S:-3000}
 STEPS=${STEPS:-2600}
 DEV=${DEVICE:-cuda:0}
-PARTS=${PARTS:-profile options determinism e2e soak}
+PARTS=${PARTS:-profile options determinism detcost e2e soak}
 E2E_AGENT=${E2E_AGENT:-fused_optimizer=true algorithm.use_mixed_precision=true}
 for part in $PARTS; do
   case "$part" in

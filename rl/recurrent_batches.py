@@ -1,0 +1,84 @@
+"""Recurrent mini-batches built once per update instead of once per epoch (the runner key ``recurrent_batches_once``).
+
+rsl_rl's ``RolloutStorage.recurrent_mini_batch_generator`` pads the rollout into trajectories once per update, then
+for every mini-batch of every epoch recomputes which steps start a trajectory, counts them (a host sync, since the
+count becomes a slice bound) and gathers the saved LSTM states at those steps with a boolean mask over the *whole*
+rollout (another sync and a copy of every env's states), before slicing out the mini-batch. The recurrent generator
+does not shuffle: every epoch yields the same mini-batches in the same order. :func:`recurrent_batches_once` does
+that work once per update: one gather of the trajectory-start states, one host sync for all mini-batch bounds, and
+then ``num_epochs`` passes over the same slices. Each pass yields new ``Batch`` objects (the update reassigns
+``batch.advantages`` when it normalises per mini-batch) holding the same tensors rsl_rl's generator would yield,
+value for value; ``tests/test_speed.py`` checks every tensor of every mini-batch and a training run's weights
+against rsl_rl's generator. On an H100-class GPU the per-epoch work is 29 % of an ``rpo_full`` iteration at 4096
+envs and 51 % at 16384 (docs/benchmarks.md).
+"""
+
+from __future__ import annotations
+
+import types
+from collections.abc import Generator
+
+import torch
+from rsl_rl.storage import RolloutStorage
+from rsl_rl.utils import split_and_pad_trajectories
+
+
+def _start_states(saved: tuple[torch.Tensor, ...] | None, starts: torch.Tensor) -> list[torch.Tensor] | None:
+    """Per tensor of a saved hidden state ([time, layers, envs, hidden]), its values at the trajectory starts in
+    rsl_rl's order (env-major, then time): [trajectories, layers, hidden]."""
+    if saved is None:
+        return None
+    return [h.permute(2, 0, 1, 3)[starts] for h in saved]
+
+
+def _hidden_batch(states: list[torch.Tensor] | None, first: int, last: int):
+    """Trajectories ``first:last`` as rsl_rl's generator returns them: [layers, batch, hidden], a GRU's single
+    state unwrapped, an LSTM's pair as a tuple."""
+    if states is None:
+        return None
+    batch = [s[first:last].transpose(1, 0).contiguous() for s in states]
+    return batch[0] if len(batch) == 1 else tuple(batch)
+
+
+def recurrent_batches_once(storage: RolloutStorage, num_mini_batches: int,
+                           num_epochs: int = 8) -> Generator[RolloutStorage.Batch, None, None]:
+    """The mini-batches of ``storage.recurrent_mini_batch_generator(num_mini_batches, num_epochs)``, the same
+    tensors in the same order, with the per-mini-batch preparation done once for all epochs."""
+    if storage.training_type != "rl":
+        raise ValueError("This function is only available for reinforcement learning training.")
+    padded_obs, traj_masks = split_and_pad_trajectories(storage.observations, storage.dones)
+    size = storage.num_envs // num_mini_batches
+    dones = storage.dones.squeeze(-1)
+    starts = torch.zeros_like(dones, dtype=torch.bool)  # [time, envs]: a trajectory starts at this step
+    starts[1:] = dones[:-1]
+    starts[0] = True
+    per_batch = starts[:, : size * num_mini_batches].reshape(starts.shape[0], num_mini_batches, size).sum(dim=(0, 2))
+    bounds = [0, *torch.cumsum(per_batch, 0).tolist()]  # the one host sync: every mini-batch's trajectory range
+    starts_env_major = starts.permute(1, 0)
+    states_a = _start_states(storage.saved_hidden_state_a, starts_env_major)
+    states_c = _start_states(storage.saved_hidden_state_c, starts_env_major)
+    slices = []
+    for i in range(num_mini_batches):
+        lo, hi, first, last = i * size, (i + 1) * size, bounds[i], bounds[i + 1]
+        slices.append(dict(
+            observations=padded_obs[:, first:last],
+            actions=storage.actions[:, lo:hi],
+            values=storage.values[:, lo:hi],
+            advantages=storage.advantages[:, lo:hi],
+            returns=storage.returns[:, lo:hi],
+            old_actions_log_prob=storage.actions_log_prob[:, lo:hi],
+            old_distribution_params=tuple(p[:, lo:hi] for p in storage.distribution_params),
+            hidden_states=(_hidden_batch(states_a, first, last), _hidden_batch(states_c, first, last)),
+            masks=traj_masks[:, first:last],
+        ))
+    for _ in range(num_epochs):
+        for fields in slices:
+            yield RolloutStorage.Batch(**fields)
+
+
+def install(storage: RolloutStorage) -> None:
+    """Make ``storage.recurrent_mini_batch_generator`` :func:`recurrent_batches_once` (for this storage only)."""
+    storage.recurrent_mini_batch_generator = types.MethodType(recurrent_batches_once, storage)
+
+
+__all__ = ["install", "recurrent_batches_once"]
