@@ -191,8 +191,8 @@ def soak(num_envs: int = 256, steps: int = 800, scenarios=DEFAULT_SCENARIOS, dev
         rep.steps_run.append(ran)
         del faulty, clean
         rep.rss_mib.append(rss_mib())
-        log(f"[soak] {scenario}: {ran} steps, {ran * num_envs} env steps, faults injected {injected_here}, counted {counted}; "
-            f"leaked {rep.leaked_nonfinite}, healthy mismatches {rep.healthy_mismatches}, "
+        log(f"[soak] {scenario}: {ran} steps, {ran * num_envs} env steps, faults injected {injected_here}, "
+            f"counted {counted}; leaked {rep.leaked_nonfinite}, healthy mismatches {rep.healthy_mismatches}, "
             f"rss {rep.rss_mib[-1]:.0f} MiB")
     rep.wall_s = time.perf_counter() - t0
     return rep

@@ -55,7 +55,8 @@ def main(argv=None) -> int:
     out["command"] = "uav-warp-soak " + " ".join(argv if argv is not None else sys.argv[1:])
     print(json.dumps({k: out[k] for k in ("env_steps", "faults_injected", "faults_counted", "faults_lost",
                                           "faults_not_reset", "leaked_nonfinite", "healthy_mismatches",
-                                          "bad_calls_rejected", "steps_run", "memory_growth_mib", "wall_s", "ok")}, indent=1))
+                                          "bad_calls_rejected", "steps_run", "memory_growth_mib", "wall_s", "ok")},
+                     indent=1))
     if a.out:
         write_text(a.out, json.dumps(out, indent=2) + "\n")
     return 0 if rep.ok else 1
