@@ -20,7 +20,7 @@
 # with the default safe-landing bonus, then BONUS_ITERS more (default 500; 0: none) with the bonus raised to BONUS
 # (default 800) by the reward curriculum (--curriculum, a 50-update critic warm-up after the switch); evaluated
 # and spread alike. ROBUST_VALIDATION (default "mdp,flicker_0.3,flicker_0.5,noise_0.2"; empty: off): those runs
-# also evaluate themselves on 100 validation trials (seed 11) of these rows every 100 iterations from
+# also evaluate themselves on 100 validation trials (seed 11) of these rows every 50 iterations from
 # TEACHER_ITERS on and at the end (--eval_every), and the policy with the most safe landings there
 # (policy_best.pt) is the one evaluated.
 set -euo pipefail
@@ -41,7 +41,7 @@ ROBUST_ITERS=${ROBUST_ITERS:-500}
 ROBUST_SEEDS=${ROBUST_SEEDS:-"0 1 2"}
 ROBUST_TEACHER=${ROBUST_TEACHER:-1}
 TEACHER_ITERS=${TEACHER_ITERS:-500}
-TEACHER_ARGS=${TEACHER_ARGS:-"--teacher lee_ekf:gated --bc action_std=0.05 rl_coef=100 critic_warmup=50 \
+TEACHER_ARGS=${TEACHER_ARGS:-"--teacher lee_ekf:gated --bc action_std=0.05 rl_coef=300 critic_warmup=50 \
 --agent algorithm.learning_rate=1e-4 algorithm.desired_kl=0.002"}
 BONUS=${BONUS:-800}
 BONUS_ITERS=${BONUS_ITERS:-500}
@@ -49,7 +49,7 @@ CURRICULUM=""
 [ "$BONUS_ITERS" -gt 0 ] && CURRICULUM="--curriculum $TEACHER_ITERS:soft_landing.safe_landing_bonus=$BONUS --curriculum_warmup 50"
 ROBUST_VALIDATION=${ROBUST_VALIDATION-"mdp,flicker_0.3,flicker_0.5,noise_0.2"}
 VALIDATION_ARGS=""
-[ -n "$ROBUST_VALIDATION" ] && VALIDATION_ARGS="--eval_every 100 --eval_start $TEACHER_ITERS \
+[ -n "$ROBUST_VALIDATION" ] && VALIDATION_ARGS="--eval_every 50 --eval_start $TEACHER_ITERS \
 --eval_scenarios $ROBUST_VALIDATION --eval_metric safe_landings"
 EVAL_SEED2=${EVAL_SEED2:-2}
 export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
