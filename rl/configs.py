@@ -24,10 +24,10 @@ Environment observation groups (``tasks.make_env``): ``policy`` (13, possibly co
 The actor's Gaussian mean is ``tanh``-bounded through :class:`rl.distributions.BoundedGaussianDistribution`
 (or its RPO subclass): rsl_rl's models have no output-activation option, but the distribution owns the map from
 head output to action distribution, including the exported deterministic head. Note on the recurrent actor:
-rsl_rl's ``RNNModel`` is ``normaliser -> LSTM -> MLP head -> Gaussian``; the reference method's "MLP -> LSTM -> Gaussian"
-puts an MLP encoder before the LSTM. We use the stock ``RNNModel`` (the LSTM reads the 13-dim observation
-directly and the MLP head follows it) so that checkpoints, ``get_inference_policy`` and JIT/ONNX export work
-unchanged with plain rsl_rl.
+rsl_rl's ``RNNModel`` is ``normaliser -> LSTM -> MLP head -> Gaussian``; the reference method's
+"MLP -> LSTM -> Gaussian" puts an MLP encoder before the LSTM. We use the stock ``RNNModel`` (the LSTM reads the
+13-dim observation directly and the MLP head follows it) so that checkpoints, ``get_inference_policy`` and
+JIT/ONNX export work unchanged with plain rsl_rl.
 
 Usage::
 
