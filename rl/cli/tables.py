@@ -71,12 +71,17 @@ def manifest_jobs(manifest: dict, base: str, lee_ekf: bool = True) -> list[tuple
     return jobs
 
 
+class EntriesError(ValueError):
+    """A bad ``--entries`` request: an unknown name, or an earlier evaluation that is missing or was run with other
+    trials or another seed. ``uav-warp-tables`` turns it into a usage error; other ``ValueError``s are not."""
+
+
 def evaluate_manifest(manifest_path: str, trials: int, seed: int, device: str, out: str, lee_ekf: bool = True,
                       log=print, entries: list[str] | None = None) -> dict[str, dict[str, dict]]:
     """Evaluate every manifest checkpoint on its scenario (the ``robust`` policy on every Table-2 row, and the
     Lee-EKF there too); writes each play.json under ``out/play/<name>/`` and returns ``{column: {scenario: play.json
     entry}}``. With ``entries`` only those are evaluated and the others are read from ``out/play/<name>/play.json``,
-    which must hold the same trials and seed (``ValueError`` naming the file otherwise)."""
+    which must hold the same trials and seed (:class:`EntriesError` naming the file otherwise)."""
     from rl.evaluate import evaluate
     from tasks.evaluation import write_outputs
 
@@ -86,8 +91,8 @@ def evaluate_manifest(manifest_path: str, trials: int, seed: int, device: str, o
     if entries is not None:
         unknown = sorted(set(entries) - {j[0] for j in jobs})
         if unknown:
-            raise ValueError(f"--entries: {unknown[0]!r} is not in the manifest (or a Lee-EKF column); valid: "
-                             f"{', '.join(j[0] for j in jobs)}")
+            raise EntriesError(f"--entries: {unknown[0]!r} is not in the manifest (or a Lee-EKF column); valid: "
+                              f"{', '.join(j[0] for j in jobs)}")
         for name, _, _, scenarios, column in (j for j in jobs if j[0] not in entries):
             results[column].update(_earlier_cells(os.path.join(out, "play", name, "play.json"), scenarios, trials,
                                                   seed))
@@ -108,12 +113,13 @@ def evaluate_manifest(manifest_path: str, trials: int, seed: int, device: str, o
 def _earlier_cells(path: str, scenarios: list[str], trials: int, seed: int) -> dict[str, dict]:
     """The ``scenarios`` of an earlier evaluation's play.json, checked against this run's trials and seed."""
     if not os.path.isfile(path):
-        raise ValueError(f"--entries: no earlier evaluation {path} (evaluate that entry too, or run without --entries)")
+        raise EntriesError(f"--entries: no earlier evaluation {path} (evaluate that entry too, or run without "
+                           "--entries)")
     with open(path, encoding="utf-8") as f:
         data = json.load(f)
     if (data.get("trials"), data.get("seed")) != (trials, seed) or not set(scenarios) <= set(data["scenarios"]):
-        raise ValueError(f"--entries: {path} holds {data.get('trials')} trials at seed {data.get('seed')} on "
-                         f"{', '.join(data['scenarios'])}, not {trials} at seed {seed} on {', '.join(scenarios)}")
+        raise EntriesError(f"--entries: {path} holds {data.get('trials')} trials at seed {data.get('seed')} on "
+                           f"{', '.join(data['scenarios'])}, not {trials} at seed {seed} on {', '.join(scenarios)}")
     return {s: data["scenarios"][s] for s in scenarios}
 
 
@@ -154,9 +160,7 @@ def main(argv=None) -> dict:
             results = evaluate_manifest(args.manifest, args.trials, args.seed, args.device, args.out,
                                         lee_ekf=not args.no_lee_ekf, entries=args.entries,
                                         log=lambda msg: print(msg, file=sys.stderr, flush=True))
-        except ValueError as e:
-            if not str(e).startswith("--entries"):
-                raise
+        except EntriesError as e:
             ap.error(str(e))
         budgets = {**budgets, **manifest_budgets(manifest)}
     out = write_tables(results, budgets, args.out)
