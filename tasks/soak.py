@@ -144,12 +144,13 @@ def soak(num_envs: int = 256, steps: int = 800, scenarios=DEFAULT_SCENARIOS, dev
     for i, scenario in enumerate(scenarios):
         deadline = math.inf
         if time_limit_s is not None:
-            left = t0 + time_limit_s - time.perf_counter()
+            now = time.perf_counter()
+            left = t0 + time_limit_s - now
             if left <= 0:  # the limit is spent: the scenarios left are not built
                 rep.steps_run.append(0)
                 log(f"[soak] {scenario}: skipped, the time limit is spent")
                 continue
-            deadline = time.perf_counter() + left / (len(scenarios) - i)
+            deadline = now + left / (len(scenarios) - i)
         faulty, clean = (make_env(scenario, num_envs=num_envs, device=device, seed=seed, episode_length_s=4.0,
                                   sim=SimCfg(deterministic_contacts=True, deterministic_solver=True))
                           for _ in range(2))

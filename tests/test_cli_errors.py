@@ -18,6 +18,7 @@ from tasks import make_env
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CKPT = os.path.join(ROOT, "checkpoints", "rpo_mdp.pt")
+MANIFEST = os.path.join(ROOT, "checkpoints", "MANIFEST.json")
 
 
 @pytest.fixture(scope="module")
@@ -109,10 +110,8 @@ CASES = [
     (tables, ["--out", "{bad}/t", "--summaries", "{bad}/none"], "--summaries"),
     (tables, ["--out", "{bad}/t", "--trials", "0"], "--trials"),
     (tables, [], "--out"),
-    (tables, ["--out", "{bad}/t", "--manifest", os.path.join(ROOT, "checkpoints", "MANIFEST.json"), "--entries",
-              "rpo_nope"], "--entries"),
-    (tables, ["--out", "{bad}/t", "--manifest", os.path.join(ROOT, "checkpoints", "MANIFEST.json"), "--entries",
-              "rpo_full_robust"], "--entries"),
+    (tables, ["--out", "{bad}/t", "--manifest", MANIFEST, "--entries", "rpo_nope"], "--entries"),
+    (tables, ["--out", "{bad}/t", "--manifest", MANIFEST, "--entries", "rpo_full_robust"], "--entries"),
     (benchmark, ["--num_envs", "a,b"], "--num_envs"),
     (benchmark, ["--num_envs", "0"], "--num_envs"),
     (benchmark, ["--steps", "0"], "--steps"),

@@ -138,9 +138,13 @@ part_detcost() {
 part_soak() {
   local left t
   # compile the kernels first (a few steps of two families at 64 envs), so that the timed soak's shares go on stepping
-  t=$(cap 200) && timeout "$t" python tools/soak.py --num_envs 64 --steps 3 --device "$DEV" \
-    --scenarios mdp,robust_dr_wind_0-8_latency_0-80ms > "$O/log_soak_warmup.txt" 2>&1
-  note "soak warm-up rc=$?"
+  if t=$(cap 200); then
+    timeout "$t" python tools/soak.py --num_envs 64 --steps 3 --device "$DEV" \
+      --scenarios mdp,robust_dr_wind_0-8_latency_0-80ms > "$O/log_soak_warmup.txt" 2>&1
+    note "soak warm-up rc=$?"
+  else
+    note "soak warm-up skipped"
+  fi
   left=$(cap "${SOAK_S:-$BUDGET_S}" 60) || { note "soak skipped"; return; }
   note "soak with ${left}s"
   # the soak stops itself 30 s before the limit (writing its report); the timeout is the backstop

@@ -64,7 +64,7 @@ class SimCfg:
     passed to ``SolverXPBD`` / ``SolverMuJoCo`` as ``deterministic``): their floating-point atomics (a body's
     contact corrections summed one thread per contact) are applied in a fixed order. With ``deterministic_contacts``
     a CUDA run then repeats bit for bit on the same GPU architecture (docs/reliability.md); on the CPU the kernels
-    run their threads in order anyway. Off by default: it costs step time on CUDA (docs/benchmarks.md)."""
+    run their threads in order anyway. Off by default: it costs step time on CUDA (docs/reliability.md)."""
 
     def validate(self) -> None:
         if not (0 < self.dt <= 0.05):
