@@ -14,6 +14,8 @@
 #   bash tools/gpu_figures.sh OUT_DIR            # BUDGET_S (default 3000) bounds the whole run
 #   PARTS="e2e determinism" bash tools/gpu_figures.sh OUT_DIR   # these parts, in this order
 #   COMMIT=<sha> ...                              # the commit recorded in machine.txt (default: git HEAD of the copy)
+#   DET_MODES, DET_TRIALS (100), DET_CAP_S (90 s per play), DET_TRAIN (1): the determinism part's plays;
+#   E2E_RUNS ("default options"), E2E_EVAL_EVERY (20), E2E_ENVS, E2E_ITERS, E2E_AGENT: the end-to-end runs
 #
 # Results land in OUT_DIR (JSON, logs, hashes); progress.txt says what finished and when.
 set -u
@@ -80,9 +82,9 @@ part_determinism() {
       *) note "unknown determinism mode $mode"; continue ;;
     esac
     for r in 1 2; do
-      t=$(cap 90) || { note "play $mode $r skipped"; continue; }
+      t=$(cap "${DET_CAP_S:-90}") || { note "play $mode $r skipped"; continue; }
       timeout "$t" python tools/play.py --checkpoint checkpoints/rpo_full_mdp.pt --scenarios mdp,flicker_0.3 \
-        --trials 100 --seed 1 --device "$DEV" --out "$O/determinism/${mode}_$r" --quiet "${extra[@]}" \
+        --trials "${DET_TRIALS:-100}" --seed 1 --device "$DEV" --out "$O/determinism/${mode}_$r" --quiet "${extra[@]}" \
         >> "$O/log_determinism.txt" 2>&1
       note "play $mode $r rc=$?"
     done
@@ -108,12 +110,12 @@ PY
 
 part_e2e() {
   local run left agent
-  for run in default options; do
+  for run in ${E2E_RUNS:-default options}; do
     agent=(); [ "$run" = options ] && read -r -a agent <<< "--agent $E2E_AGENT"
     left=$(cap "$BUDGET_S" 120) || { note "e2e $run skipped"; continue; }
     timeout "$left" python tools/train.py --num_envs "${E2E_ENVS:-4096}" --max_iterations "${E2E_ITERS:-500}" \
       --seed 0 --device "$DEV" \
-      --log_dir "$O/e2e_$run" --eval_every 20 --eval_scenarios mdp "${agent[@]}" > "$O/log_e2e_$run.txt" 2>&1
+      --log_dir "$O/e2e_$run" --eval_every "${E2E_EVAL_EVERY:-20}" --eval_scenarios mdp "${agent[@]}" > "$O/log_e2e_$run.txt" 2>&1
     note "e2e $run rc=$?"
     python - "$O/e2e_$run/summary.json" >> "$O/e2e.txt" 2>&1 <<'PY'
 import json, sys
