@@ -50,15 +50,16 @@ class PolicyController:
         return self.actor(obs.to(self.device))
 
 
-def lee_ekf_controller(env, mode: str = "naive") -> Controller:
+def lee_ekf_controller(env, mode: str = "naive", planner_params=None) -> Controller:
     """The Lee-EKF baseline for ``env``: its airframe, policy-observation layout, control period and noise ratio
-    (with a per-env noise range, the range's top: the filter then accepts the noisiest env's frames)."""
+    (with a per-env noise range, the range's top: the filter then accepts the noisiest env's frames);
+    ``planner_params`` (a :class:`uav_warp.control.planner.PlannerParams`) replaces the planner's defaults."""
     from uav_warp.control import LeeEkfController
 
     sensors = env.cfg.sensors
     noise = sensors.noise_s if sensors.noise_s_range is None else float(sensors.noise_s_range[1])
     return LeeEkfController(env.cfg.quadrotor, env.obs_layouts["policy"], env.num_envs, env.device, mode=mode,
-                            dt=env.cfg.sim.dt, noise_ratio=noise)
+                            dt=env.cfg.sim.dt, noise_ratio=noise, planner_params=planner_params)
 
 
 ControllerFactory = Callable[[Any, "dict | None", str], Controller]

@@ -46,6 +46,7 @@ from rsl_rl.utils import unpad_trajectories
 
 from rl.env_wrapper import VecEnvWrapper
 from rl.runner import detached_copy
+from uav_warp.control.planner import PlannerParams
 
 TEACHER_GROUP = "teacher"
 """Observation group :class:`TeacherLabelEnv` adds: the teacher's action (N, 4) in [-1, 1] for the ``policy``
@@ -84,6 +85,11 @@ class ImitationCfg:
     sample of each PPO mini-batch, the teacher labelling the RL rollouts' own observations (0: off)."""
     rl_coef_decay_iterations: int = 0
     """RL iterations after the critic warm-up over which ``rl_coef`` falls linearly to 0 (0: it stays)."""
+    teacher_join_descent: bool = False
+    """The teacher's landing planner with ``join_descent``
+    (:attr:`uav_warp.control.planner.PlannerParams.join_descent`): where the actor flies, a UAV already under the
+    hover point and on the deck axis is labelled with the descent from its own height, not with a climb back to
+    the hover point that the teacher would fly itself (the actor seldom meets the teacher's settle condition)."""
 
     def validate(self) -> None:
         """``ValueError`` naming the field and its range."""
@@ -104,6 +110,8 @@ class ImitationCfg:
         if isinstance(self.rl_coef, bool) or not (isinstance(self.rl_coef, (int, float))
                                                   and 0.0 <= self.rl_coef <= 1e4):
             raise ValueError(f"rl_coef must be in [0, 1e4] (got {self.rl_coef!r})")
+        if not isinstance(self.teacher_join_descent, bool):
+            raise ValueError(f"teacher_join_descent must be true or false (got {self.teacher_join_descent!r})")
         if self.iterations == 0 and not self.rl_coef > 0.0:
             raise ValueError("iterations=0 (no cloning) needs rl_coef > 0, else the teacher is not used")
         if self.action_std is not None and not (isinstance(self.action_std, (int, float))
@@ -123,6 +131,17 @@ def imitation_cfg(teacher: str, **overrides: Any) -> ImitationCfg:
     cfg = ImitationCfg(teacher=teacher, **overrides)
     cfg.validate()
     return cfg
+
+
+def make_teacher(env, teacher: str, join_descent: bool = False):
+    """The controller ``teacher`` (a name of :data:`rl.evaluate.CONTROLLERS`, not ``policy``) for ``env``;
+    ``join_descent`` gives a Lee-EKF teacher's planner :attr:`~uav_warp.control.planner.PlannerParams.join_descent`."""
+    from rl.evaluate import CONTROLLERS, lee_ekf_controller
+
+    if not join_descent:
+        return CONTROLLERS[teacher](env, None, str(env.device))
+    mode = teacher.split(":", 1)[1] if ":" in teacher else "naive"
+    return lee_ekf_controller(env, mode, planner_params=PlannerParams(join_descent=True))
 
 
 def _mask(hidden, keep: torch.Tensor):
@@ -163,11 +182,9 @@ def clone_teacher(actor, env, cfg: ImitationCfg, log: Callable[[str], None] = pr
     """Fit ``actor`` (an rsl_rl ``MLPModel`` / ``RNNModel`` with a distribution) to ``cfg.teacher`` flying ``env``
     (the raw :class:`tasks.landing.LandingEnv`); returns the cloning's figures. Leaves ``env`` reset, the actor's
     recurrent state cleared and its std at ``cfg.action_std``."""
-    from rl.evaluate import CONTROLLERS
-
     cfg.validate()
     device = env.device
-    teacher = CONTROLLERS[cfg.teacher](env, None, str(device))
+    teacher = make_teacher(env, cfg.teacher, cfg.teacher_join_descent)
     optimizer = torch.optim.Adam([p for p in actor.parameters() if p.requires_grad], lr=cfg.learning_rate)
     obs = env.reset()
     teacher.reset()
@@ -296,13 +313,12 @@ class TeacherLabelEnv(VecEnvWrapper):
     Args:
         env: The raw landing env (the teacher is built on its config).
         teacher: Controller name of :data:`rl.evaluate.CONTROLLERS` (not ``policy``).
+        join_descent: See :attr:`ImitationCfg.teacher_join_descent`.
     """
 
-    def __init__(self, env, teacher: str) -> None:
-        from rl.evaluate import CONTROLLERS
-
+    def __init__(self, env, teacher: str, join_descent: bool = False) -> None:
         super().__init__(env)
-        self.teacher = CONTROLLERS[teacher](env, None, str(env.device))
+        self.teacher = make_teacher(env, teacher, join_descent)
         self._obs = None  # the last observation, labelled
 
     def _labelled(self, obs):

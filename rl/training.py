@@ -206,7 +206,8 @@ def make_runner(args: TrainOptions, log_dir: str | None, logger_cfg: Any = "tens
         agent_cfg["actor"]["distribution_cfg"]["init_mean"] = q.hover_action
     rollout_env = env
     if args.imitation is not None and args.imitation.rl_coef > 0.0:
-        rollout_env = TeacherLabelEnv(env, args.imitation.teacher)  # the teacher labels the RL rollouts
+        # the teacher labels the RL rollouts
+        rollout_env = TeacherLabelEnv(env, args.imitation.teacher, args.imitation.teacher_join_descent)
     stats_env = LandingStatsEnv(rollout_env, agent_cfg["num_steps_per_env"])
     runner = LandingRunner(stats_env, agent_cfg, log_dir=log_dir, device=args.device)
     apply_speed_options(runner.alg, agent_cfg)

@@ -66,6 +66,7 @@ CASES = [
     (train, ["--teacher", "lee_ekf:gated", "--bc", "epochs=0"], "--bc"),
     (train, ["--teacher", "lee_ekf:gated", "--bc", "learning_rate=0"], "--bc"),
     (train, ["--teacher", "lee_ekf:gated", "--bc", "action_std=5"], "--bc"),
+    (train, ["--teacher", "lee_ekf:gated", "--bc", "teacher_join_descent=maybe"], "--bc"),
     (train, ["--teacher", "lee_ekf:gated", "--bc", "critic_warmup=-1"], "--bc"),
     (train, ["--teacher", "lee_ekf:gated", "--bc", "teacher_share_final=1.5"], "--bc"),
     (train, ["--teacher", "lee_ekf:gated", "--bc", "teacher_decay_iterations=-3"], "--bc"),

@@ -128,6 +128,25 @@ def test_teacher_labels_are_the_teachers_actions_on_the_rollout():
     assert ended >= 2
 
 
+def test_join_descent_reaches_the_teachers_planner_in_cloning_and_labelling():
+    """``--bc teacher_join_descent=true`` builds the gated teacher with the planner's join_descent, for the
+    labelled RL rollouts as for the cloning; the default keeps the baseline's planner."""
+    from rl.cli.common import parse_overrides
+    from rl.imitation import TeacherLabelEnv, imitation_cfg, make_teacher
+
+    from tasks import make_env
+
+    cfg = imitation_cfg("lee_ekf:gated", **parse_overrides(["teacher_join_descent=true", "rl_coef=10"], "--bc", None))
+    assert cfg.teacher_join_descent is True
+    env = make_env(num_envs=2, scenario="mdp", device="cpu", seed=0)
+    for t in (TeacherLabelEnv(env, cfg.teacher, cfg.teacher_join_descent).teacher,
+              make_teacher(env, cfg.teacher, cfg.teacher_join_descent)):
+        assert t.mode == "gated" and t.planner.p.join_descent is True
+    assert make_teacher(env, "lee_ekf:gated").planner.p.join_descent is False
+    with pytest.raises(ValueError, match="teacher_join_descent"):
+        imitation_cfg("lee_ekf:gated", teacher_join_descent="yes")
+
+
 def test_rl_coef_schedule():
     from rl.imitation import rl_coef_at
 

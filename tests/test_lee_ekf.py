@@ -12,7 +12,7 @@ from tasks import LandingEnvCfg, make_env, scenario_sensor_cfg
 from tasks.observations import policy_layout
 from uav_warp.control import EkfParams, LeeController, LeeEkfController, LeeGains, RelativeDeckEkf, allocation_matrix
 from uav_warp.control.lee import quat_to_rotmat
-from uav_warp.control.planner import APPROACH, DESCEND, LANDED, WAIT, LandingPlanner, quintic
+from uav_warp.control.planner import APPROACH, DESCEND, LANDED, WAIT, LandingPlanner, PlannerParams, quintic
 from uav_warp.obs_layout import ObsLayout
 from uav_warp.params import default_quadrotor
 
@@ -277,6 +277,31 @@ def test_planner_phases_hold_abort_and_touchdown():
     assert int(pl.phase[0]) == LANDED
     pl.reset(torch.tensor([True, False, False, False]))
     assert pl.phase.tolist()[0] == WAIT and float(pl.tau[0]) == 0.0
+
+
+def test_join_descent_picks_up_a_uav_under_the_hover_point_at_its_own_height():
+    """DAgger labels: a UAV that came down without hovering is told to go on down from where it is (with
+    join_descent), not to climb back to the hover point (the baseline's default)."""
+    dt = 0.01
+    vp = torch.tensor([[0.5, -0.3, 0.0]]).repeat(3, 1)
+    valid = torch.ones(3, dtype=torch.bool)
+    # env 0: centred 0.5 m above the target; env 1: 0.5 m high but 0.3 m off the axis; env 2: at the hover point
+    hover = PlannerParams().hover_height
+    r = torch.tensor([[0.0, 0.0, -0.5], [0.3, 0.0, -0.5], [0.0, 0.0, -hover]])
+    base = LandingPlanner(3, dt)
+    p_d, _, _ = base.plan(r, vp, vp, valid)
+    assert base.phase.tolist() == [APPROACH] * 3 and float(p_d[0, 2]) == pytest.approx(hover)  # back up
+
+    pl = LandingPlanner(3, dt, PlannerParams(join_descent=True))
+    p_d, v_d, _ = pl.plan(r, vp, vp, valid)
+    assert pl.phase.tolist() == [DESCEND, APPROACH, APPROACH]  # only the centred, low UAV joins
+    assert float(p_d[0, 2]) == pytest.approx(0.5, abs=1e-4)  # the profile at its own height
+    assert float(v_d[0, 2]) < float(vp[0, 2])  # and going down, relative to the deck
+    z = torch.linspace(-0.2, 1.4, 33)
+    z_back = pl.profile(pl.clock_at_height(z))[0]
+    inside = (z > -pl.p.touchdown_depth) & (z < hover)
+    assert torch.allclose(z_back[inside], z[inside], atol=1e-4)
+    assert torch.allclose(z_back[~inside], z[~inside].clamp(-pl.p.touchdown_depth, hover), atol=1e-4)
 
 
 # ---------------------------------------------------------------------------------------------------

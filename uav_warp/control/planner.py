@@ -15,6 +15,9 @@ Phases (``phase`` (N,) int):
   The profile's clock only runs while the horizontal error is below ``hold_radius`` (the descent
   pauses otherwise); if the error exceeds ``abort_radius`` above ``commit_height``, climb back
   (``APPROACH``). Below ``commit_height`` the UAV is committed.
+  With ``join_descent`` a UAV that is already under the hover point (lower by more than
+  ``settle_height_tol``) and within ``settle_radius`` of the deck axis skips the hover and joins the
+  profile at its own height, instead of being sent back up to ``hover_height``.
 * ``LANDED`` (2): touchdown seen (height within ``touchdown_tol`` of the target for ``touchdown_steps``
   frames once the profile is near its end): motors off, the deck carries the UAV.
 * ``WAIT`` (3): no filter estimate yet (gated mode, first frames dropped): hold attitude level and
@@ -64,6 +67,12 @@ class PlannerParams:
     """Consecutive frames of touchdown before the motors are cut."""
     touchdown_window: float = 0.25
     """Touchdown is only looked for once the profile is below this height [m]."""
+    join_descent: bool = False
+    """In ``APPROACH``, a UAV within ``settle_radius`` of the deck axis and more than ``settle_height_tol``
+    below the hover point enters ``DESCEND`` with the clock where the profile's height equals its own. Off for
+    the baseline, which flies its own hover-and-settle. On for labelling another controller's flight (DAgger):
+    a policy that descends without hovering first never meets the settle condition, and the default planner
+    would label every state under the hover point with a climb back to it."""
 
 
 def quintic(s: torch.Tensor):
@@ -109,6 +118,18 @@ class LandingPlanner:
         y, dy, ddy = quintic(tau / T)
         return p.hover_height - span * y, -span * dy / T, -span * ddy / (T * T)
 
+    def clock_at_height(self, z: torch.Tensor) -> torch.Tensor:
+        """Descent clock ``tau`` [s] at which the profile's height is ``z`` [m] above the target (clamped to
+        the profile's range); 24 bisection steps of the monotone quintic, on the device."""
+        p = self.p
+        y = ((p.hover_height - z) / (p.hover_height + p.touchdown_depth)).clamp(0.0, 1.0)
+        lo, hi = torch.zeros_like(y), torch.ones_like(y)
+        for _ in range(24):
+            mid = 0.5 * (lo + hi)
+            below = quintic(mid)[0] < y
+            lo, hi = torch.where(below, mid, lo), torch.where(below, hi, mid)
+        return 0.5 * (lo + hi) * p.descent_time
+
     def plan(self, r: torch.Tensor, v_platform: torch.Tensor, v_uav: torch.Tensor, valid: torch.Tensor):
         """One planning step.
 
@@ -129,6 +150,11 @@ class LandingPlanner:
         start = (phase == APPROACH) & (settled >= p.settle_time)
         phase = torch.where(start, torch.full_like(phase, DESCEND), phase)
         tau = torch.where(start, torch.zeros_like(self.tau), self.tau)
+        if p.join_descent:  # already under the hover point and on the axis: descend from here
+            join = (phase == APPROACH) & (e_xy < p.settle_radius) & (pos[:, 2] < p.hover_height - p.settle_height_tol)
+            phase = torch.where(join, torch.full_like(phase, DESCEND), phase)
+            tau = torch.where(join, self.clock_at_height(pos[:, 2]), tau)
+            start = start | join  # the clock does not also advance on the joining step
 
         # DESCEND: pause the clock while off-centre, abort when far off-centre above the commit height
         z_d, _, _ = self.profile(tau)
