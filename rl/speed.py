@@ -8,7 +8,9 @@
 * ``recurrent_batches_once`` (on by default): the recurrent update's mini-batches built once per update
   (:mod:`rl.recurrent_batches`); the same mini-batches as rsl_rl's generator.
 
-rsl_rl's own ``torch_compile_mode`` and ``algorithm.use_mixed_precision`` are applied by rsl_rl. Which of these
+rsl_rl's own ``torch_compile_mode`` and ``algorithm.use_mixed_precision`` are applied by rsl_rl; the latter is
+refused here, naming it, for a recurrent model on a CPU whose oneDNN cannot run the LSTM in bf16 (one without
+AVX512-BF16 or AMX), where it would fail with a oneDNN error at the first update. Which of these
 change the learned policy, and by how much they shorten an iteration, is measured in docs/benchmarks.md.
 """
 
@@ -19,9 +21,33 @@ from typing import Any
 import torch
 
 
+_CPU_BF16_LSTM: bool | None = None
+
+
+def cpu_runs_lstm_in_bf16() -> bool:
+    """Whether this CPU's oneDNN runs an LSTM under bf16 autocast (probed once with a tiny LSTM; CPUs without
+    AVX512-BF16 or AMX fail to build the primitive)."""
+    global _CPU_BF16_LSTM
+    if _CPU_BF16_LSTM is None:
+        lstm = torch.nn.LSTM(8, 16)
+        try:
+            with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16):
+                lstm(torch.zeros(2, 3, 8))
+            _CPU_BF16_LSTM = True
+        except RuntimeError:
+            _CPU_BF16_LSTM = False
+    return _CPU_BF16_LSTM
+
+
 def apply_speed_options(alg, cfg: dict[str, Any]) -> None:
     """Apply ``cfg["fused_optimizer"]``, ``cfg["matmul_tf32"]`` and ``cfg["recurrent_batches_once"]`` to ``alg`` (an
-    rsl_rl ``PPO``) and torch."""
+    rsl_rl ``PPO``) and torch; ``ValueError`` naming ``algorithm.use_mixed_precision`` where this CPU cannot run
+    the recurrent model's update in bf16."""
+    recurrent = any(getattr(m, "is_recurrent", False) for m in (alg.actor, alg.critic))
+    if getattr(alg, "use_mixed_precision", False) and torch.device(alg.device).type == "cpu" and recurrent \
+            and not cpu_runs_lstm_in_bf16():
+        raise ValueError("algorithm.use_mixed_precision=true: this CPU cannot run the LSTM in bf16 (oneDNN needs "
+                         "AVX512-BF16 or AMX); leave it false on this machine")
     if cfg.get("recurrent_batches_once", True):
         from rl.recurrent_batches import install
 
@@ -36,4 +62,4 @@ def apply_speed_options(alg, cfg: dict[str, Any]) -> None:
         alg.optimizer = torch.optim.Adam(params, lr=old.param_groups[0]["lr"], fused=True)
 
 
-__all__ = ["apply_speed_options"]
+__all__ = ["apply_speed_options", "cpu_runs_lstm_in_bf16"]

@@ -210,7 +210,10 @@ def make_runner(args: TrainOptions, log_dir: str | None, logger_cfg: Any = "tens
         rollout_env = TeacherLabelEnv(env, args.imitation.teacher, args.imitation.teacher_join_descent)
     stats_env = LandingStatsEnv(rollout_env, agent_cfg["num_steps_per_env"])
     runner = LandingRunner(stats_env, agent_cfg, log_dir=log_dir, device=args.device)
-    apply_speed_options(runner.alg, agent_cfg)
+    try:
+        apply_speed_options(runner.alg, agent_cfg)
+    except ValueError as e:
+        raise TrainError(f"--agent: {e}") from None
     return runner, env, agent_cfg
 
 

@@ -61,8 +61,16 @@ def test_matmul_tf32_sets_torch_precision_for_the_process():
 def test_mixed_precision_runs_the_update_in_bf16_and_keeps_float32_weights(mixed):
     """rsl_rl's autocast takes the device type from the algorithm's device, so the option acts on the CPU too
     (where it pays on CPUs with AMX or AVX512-BF16; docs/benchmarks.md): the update's LSTM and MLP products run in
-    bf16, the rollout's and the stored weights stay float32."""
+    bf16, the rollout's and the stored weights stay float32. On a CPU whose oneDNN cannot run the LSTM in bf16 the
+    option is refused when the runner is built, naming it."""
+    from rl.speed import cpu_runs_lstm_in_bf16
+    from rl.training import TrainError
+
     torch.manual_seed(0)
+    if mixed and not cpu_runs_lstm_in_bf16():
+        with pytest.raises(TrainError, match=r"--agent: algorithm.use_mixed_precision=true: this CPU cannot run"):
+            _runner(algorithm={"use_mixed_precision": True})
+        return
     runner, _ = _runner(algorithm={"use_mixed_precision": mixed})
     seen: dict[str, set] = {"rollout": set(), "update": set()}
     phase = ["rollout"]

@@ -109,6 +109,7 @@ def _train_profile(ap, args, counts, device, argv) -> dict:
         ap.error(f"--iterations must be >= 1 (got {args.iterations})")
     from rl.cli.common import parse_overrides
     from rl.configs import make_agent_cfg
+    from rl.training import TrainError
 
     overrides = parse_overrides(args.agent, "--agent", ap)
     for algo in algos:
@@ -120,8 +121,11 @@ def _train_profile(ap, args, counts, device, argv) -> dict:
     rows = []
     for algo in algos:
         for n in counts:
-            rows.append(profile_training(algo, n, str(device), iterations=args.iterations,
-                                         agent_overrides=overrides, label=label))
+            try:
+                rows.append(profile_training(algo, n, str(device), iterations=args.iterations,
+                                             agent_overrides=overrides, label=label))
+            except TrainError as e:
+                ap.error(str(e))
             print(f"{algo} {n} envs: {rows[-1]['total_ms']:.0f} ms per iteration", flush=True)
     from tasks.benchmark import device_name
 
