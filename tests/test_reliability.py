@@ -229,7 +229,9 @@ def test_a_time_limited_soak_shares_the_time_among_its_scenarios_and_counts_only
 
     scenarios = ["mdp", "flicker_0.3_rates"]
     t0 = time.perf_counter()
-    rep = soak(num_envs=32, steps=100_000, scenarios=scenarios, device="cpu", fault_fraction=0.25, fault_rate=0.1,
+    # fault_rate 1: every faulty env bursts at every step, so that a slow machine that fits only a step or two into
+    # each share still injects (and must count) faults
+    rep = soak(num_envs=32, steps=100_000, scenarios=scenarios, device="cpu", fault_fraction=0.25, fault_rate=1.0,
                log=lambda m: None, time_limit_s=10.0)
     wall = time.perf_counter() - t0
     assert wall < 10.0 + 2.0, wall  # one step past each share at most, and the report
