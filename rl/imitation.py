@@ -89,7 +89,8 @@ class ImitationCfg:
     """The teacher's landing planner with ``join_descent``
     (:attr:`uav_warp.control.planner.PlannerParams.join_descent`): where the actor flies, a UAV already under the
     hover point and on the deck axis is labelled with the descent from its own height, not with a climb back to
-    the hover point that the teacher would fly itself (the actor seldom meets the teacher's settle condition)."""
+    the hover point that the teacher would fly itself (the actor seldom meets the teacher's settle condition).
+    Tried on the robust recipe: faster landings, but touchdowns too fast to be safe (docs/results.md §10)."""
 
     def validate(self) -> None:
         """``ValueError`` naming the field and its range."""

@@ -72,7 +72,8 @@ class PlannerParams:
     below the hover point enters ``DESCEND`` with the clock where the profile's height equals its own. Off for
     the baseline, which flies its own hover-and-settle. On for labelling another controller's flight (DAgger):
     a policy that descends without hovering first never meets the settle condition, and the default planner
-    would label every state under the hover point with a climb back to it."""
+    would label every state under the hover point with a climb back to it. Joined mid-way the profile is still
+    falling fast (0.5-0.7 m/s above 0.1 m): docs/results.md §10 has what that taught a policy."""
 
 
 def quintic(s: torch.Tensor):
