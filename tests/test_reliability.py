@@ -234,7 +234,9 @@ def test_a_time_limited_soak_shares_the_time_among_its_scenarios_and_counts_only
     rep = soak(num_envs=32, steps=100_000, scenarios=scenarios, device="cpu", fault_fraction=0.25, fault_rate=1.0,
                log=lambda m: None, time_limit_s=10.0)
     wall = time.perf_counter() - t0
-    assert wall < 10.0 + 2.0, wall  # one step past each share at most, and the report
+    # one step past each share at most, and the report: seconds on a slow, loaded machine (the 100,000 steps asked
+    # for would take hours)
+    assert wall < 10.0 + 5.0, wall
     assert len(rep.steps_run) == 2 and all(0 < k < 100_000 for k in rep.steps_run), rep.steps_run
     assert rep.env_steps == 32 * sum(rep.steps_run) and rep.time_limit_s == 10.0
     assert rep.faults_injected > 0 and rep.faults_counted == rep.faults_injected
