@@ -91,6 +91,9 @@ class ImitationCfg:
     hover point and on the deck axis is labelled with the descent from its own height, not with a climb back to
     the hover point that the teacher would fly itself (the actor seldom meets the teacher's settle condition).
     Tried on the robust recipe: faster landings, but touchdowns too fast to be safe (docs/results.md §10)."""
+    teacher_join_speed: float = 0.0
+    """With ``teacher_join_descent``: the planner's :attr:`~uav_warp.control.planner.PlannerParams.join_speed`
+    [m/s], in [0, 5] (0: join the full profile mid-way; > 0: a slow profile of its own from the UAV's height)."""
 
     def validate(self) -> None:
         """``ValueError`` naming the field and its range."""
@@ -113,11 +116,22 @@ class ImitationCfg:
             raise ValueError(f"rl_coef must be in [0, 1e4] (got {self.rl_coef!r})")
         if not isinstance(self.teacher_join_descent, bool):
             raise ValueError(f"teacher_join_descent must be true or false (got {self.teacher_join_descent!r})")
+        if isinstance(self.teacher_join_speed, bool) or not (isinstance(self.teacher_join_speed, (int, float))
+                                                             and 0.0 <= self.teacher_join_speed <= 5.0):
+            raise ValueError(f"teacher_join_speed must be in [0, 5] m/s (got {self.teacher_join_speed!r})")
+        if self.teacher_join_speed > 0.0 and not self.teacher_join_descent:
+            raise ValueError("teacher_join_speed > 0 needs teacher_join_descent=true")
         if self.iterations == 0 and not self.rl_coef > 0.0:
             raise ValueError("iterations=0 (no cloning) needs rl_coef > 0, else the teacher is not used")
         if self.action_std is not None and not (isinstance(self.action_std, (int, float))
                                                 and 1e-3 <= self.action_std <= 2.0):
             raise ValueError(f"action_std must be in [0.001, 2] or None (got {self.action_std!r})")
+
+    def planner_params(self) -> PlannerParams | None:
+        """The teacher planner's parameters of ``teacher_join_*`` (None: the teacher's defaults)."""
+        if not self.teacher_join_descent:
+            return None
+        return PlannerParams(join_descent=True, join_speed=float(self.teacher_join_speed))
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -134,15 +148,15 @@ def imitation_cfg(teacher: str, **overrides: Any) -> ImitationCfg:
     return cfg
 
 
-def make_teacher(env, teacher: str, join_descent: bool = False):
+def make_teacher(env, teacher: str, planner: PlannerParams | None = None):
     """The controller ``teacher`` (a name of :data:`rl.evaluate.CONTROLLERS`, not ``policy``) for ``env``;
-    ``join_descent`` gives a Lee-EKF teacher's planner :attr:`~uav_warp.control.planner.PlannerParams.join_descent`."""
+    ``planner`` replaces a Lee-EKF teacher's planner parameters (:meth:`ImitationCfg.planner_params`)."""
     from rl.evaluate import CONTROLLERS, lee_ekf_controller
 
-    if not join_descent:
+    if planner is None:
         return CONTROLLERS[teacher](env, None, str(env.device))
     mode = teacher.split(":", 1)[1] if ":" in teacher else "naive"
-    return lee_ekf_controller(env, mode, planner_params=PlannerParams(join_descent=True))
+    return lee_ekf_controller(env, mode, planner_params=planner)
 
 
 def _mask(hidden, keep: torch.Tensor):
@@ -185,7 +199,7 @@ def clone_teacher(actor, env, cfg: ImitationCfg, log: Callable[[str], None] = pr
     recurrent state cleared and its std at ``cfg.action_std``."""
     cfg.validate()
     device = env.device
-    teacher = make_teacher(env, cfg.teacher, cfg.teacher_join_descent)
+    teacher = make_teacher(env, cfg.teacher, cfg.planner_params())
     optimizer = torch.optim.Adam([p for p in actor.parameters() if p.requires_grad], lr=cfg.learning_rate)
     obs = env.reset()
     teacher.reset()
@@ -314,12 +328,12 @@ class TeacherLabelEnv(VecEnvWrapper):
     Args:
         env: The raw landing env (the teacher is built on its config).
         teacher: Controller name of :data:`rl.evaluate.CONTROLLERS` (not ``policy``).
-        join_descent: See :attr:`ImitationCfg.teacher_join_descent`.
+        planner: The teacher planner's parameters (:meth:`ImitationCfg.planner_params`; None: its defaults).
     """
 
-    def __init__(self, env, teacher: str, join_descent: bool = False) -> None:
+    def __init__(self, env, teacher: str, planner: PlannerParams | None = None) -> None:
         super().__init__(env)
-        self.teacher = make_teacher(env, teacher, join_descent)
+        self.teacher = make_teacher(env, teacher, planner)
         self._obs = None  # the last observation, labelled
 
     def _labelled(self, obs):

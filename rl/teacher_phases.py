@@ -1,7 +1,7 @@
 """What the teacher's landing planner tells a policy on the policy's own flights (``python -m rl.teacher_phases``).
 
     python -m rl.teacher_phases --checkpoint checkpoints/rpo_full_robust.pt --scenario flicker_0.5 \
-        --trials 48 --seed 11 --device cpu [--join_descent] [--out FILE]
+        --trials 48 --seed 11 --device cpu [--join_descent [--join_speed V]] [--out FILE]
 
 The policy flies one held-out episode per env of one scenario (the trials of ``uav-warp-play``) while the gated
 Lee-EKF labels every step beside it, as :class:`rl.imitation.TeacherLabelEnv` does in training with ``--bc
@@ -33,14 +33,16 @@ from rl.evaluate import CONTROLLERS, stored_env_overrides
 from rl.imitation import TEACHER_GROUP, TeacherLabelEnv
 from tasks import make_env
 from uav_warp.atomic import write_json
-from uav_warp.control.planner import APPROACH, DESCEND, LANDED, PHASES
+from uav_warp.control.planner import APPROACH, DESCEND, LANDED, PHASES, PlannerParams
 
 
 @torch.no_grad()
 def teacher_phases(checkpoint: str | dict, scenario: str, trials: int = 48, seed: int = 11, device: str = "cpu",
-                   join_descent: bool = False, episode_length_s: float | None = None) -> dict[str, Any]:
+                   join_descent: bool = False, episode_length_s: float | None = None,
+                   join_speed: float = 0.0) -> dict[str, Any]:
     """Fly ``trials`` held-out episodes of ``scenario`` with the checkpoint's policy, the gated Lee-EKF labelling
-    beside it (``join_descent``: its planner's :attr:`~uav_warp.control.planner.PlannerParams.join_descent`;
+    beside it (``join_descent``, ``join_speed``: its planner's
+    :attr:`~uav_warp.control.planner.PlannerParams.join_descent` and ``join_speed``;
     ``episode_length_s``: instead of the checkpoint's); returns the figures of the module docstring."""
     ckpt = checkpoint if isinstance(checkpoint, dict) else load_checkpoint(checkpoint, map_location=device)
     extra = {} if episode_length_s is None else {"episode_length_s": float(episode_length_s)}
@@ -49,7 +51,8 @@ def teacher_phases(checkpoint: str | dict, scenario: str, trials: int = 48, seed
     env = make_env(scenario=scenario, num_envs=trials, device=device, seed=seed, trajectory_set="heldout",
                    heldout_seed=seed, **overrides)
     policy = CONTROLLERS["policy"](env, ckpt, device)
-    labelled = TeacherLabelEnv(env, "lee_ekf:gated", join_descent)
+    planner = PlannerParams(join_descent=True, join_speed=join_speed) if join_descent else None
+    labelled = TeacherLabelEnv(env, "lee_ekf:gated", planner)
     teacher = labelled.teacher
     pp = teacher.planner.p
     obs = labelled.reset()
@@ -80,6 +83,7 @@ def teacher_phases(checkpoint: str | dict, scenario: str, trials: int = 48, seed
             break
     return {
         "scenario": scenario, "trials": trials, "seed": seed, "device": str(device), "join_descent": join_descent,
+        "join_speed": join_speed,
         "checkpoint": ckpt.get("path") if isinstance(checkpoint, dict) else checkpoint,
         "phase_share": dict(zip(PHASES, (phase_steps / steps).tolist())),
         "never_descended": int((~descended).sum()),
@@ -97,11 +101,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--seed", type=int, default=11)
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--join_descent", action="store_true", help="the teacher's planner with join_descent")
+    ap.add_argument("--join_speed", type=float, default=0.0,
+                    help="with --join_descent: the joined profile's peak speed [m/s] (0: join the full profile)")
     ap.add_argument("--out", default=None, help="write the figures here (JSON)")
     a = ap.parse_args(argv)
     if a.trials < 1:
         ap.error(f"--trials must be >= 1 (got {a.trials})")
-    result = teacher_phases(a.checkpoint, a.scenario, a.trials, a.seed, a.device, a.join_descent)
+    if a.join_speed and not a.join_descent:
+        ap.error("--join_speed needs --join_descent")
+    result = teacher_phases(a.checkpoint, a.scenario, a.trials, a.seed, a.device, a.join_descent,
+                            join_speed=a.join_speed)
     result["command"] = "python -m rl.teacher_phases " + " ".join(sys.argv[1:] if argv is None else argv)
     if a.out:
         write_json(a.out, result)

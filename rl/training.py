@@ -207,7 +207,7 @@ def make_runner(args: TrainOptions, log_dir: str | None, logger_cfg: Any = "tens
     rollout_env = env
     if args.imitation is not None and args.imitation.rl_coef > 0.0:
         # the teacher labels the RL rollouts
-        rollout_env = TeacherLabelEnv(env, args.imitation.teacher, args.imitation.teacher_join_descent)
+        rollout_env = TeacherLabelEnv(env, args.imitation.teacher, args.imitation.planner_params())
     stats_env = LandingStatsEnv(rollout_env, agent_cfg["num_steps_per_env"])
     runner = LandingRunner(stats_env, agent_cfg, log_dir=log_dir, device=args.device)
     try:

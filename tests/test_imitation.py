@@ -136,15 +136,21 @@ def test_join_descent_reaches_the_teachers_planner_in_cloning_and_labelling():
 
     from tasks import make_env
 
-    cfg = imitation_cfg("lee_ekf:gated", **parse_overrides(["teacher_join_descent=true", "rl_coef=10"], "--bc", None))
-    assert cfg.teacher_join_descent is True
+    cfg = imitation_cfg("lee_ekf:gated", **parse_overrides(["teacher_join_descent=true", "teacher_join_speed=0.4",
+                                                            "rl_coef=10"], "--bc", None))
+    assert cfg.teacher_join_descent is True and cfg.teacher_join_speed == 0.4
     env = make_env(num_envs=2, scenario="mdp", device="cpu", seed=0)
-    for t in (TeacherLabelEnv(env, cfg.teacher, cfg.teacher_join_descent).teacher,
-              make_teacher(env, cfg.teacher, cfg.teacher_join_descent)):
-        assert t.mode == "gated" and t.planner.p.join_descent is True
+    for t in (TeacherLabelEnv(env, cfg.teacher, cfg.planner_params()).teacher,
+              make_teacher(env, cfg.teacher, cfg.planner_params())):
+        assert t.mode == "gated" and t.planner.p.join_descent is True and t.planner.p.join_speed == 0.4
+    assert imitation_cfg("lee_ekf:gated").planner_params() is None
     assert make_teacher(env, "lee_ekf:gated").planner.p.join_descent is False
     with pytest.raises(ValueError, match="teacher_join_descent"):
         imitation_cfg("lee_ekf:gated", teacher_join_descent="yes")
+    with pytest.raises(ValueError, match="teacher_join_speed"):
+        imitation_cfg("lee_ekf:gated", teacher_join_descent=True, teacher_join_speed=9.0)
+    with pytest.raises(ValueError, match="needs teacher_join_descent"):
+        imitation_cfg("lee_ekf:gated", teacher_join_speed=0.4)
 
 
 def test_teacher_phases_on_the_policys_flights():

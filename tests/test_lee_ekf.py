@@ -304,6 +304,39 @@ def test_join_descent_picks_up_a_uav_under_the_hover_point_at_its_own_height():
     assert torch.allclose(z_back[~inside], z[~inside].clamp(-pl.p.touchdown_depth, hover), atol=1e-4)
 
 
+
+def test_join_speed_gives_the_joined_uav_a_slow_profile_of_its_own():
+    """With join_speed the joined descent starts at rest at the UAV's height and passes the deck at join_speed;
+    flown exactly, that is slower than the full profile joined at the same height (0.37 m/s from any height), and a
+    reset gives the env back the full profile."""
+    dt, speed = 0.01, 0.3
+    vp = torch.zeros(2, 3)
+    valid = torch.ones(2, dtype=torch.bool)
+    planners = [LandingPlanner(2, dt, PlannerParams(join_descent=True, join_speed=s, touchdown_steps=10 ** 6))
+                for s in (speed, 0.0)]  # no touchdown: the profile runs through the deck height
+    deck_speed = []
+    for pl in planners:
+        pos = torch.tensor([[0.0, 0.0, 0.5], [0.0, 0.0, 0.5]])
+        vz, crossing = [], None
+        for _ in range(800):
+            p_d, v_d, _ = pl.plan(-pos, vp, vp, valid)
+            vz.append(float(v_d[0, 2]))
+            if crossing is None and float(p_d[0, 2]) <= 0.0:
+                crossing = -float(v_d[0, 2])
+            pos = p_d.clone()  # the UAV on the profile
+        deck_speed.append(crossing)
+        if pl.p.join_speed > 0:
+            assert vz[0] == pytest.approx(0.0, abs=1e-6)  # at rest where it joins
+            assert deck_speed[-1] == pytest.approx(speed, abs=0.01)  # at the deck at join_speed (one frame late)
+    assert deck_speed[1] > 0.35
+    pl = planners[0]
+    pl.reset(torch.tensor([True, False]))
+    assert float(pl.z_start[0]) == pytest.approx(pl.p.hover_height) and float(pl.t_descent[0]) == pytest.approx(3.5)
+    assert float(pl.z_start[1]) == pytest.approx(0.5)
+    with pytest.raises(ValueError, match="join_speed"):
+        PlannerParams(join_speed=-1.0)
+
+
 # ---------------------------------------------------------------------------------------------------
 # the whole controller
 

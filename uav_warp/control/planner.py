@@ -17,7 +17,9 @@ Phases (``phase`` (N,) int):
   (``APPROACH``). Below ``commit_height`` the UAV is committed.
   With ``join_descent`` a UAV that is already under the hover point (lower by more than
   ``settle_height_tol``) and within ``settle_radius`` of the deck axis skips the hover and joins the
-  profile at its own height, instead of being sent back up to ``hover_height``.
+  profile at its own height, instead of being sent back up to ``hover_height``; with ``join_speed`` > 0
+  it starts a profile of its own instead, from its height at rest, timed to reach the deck at
+  ``join_speed``.
 * ``LANDED`` (2): touchdown seen (height within ``touchdown_tol`` of the target for ``touchdown_steps``
   frames once the profile is near its end): motors off, the deck carries the UAV.
 * ``WAIT`` (3): no filter estimate yet (gated mode, first frames dropped): hold attitude level and
@@ -74,6 +76,16 @@ class PlannerParams:
     a policy that descends without hovering first never meets the settle condition, and the default planner
     would label every state under the hover point with a climb back to it. Joined mid-way the profile is still
     falling fast (0.5-0.7 m/s above 0.1 m): docs/results.md §10 has what that taught a policy."""
+    join_speed: float = 0.0
+    """With ``join_descent``: 0 joins the full profile at the clock where its height is the UAV's own; > 0 starts a
+    quintic of its own from the UAV's height (at rest) to ``touchdown_depth`` below the target, timed so that it
+    passes the target height (the deck) at this descent speed [m/s]. Joined mid-way, the full profile reaches the
+    deck at 0.37 m/s, from whatever height it was joined (falling at up to 0.7 m/s on the way)."""
+
+    def __post_init__(self):
+        if isinstance(self.join_speed, bool) or not (isinstance(self.join_speed, (int, float))
+                                                     and 0.0 <= self.join_speed <= 5.0):
+            raise ValueError(f"join_speed must be in [0, 5] m/s (got {self.join_speed!r})")
 
 
 def quintic(s: torch.Tensor):
@@ -84,6 +96,18 @@ def quintic(s: torch.Tensor):
     dy = 30.0 * s2 * (1.0 - s) ** 2
     ddy = 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s)
     return y, dy, ddy
+
+
+def quintic_inverse(y: torch.Tensor) -> torch.Tensor:
+    """``s`` in [0, 1] where :func:`quintic` equals ``y`` (clamped to [0, 1]): 24 bisection steps of the monotone
+    quintic, on the device."""
+    y = y.clamp(0.0, 1.0)
+    lo, hi = torch.zeros_like(y), torch.ones_like(y)
+    for _ in range(24):
+        mid = 0.5 * (lo + hi)
+        below = quintic(mid)[0] < y
+        lo, hi = torch.where(below, mid, lo), torch.where(below, hi, mid)
+    return 0.5 * (lo + hi)
 
 
 class LandingPlanner:
@@ -100,6 +124,9 @@ class LandingPlanner:
         self.settled = torch.zeros(num_envs, device=self.device)
         self.touch = torch.zeros(num_envs, dtype=torch.int32, device=self.device)
         self.aborts = torch.zeros(num_envs, dtype=torch.int32, device=self.device)
+        # the descent profile of each env: start height above the target [m] and duration [s]
+        self.z_start = torch.full((num_envs,), self.p.hover_height, device=self.device)
+        self.t_descent = torch.full((num_envs,), self.p.descent_time, device=self.device)
 
     def reset(self, mask: torch.Tensor | None = None) -> None:
         if mask is None:
@@ -110,26 +137,34 @@ class LandingPlanner:
         self.settled = torch.where(mask, torch.zeros_like(self.settled), self.settled)
         self.touch = torch.where(mask, torch.zeros_like(self.touch), self.touch)
         self.aborts = torch.where(mask, torch.zeros_like(self.aborts), self.aborts)
+        self.z_start = torch.where(mask, torch.full_like(self.z_start, self.p.hover_height), self.z_start)
+        self.t_descent = torch.where(mask, torch.full_like(self.t_descent, self.p.descent_time), self.t_descent)
 
-    def profile(self, tau: torch.Tensor):
-        """Height above the target, its rate and acceleration along the descent at clock ``tau``."""
+    def profile(self, tau: torch.Tensor, z_start: torch.Tensor | float | None = None,
+                t_descent: torch.Tensor | float | None = None):
+        """Height above the target [m], its rate [m/s] and acceleration [m/s^2] along the descent at clock ``tau``
+        [s]: a quintic from ``z_start`` (default ``hover_height``) to ``touchdown_depth`` below the target over
+        ``t_descent`` seconds (default ``descent_time``)."""
         p = self.p
-        T = p.descent_time
-        span = p.hover_height + p.touchdown_depth
+        z0 = p.hover_height if z_start is None else z_start
+        T = p.descent_time if t_descent is None else t_descent
+        span = z0 + p.touchdown_depth
         y, dy, ddy = quintic(tau / T)
-        return p.hover_height - span * y, -span * dy / T, -span * ddy / (T * T)
+        return z0 - span * y, -span * dy / T, -span * ddy / (T * T)
 
     def clock_at_height(self, z: torch.Tensor) -> torch.Tensor:
-        """Descent clock ``tau`` [s] at which the profile's height is ``z`` [m] above the target (clamped to
-        the profile's range); 24 bisection steps of the monotone quintic, on the device."""
+        """Descent clock ``tau`` [s] at which the full profile's height is ``z`` [m] above the target (clamped to
+        the profile's range)."""
         p = self.p
-        y = ((p.hover_height - z) / (p.hover_height + p.touchdown_depth)).clamp(0.0, 1.0)
-        lo, hi = torch.zeros_like(y), torch.ones_like(y)
-        for _ in range(24):
-            mid = 0.5 * (lo + hi)
-            below = quintic(mid)[0] < y
-            lo, hi = torch.where(below, mid, lo), torch.where(below, hi, mid)
-        return 0.5 * (lo + hi) * p.descent_time
+        return quintic_inverse((p.hover_height - z) / (p.hover_height + p.touchdown_depth)) * p.descent_time
+
+    def joined_duration(self, z0: torch.Tensor) -> torch.Tensor:
+        """Duration [s] of a profile joined at ``z0`` [m] above the target (>= 0) that passes the target height at
+        ``join_speed``: ``span * quintic'(s_deck) / join_speed``, ``s_deck`` where the quintic's height is 0."""
+        p = self.p
+        span = z0 + p.touchdown_depth
+        _, dy, _ = quintic(quintic_inverse(z0 / span))
+        return (span * dy / p.join_speed).clamp(min=self.dt)
 
     def plan(self, r: torch.Tensor, v_platform: torch.Tensor, v_uav: torch.Tensor, valid: torch.Tensor):
         """One planning step.
@@ -151,24 +186,32 @@ class LandingPlanner:
         start = (phase == APPROACH) & (settled >= p.settle_time)
         phase = torch.where(start, torch.full_like(phase, DESCEND), phase)
         tau = torch.where(start, torch.zeros_like(self.tau), self.tau)
+        z_start = torch.where(start, torch.full_like(self.z_start, p.hover_height), self.z_start)
+        t_descent = torch.where(start, torch.full_like(self.t_descent, p.descent_time), self.t_descent)
         if p.join_descent:  # already under the hover point and on the axis: descend from here
             join = (phase == APPROACH) & (e_xy < p.settle_radius) & (pos[:, 2] < p.hover_height - p.settle_height_tol)
             phase = torch.where(join, torch.full_like(phase, DESCEND), phase)
-            tau = torch.where(join, self.clock_at_height(pos[:, 2]), tau)
+            if p.join_speed > 0.0:  # a slow profile of its own from here
+                z0 = pos[:, 2].clamp(min=0.0)
+                z_start = torch.where(join, z0, z_start)
+                t_descent = torch.where(join, self.joined_duration(z0), t_descent)
+                tau = torch.where(join, torch.zeros_like(tau), tau)
+            else:  # the full profile, at the clock of its own height
+                tau = torch.where(join, self.clock_at_height(pos[:, 2]), tau)
             start = start | join  # the clock does not also advance on the joining step
 
         # DESCEND: pause the clock while off-centre, abort when far off-centre above the commit height
-        z_d, _, _ = self.profile(tau)
+        z_d, _, _ = self.profile(tau, z_start, t_descent)
         descending = phase == DESCEND
         abort = descending & (e_xy > p.abort_radius) & (z_d > p.commit_height)
         phase = torch.where(abort, torch.full_like(phase, APPROACH), phase)
         self.aborts = self.aborts + abort.int()
         descending = phase == DESCEND
         run = descending & ((e_xy < p.hold_radius) | (z_d <= p.commit_height))
-        tau = torch.where(run & ~start, (tau + dt).clamp(max=p.descent_time), tau)
+        tau = torch.where(run & ~start, torch.minimum(tau + dt, t_descent), tau)
 
         # touchdown
-        z_d, vz_d, az_d = self.profile(tau)
+        z_d, vz_d, az_d = self.profile(tau, z_start, t_descent)
         near = descending & (z_d < p.touchdown_window) & (pos[:, 2] < p.touchdown_tol) & (e_xy < p.touchdown_radius)
         touch = torch.where(near, self.touch + 1, torch.zeros_like(self.touch))
         phase = torch.where(descending & (touch >= p.touchdown_steps), torch.full_like(phase, LANDED), phase)
@@ -187,7 +230,9 @@ class LandingPlanner:
         v_d = torch.where(wait, torch.zeros_like(v_d), v_d)
 
         self.phase, self.tau, self.settled, self.touch = phase, tau, settled, touch
+        self.z_start, self.t_descent = z_start, t_descent
         return p_d, v_d, a_d
 
 
-__all__ = ["APPROACH", "DESCEND", "LANDED", "WAIT", "PHASES", "LandingPlanner", "PlannerParams", "quintic"]
+__all__ = ["APPROACH", "DESCEND", "LANDED", "WAIT", "PHASES", "LandingPlanner", "PlannerParams", "quintic",
+           "quintic_inverse"]
