@@ -24,6 +24,10 @@ faulty env's reset could change a healthy env's trajectory in the last bits (mea
 with dynamics randomisation). On CUDA the solver's atomics sum those corrections in scheduling order as well, so
 both envs also compile the solver in Warp's deterministic mode (``SimCfg.deterministic_solver``). The bit-identity
 check is a check of isolation, so it runs with both.
+
+With ``check_isolation=False`` each scenario steps the faulty env alone, with the simulator's default settings
+(no contact sort, no deterministic solver, the configuration that trains and evaluates): every other check runs,
+``healthy_mismatches`` is None, and on CUDA it runs many times faster (the deterministic solver is slow at scale).
 """
 
 from __future__ import annotations
@@ -61,15 +65,16 @@ class SoakReport:
     """Injected faults after which that env's episode did not end at once."""
     leaked_nonfinite: int = 0
     """Non-finite values that left the faulty env (observations, rewards, log entries)."""
-    healthy_mismatches: int = 0
-    """Steps at which an env that never received a fault differed from its clean twin."""
+    healthy_mismatches: int | None = 0
+    """Steps at which an env that never received a fault differed from its clean twin (None: not checked)."""
     bad_calls_rejected: int = 0
     time_limit_s: float | None = None
     """The wall-time limit of the run [s], or None (every scenario runs ``steps_per_scenario`` steps)."""
     steps_run: list[int] = field(default_factory=list)
     """Control steps each scenario ran (fewer than ``steps_per_scenario`` where its time share ended first)."""
     rss_mib: list[float] = field(default_factory=list)
-    """Resident memory after each scenario [MiB] (each scenario builds two new envs)."""
+    """Resident memory after each scenario [MiB] (each scenario builds two new envs, one without the isolation
+    check)."""
     step_growth_mib: list[float] = field(default_factory=list)
     """Per scenario, resident memory at its last step minus at 10 % of its steps [MiB]: growth while stepping."""
     wall_s: float = 0.0
@@ -82,7 +87,7 @@ class SoakReport:
     @property
     def ok(self) -> bool:
         return (self.faults_lost == 0 and self.faults_not_reset == 0 and self.leaked_nonfinite == 0
-                and self.healthy_mismatches == 0)
+                and not self.healthy_mismatches)
 
     def to_dict(self) -> dict:
         return {**asdict(self), "memory_growth_mib": self.memory_growth_mib, "ok": self.ok}
@@ -128,14 +133,17 @@ def _bad_calls(env) -> int:
 
 def soak(num_envs: int = 256, steps: int = 800, scenarios=DEFAULT_SCENARIOS, device: str = "cpu",
          fault_fraction: float = 0.05, fault_rate: float = 0.02, seed: int = 0, log=print,
-         time_limit_s: float | None = None) -> SoakReport:
+         time_limit_s: float | None = None, check_isolation: bool = True) -> SoakReport:
     """Run the soak (module docstring); ``fault_fraction`` of the envs receive NaN / inf bursts, each of them on
-    ``fault_rate`` of the steps; ``time_limit_s`` [s] bounds the wall time (module docstring)."""
+    ``fault_rate`` of the steps; ``time_limit_s`` [s] bounds the wall time; ``check_isolation=False`` runs without
+    the clean twin (module docstring)."""
     if not (0.0 <= fault_fraction <= 1.0 and 0.0 <= fault_rate <= 1.0):
         raise ValueError("fault_fraction and fault_rate must be in [0, 1]")
     if time_limit_s is not None and not time_limit_s > 0:
         raise ValueError(f"time_limit_s must be > 0 seconds or None (got {time_limit_s})")
-    rep = SoakReport(num_envs, steps, list(scenarios), str(device), time_limit_s=time_limit_s)
+    rep = SoakReport(num_envs, steps, list(scenarios), str(device), time_limit_s=time_limit_s,
+                     healthy_mismatches=0 if check_isolation else None)
+    sim = SimCfg(deterministic_contacts=True, deterministic_solver=True) if check_isolation else SimCfg()
     t0 = time.perf_counter()
     dev = torch.device(device)
     faulty_envs = torch.zeros(num_envs, dtype=torch.bool, device=dev)
@@ -152,8 +160,7 @@ def soak(num_envs: int = 256, steps: int = 800, scenarios=DEFAULT_SCENARIOS, dev
                 continue
             deadline = now + left / (len(scenarios) - i)
         faulty, clean = (make_env(scenario, num_envs=num_envs, device=device, seed=seed, episode_length_s=4.0,
-                                  sim=SimCfg(deterministic_contacts=True, deterministic_solver=True))
-                          for _ in range(2))
+                                  sim=sim) if check_isolation or j == 0 else None for j in range(2))
         hover = faulty.cfg.quadrotor.hover_action
         gen = torch.Generator(device=dev).manual_seed(seed)
         touched = torch.zeros(num_envs, dtype=torch.bool, device=dev)
@@ -175,9 +182,11 @@ def soak(num_envs: int = 256, steps: int = 800, scenarios=DEFAULT_SCENARIOS, dev
             touched |= burst
             injected_here += int(burst.sum())
             obs_f, rew_f, done_f, ext_f = faulty.step(a_faulty)
-            obs_c, rew_c, done_c, _ = clean.step(a_clean)
             rep.leaked_nonfinite += _nonfinite(obs_f, rew_f, ext_f)
             rep.faults_not_reset += int((burst & ~done_f).sum())  # a fault must end that episode now
+            if clean is None:
+                continue
+            obs_c, rew_c, done_c, _ = clean.step(a_clean)
             h = ~touched
             same = all(torch.equal(x[h], y[h]) for x, y in ((obs_f["policy"], obs_c["policy"]),
                                                              (obs_f["critic"], obs_c["critic"]), (rew_f, rew_c),
@@ -193,7 +202,8 @@ def soak(num_envs: int = 256, steps: int = 800, scenarios=DEFAULT_SCENARIOS, dev
         del faulty, clean
         rep.rss_mib.append(rss_mib())
         log(f"[soak] {scenario}: {ran} steps, {ran * num_envs} env steps, faults injected {injected_here}, "
-            f"counted {counted}; leaked {rep.leaked_nonfinite}, healthy mismatches {rep.healthy_mismatches}, "
+            f"counted {counted}; leaked {rep.leaked_nonfinite}, healthy mismatches "
+            f"{'not checked' if rep.healthy_mismatches is None else rep.healthy_mismatches}, "
             f"rss {rep.rss_mib[-1]:.0f} MiB")
     rep.wall_s = time.perf_counter() - t0
     return rep

@@ -222,6 +222,17 @@ def test_short_soak_loses_and_leaks_nothing():
     assert rep.memory_growth_mib < 16.0, rep.step_growth_mib
 
 
+def test_a_soak_without_the_isolation_check_runs_the_faulty_env_alone_with_the_default_sim():
+    """``check_isolation=False`` (``--no_isolation_check``, the fast GPU soak): every fault still counted and reset,
+    nothing leaked, and the healthy envs' bit-identity reported as not checked (None), not as 0."""
+    from tasks.soak import soak
+
+    rep = soak(num_envs=16, steps=40, scenarios=["mdp"], device="cpu", fault_fraction=0.25, fault_rate=0.5,
+               log=lambda m: None, check_isolation=False)
+    assert rep.env_steps == 16 * 40 and rep.faults_injected > 20 and rep.faults_counted == rep.faults_injected
+    assert rep.faults_lost == rep.faults_not_reset == rep.leaked_nonfinite == 0
+    assert rep.healthy_mismatches is None and rep.ok and rep.to_dict()["healthy_mismatches"] is None
+
 def test_a_time_limited_soak_shares_the_time_among_its_scenarios_and_counts_only_the_steps_it_ran():
     import time
 

@@ -15,6 +15,7 @@
 #   PARTS="e2e determinism" bash tools/gpu_figures.sh OUT_DIR   # these parts, in this order
 #   COMMIT=<sha> ...                              # the commit recorded in machine.txt (default: git HEAD of the copy)
 #   DET_MODES, DET_TRIALS (100), DET_CAP_S (90 s per play), DET_TRAIN (1): the determinism part's plays;
+#   SOAK_S, SOAK_ARGS (e.g. --no_isolation_check): the soak's seconds and extra options;
 #   E2E_RUNS ("default options"), E2E_EVAL_EVERY (20), E2E_ENVS, E2E_ITERS, E2E_AGENT: the end-to-end runs
 #
 # Results land in OUT_DIR (JSON, logs, hashes); progress.txt says what finished and when.
@@ -150,8 +151,9 @@ part_soak() {
   left=$(cap "${SOAK_S:-$BUDGET_S}" 60) || { note "soak skipped"; return; }
   note "soak with ${left}s"
   # the soak stops itself 30 s before the limit (writing its report); the timeout is the backstop
+  # shellcheck disable=SC2086  # SOAK_ARGS: extra soak options, e.g. --no_isolation_check
   timeout "$left" python tools/soak.py --num_envs 65536 --steps "$STEPS" --device "$DEV" --time_limit_s $((left - 30)) \
-    --out "$O/soak_cuda.json" > "$O/log_soak.txt" 2>&1
+    ${SOAK_ARGS:-} --out "$O/soak_cuda.json" > "$O/log_soak.txt" 2>&1
   note "soak rc=$?"
 }
 

@@ -27,6 +27,9 @@ def build_parser() -> CliParser:
     p.add_argument("--time_limit_s", type=float, default=None,
                    help="bound the wall time [s]: each scenario gets an equal share of the time left and may run "
                         "fewer than --steps (the report's steps_run); default: no limit")
+    p.add_argument("--no_isolation_check", action="store_true",
+                   help="step the faulty env alone, with the default sim settings (no clean twin, no deterministic "
+                        "contact sort or solver): every check but the healthy envs' bit-identity; much faster on CUDA")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="auto", help="cpu, cuda[:i] or auto (default)")
     p.add_argument("--out", default=None, help="write the report as JSON here")
@@ -50,7 +53,8 @@ def main(argv=None) -> int:
     except ValueError as e:
         p.error(str(e))
     rep = soak(a.num_envs, a.steps, scenarios, device, a.fault_fraction, a.fault_rate, a.seed,
-               log=lambda m: print(m, flush=True), time_limit_s=a.time_limit_s)
+               log=lambda m: print(m, flush=True), time_limit_s=a.time_limit_s,
+               check_isolation=not a.no_isolation_check)
     out = rep.to_dict()
     out["command"] = "uav-warp-soak " + " ".join(argv if argv is not None else sys.argv[1:])
     print(json.dumps({k: out[k] for k in ("env_steps", "faults_injected", "faults_counted", "faults_lost",
