@@ -11,6 +11,10 @@ then ``num_epochs`` passes over the same slices. Each pass yields new ``Batch`` 
 value for value; ``tests/test_speed.py`` checks every tensor of every mini-batch and a training run's weights
 against rsl_rl's generator. On an NVIDIA H200, rsl_rl's generator takes 29 % of an ``rpo_full`` iteration at 4096
 envs and 51 % at 16384 (docs/benchmarks.md).
+
+The padding itself (rsl_rl's ``split_and_pad_trajectories``: one tensor per trajectory from ``torch.split``, then
+``pad_sequence``) costs a Python-side op per trajectory, several thousand per update; :func:`pad_trajectories`
+gives the same tensors with one scatter per observation group.
 """
 
 from __future__ import annotations
@@ -20,7 +24,35 @@ from collections.abc import Generator
 
 import torch
 from rsl_rl.storage import RolloutStorage
-from rsl_rl.utils import split_and_pad_trajectories
+from tensordict import TensorDict
+
+
+def pad_trajectories(tensor: torch.Tensor | TensorDict, dones: torch.Tensor):
+    """rsl_rl's ``split_and_pad_trajectories(tensor, dones)``, value for value, without a tensor per trajectory.
+
+    ``tensor`` [time, envs, ...] (or a TensorDict of such), ``dones`` [time, envs, 1]. Returns the trajectories
+    [time, trajectories, ...] (env-major order, each zero-padded to the rollout's length) and their masks
+    [time, trajectories]. The trajectory count is the one host sync (it is the output's size).
+    """
+    steps, envs = dones.shape[0], dones.shape[1]
+    d = dones.reshape(steps, envs).bool().clone()
+    d[-1] = True  # every env's last step ends a trajectory
+    flat = d.transpose(1, 0).reshape(-1)  # env-major, as rsl_rl splits
+    ends = flat.nonzero()[:, 0]  # host sync: the number of trajectories
+    starts = torch.cat((ends.new_zeros(1), ends[:-1] + 1))
+    traj = torch.cumsum(flat.long(), 0) - flat.long()  # the trajectory of every (env, step)
+    pos = torch.arange(flat.numel(), device=flat.device) - starts[traj]  # its step within the trajectory
+    masks = (ends - starts + 1) > torch.arange(steps, device=flat.device).unsqueeze(1)
+
+    def pad(v: torch.Tensor) -> torch.Tensor:
+        out = v.new_zeros(steps, ends.numel(), *v.shape[2:])
+        out[pos, traj] = v.transpose(1, 0).flatten(0, 1)
+        return out
+
+    if isinstance(tensor, TensorDict):
+        return TensorDict({k: pad(v) for k, v in tensor.items()}, batch_size=[steps, ends.numel()],
+                          device=tensor.device), masks
+    return pad(tensor), masks
 
 
 def _start_states(saved: tuple[torch.Tensor, ...] | None, starts: torch.Tensor) -> list[torch.Tensor] | None:
@@ -46,7 +78,7 @@ def recurrent_batches_once(storage: RolloutStorage, num_mini_batches: int,
     tensors in the same order, with the per-mini-batch preparation done once for all epochs."""
     if storage.training_type != "rl":
         raise ValueError("This function is only available for reinforcement learning training.")
-    padded_obs, traj_masks = split_and_pad_trajectories(storage.observations, storage.dones)
+    padded_obs, traj_masks = pad_trajectories(storage.observations, storage.dones)
     size = storage.num_envs // num_mini_batches
     dones = storage.dones.squeeze(-1)
     starts = torch.zeros_like(dones, dtype=torch.bool)  # [time, envs]: a trajectory starts at this step
@@ -81,4 +113,4 @@ def install(storage: RolloutStorage) -> None:
     storage.recurrent_mini_batch_generator = types.MethodType(recurrent_batches_once, storage)
 
 
-__all__ = ["install", "recurrent_batches_once"]
+__all__ = ["install", "pad_trajectories", "recurrent_batches_once"]

@@ -106,6 +106,30 @@ def _fields(batch):
             + list(batch.old_distribution_params) + [t for h in hs for t in h])
 
 
+def test_pad_trajectories_equals_rsl_rls_split_and_pad():
+    """The scatter padding against rsl_rl's ``split_and_pad_trajectories`` (one tensor per trajectory): equal
+    trajectories, shapes and masks for a TensorDict and a plain tensor, with dones at the first and last steps,
+    back to back, and an env without any."""
+    from rsl_rl.utils import split_and_pad_trajectories
+    from tensordict import TensorDict
+
+    from rl.recurrent_batches import pad_trajectories
+
+    g = torch.Generator().manual_seed(3)
+    steps, envs = 12, 7
+    dones = (torch.rand(steps, envs, 1, generator=g) < 0.2).float()
+    dones[0, 0] = dones[1, 0] = dones[2, 0] = 1.0  # one-step trajectories back to back
+    dones[-1, 1] = 1.0
+    dones[:, 2] = 0.0  # one trajectory over the whole rollout
+    td = TensorDict({"policy": torch.randn(steps, envs, 5, generator=g),
+                     "critic": torch.randn(steps, envs, 2, 3, generator=g)}, batch_size=[steps, envs])
+    (a, ma), (b, mb) = split_and_pad_trajectories(td, dones), pad_trajectories(td, dones)
+    assert b.batch_size == a.batch_size and torch.equal(mb, ma)
+    assert all(torch.equal(b[k], a[k]) for k in ("policy", "critic"))
+    x = torch.randn(steps, envs, 4, generator=g)
+    (a, ma), (b, mb) = split_and_pad_trajectories(x, dones), pad_trajectories(x, dones)
+    assert b.shape == a.shape and torch.equal(b, a) and torch.equal(mb, ma)
+
 @pytest.mark.parametrize("num_mini_batches", [1, 4])
 def test_recurrent_batches_once_yields_rsl_rls_mini_batches_value_for_value(num_mini_batches):
     """The LSTM actor's mini-batches, built once per update (``recurrent_batches_once``, the default), against rsl_rl's

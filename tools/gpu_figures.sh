@@ -142,7 +142,8 @@ part_soak() {
   local left t
   # compile the kernels first (a few steps of two families at 64 envs), so that the timed soak's shares go on stepping
   if t=$(cap 200); then
-    timeout "$t" python tools/soak.py --num_envs 64 --steps 3 --device "$DEV" \
+    # shellcheck disable=SC2086  # with the soak's own options: --no_isolation_check compiles other solver kernels
+    timeout "$t" python tools/soak.py --num_envs 64 --steps 3 --device "$DEV" ${SOAK_ARGS:-} \
       --scenarios mdp,robust_dr_wind_0-8_latency_0-80ms > "$O/log_soak_warmup.txt" 2>&1
     note "soak warm-up rc=$?"
   else
