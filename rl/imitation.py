@@ -93,7 +93,9 @@ class ImitationCfg:
     Tried on the robust recipe: faster landings, but touchdowns too fast to be safe (docs/results.md §10)."""
     teacher_join_speed: float = 0.0
     """With ``teacher_join_descent``: the planner's :attr:`~uav_warp.control.planner.PlannerParams.join_speed`
-    [m/s], in [0, 5] (0: join the full profile mid-way; > 0: a slow profile of its own from the UAV's height)."""
+    [m/s], in [0, 5] (0: join the full profile mid-way; > 0: a profile of its own from the UAV's height, passing the
+    deck at this speed). Tried at 0.3 on the robust recipe: more and faster landings, touchdowns still too fast to
+    be safe (docs/results.md §10)."""
 
     def validate(self) -> None:
         """``ValueError`` naming the field and its range."""

@@ -80,7 +80,8 @@ class PlannerParams:
     """With ``join_descent``: 0 joins the full profile at the clock where its height is the UAV's own; > 0 starts a
     quintic of its own from the UAV's height (at rest) to ``touchdown_depth`` below the target, timed so that it
     passes the target height (the deck) at this descent speed [m/s]. Joined mid-way, the full profile reaches the
-    deck at 0.37 m/s, from whatever height it was joined (falling at up to 0.7 m/s on the way)."""
+    deck at 0.37 m/s, from whatever height it was joined (falling at up to 0.7 m/s on the way). What a policy learnt
+    from labels with 0.3 m/s: docs/results.md §10."""
 
     def __post_init__(self):
         if isinstance(self.join_speed, bool) or not (isinstance(self.join_speed, (int, float))
