@@ -15,6 +15,7 @@
 #   PARTS="e2e determinism" bash tools/gpu_figures.sh OUT_DIR   # these parts, in this order
 #   COMMIT=<sha> ...                              # the commit recorded in machine.txt (default: git HEAD of the copy)
 #   DET_MODES, DET_TRIALS (100), DET_CAP_S (90 s per play), DET_TRAIN (1): the determinism part's plays;
+#   OPTIONS (space-separated KEY=VALUE settings, one timed run each): the options part's list;
 #   SOAK_S, SOAK_ARGS (e.g. --no_isolation_check): the soak's seconds and extra options;
 #   E2E_RUNS ("default options"), E2E_EVAL_EVERY (20), E2E_ENVS, E2E_ITERS, E2E_AGENT: the end-to-end runs
 #
@@ -59,8 +60,13 @@ part_profile() {
 
 part_options() {
   local i=0 opt t
-  for opt in "fused_optimizer=true" "matmul_tf32=true" "algorithm.use_mixed_precision=true" \
-      "torch_compile_mode=default" "fused_optimizer=true matmul_tf32=true torch_compile_mode=default"; do
+  # OPTIONS: the --agent settings to time against the default (each a quoted list of KEY=VALUE);
+  # recurrent_batches_once=false is rsl_rl's own mini-batch generator and padding, the before of the default
+  local opts=("recurrent_batches_once=false" "fused_optimizer=true" "matmul_tf32=true" \
+      "algorithm.use_mixed_precision=true" "torch_compile_mode=default" \
+      "fused_optimizer=true matmul_tf32=true torch_compile_mode=default")
+  [ -n "${OPTIONS:-}" ] && read -r -a opts <<< "$OPTIONS"
+  for opt in "${opts[@]}"; do
     i=$((i + 1))
     t=$(cap 100) || { note "option$i skipped"; continue; }
     # shellcheck disable=SC2086  # opt is a list of KEY=VALUE arguments
