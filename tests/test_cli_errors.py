@@ -67,6 +67,8 @@ CASES = [
     (train, ["--teacher", "lee_ekf:gated", "--bc", "learning_rate=0"], "--bc"),
     (train, ["--teacher", "lee_ekf:gated", "--bc", "action_std=5"], "--bc"),
     (train, ["--teacher", "lee_ekf:gated", "--bc", "teacher_join_descent=maybe"], "--bc"),
+    (train, ["--teacher", "lee_ekf:gated", "--bc", "teacher_join_descent=true", "teacher_join_speed=9"], "--bc"),
+    (train, ["--teacher", "lee_ekf:gated", "--bc", "teacher_join_speed=0.3"], "--bc"),
     (train, ["--teacher", "lee_ekf:gated", "--bc", "critic_warmup=-1"], "--bc"),
     (train, ["--teacher", "lee_ekf:gated", "--bc", "teacher_share_final=1.5"], "--bc"),
     (train, ["--teacher", "lee_ekf:gated", "--bc", "teacher_decay_iterations=-3"], "--bc"),
