@@ -239,6 +239,9 @@ def test_a_time_limited_soak_shares_the_time_among_its_scenarios_and_counts_only
     from tasks.soak import soak
 
     scenarios = ["mdp", "flicker_0.3_rates"]
+    # load the kernels first (a cached Warp module can take seconds to load on a slow machine, which would eat the
+    # first share), so that the timed run measures the sharing
+    soak(num_envs=32, steps=1, scenarios=scenarios, device="cpu", log=lambda m: None)
     t0 = time.perf_counter()
     # fault_rate 1: every faulty env bursts at every step, so that a slow machine that fits only a step or two into
     # each share still injects (and must count) faults
