@@ -96,6 +96,11 @@ class ImitationCfg:
     [m/s], in [0, 5] (0: join the full profile mid-way; > 0: a profile of its own from the UAV's height, passing the
     deck at this speed). Tried at 0.3 on the robust recipe: more and faster landings, touchdowns still too fast to
     be safe (docs/results.md §10)."""
+    teacher_join_speed_gain: float = 0.0
+    """With ``teacher_join_speed`` > 0: the planner's :attr:`~uav_warp.control.planner.PlannerParams.join_speed_gain`
+    [1/s], in [0, 10] (> 0: no descent profile; every descent label asks for the UAV's own height, falling at
+    ``teacher_join_speed + teacher_join_speed_gain * h``, capped at 0.75 m/s, ``h`` its height above the deck [m]:
+    a label set by the state alone; docs/results.md §10)."""
 
     def validate(self) -> None:
         """``ValueError`` naming the field and its range."""
@@ -123,6 +128,11 @@ class ImitationCfg:
             raise ValueError(f"teacher_join_speed must be in [0, 5] m/s (got {self.teacher_join_speed!r})")
         if self.teacher_join_speed > 0.0 and not self.teacher_join_descent:
             raise ValueError("teacher_join_speed > 0 needs teacher_join_descent=true")
+        if isinstance(self.teacher_join_speed_gain, bool) or not (
+                isinstance(self.teacher_join_speed_gain, (int, float)) and 0.0 <= self.teacher_join_speed_gain <= 10.0):
+            raise ValueError(f"teacher_join_speed_gain must be in [0, 10] 1/s (got {self.teacher_join_speed_gain!r})")
+        if self.teacher_join_speed_gain > 0.0 and not self.teacher_join_speed > 0.0:
+            raise ValueError("teacher_join_speed_gain > 0 needs teacher_join_speed > 0 (the speed at the deck)")
         if self.iterations == 0 and not self.rl_coef > 0.0:
             raise ValueError("iterations=0 (no cloning) needs rl_coef > 0, else the teacher is not used")
         if self.action_std is not None and not (isinstance(self.action_std, (int, float))
@@ -133,7 +143,8 @@ class ImitationCfg:
         """The teacher planner's parameters of ``teacher_join_*`` (None: the teacher's defaults)."""
         if not self.teacher_join_descent:
             return None
-        return PlannerParams(join_descent=True, join_speed=float(self.teacher_join_speed))
+        return PlannerParams(join_descent=True, join_speed=float(self.teacher_join_speed),
+                             join_speed_gain=float(self.teacher_join_speed_gain))
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -1,7 +1,7 @@
 """What the teacher's landing planner tells a policy on the policy's own flights (``python -m rl.teacher_phases``).
 
     python -m rl.teacher_phases --checkpoint checkpoints/rpo_full_robust.pt --scenario flicker_0.5 \
-        --trials 48 --seed 11 --device cpu [--join_descent [--join_speed V]] [--out FILE]
+        --trials 48 --seed 11 --device cpu [--join_descent [--join_speed V [--join_speed_gain K]]] [--out FILE]
 
 The policy flies one held-out episode per env of one scenario (the trials of ``uav-warp-play``) while the gated
 Lee-EKF labels every step beside it, as :class:`rl.imitation.TeacherLabelEnv` does in training with ``--bc
@@ -39,10 +39,10 @@ from uav_warp.control.planner import APPROACH, DESCEND, LANDED, PHASES, PlannerP
 @torch.no_grad()
 def teacher_phases(checkpoint: str | dict, scenario: str, trials: int = 48, seed: int = 11, device: str = "cpu",
                    join_descent: bool = False, episode_length_s: float | None = None,
-                   join_speed: float = 0.0) -> dict[str, Any]:
+                   join_speed: float = 0.0, join_speed_gain: float = 0.0) -> dict[str, Any]:
     """Fly ``trials`` held-out episodes of ``scenario`` with the checkpoint's policy, the gated Lee-EKF labelling
-    beside it (``join_descent``, ``join_speed``: its planner's
-    :attr:`~uav_warp.control.planner.PlannerParams.join_descent` and ``join_speed``;
+    beside it (``join_descent``, ``join_speed``, ``join_speed_gain``: its planner's
+    :attr:`~uav_warp.control.planner.PlannerParams.join_descent`, ``join_speed`` and ``join_speed_gain``;
     ``episode_length_s``: instead of the checkpoint's); returns the figures of the module docstring."""
     ckpt = checkpoint if isinstance(checkpoint, dict) else load_checkpoint(checkpoint, map_location=device)
     extra = {} if episode_length_s is None else {"episode_length_s": float(episode_length_s)}
@@ -51,7 +51,8 @@ def teacher_phases(checkpoint: str | dict, scenario: str, trials: int = 48, seed
     env = make_env(scenario=scenario, num_envs=trials, device=device, seed=seed, trajectory_set="heldout",
                    heldout_seed=seed, **overrides)
     policy = CONTROLLERS["policy"](env, ckpt, device)
-    planner = PlannerParams(join_descent=True, join_speed=join_speed) if join_descent else None
+    planner = (PlannerParams(join_descent=True, join_speed=join_speed, join_speed_gain=join_speed_gain)
+               if join_descent else None)
     labelled = TeacherLabelEnv(env, "lee_ekf:gated", planner)
     teacher = labelled.teacher
     pp = teacher.planner.p
@@ -83,7 +84,7 @@ def teacher_phases(checkpoint: str | dict, scenario: str, trials: int = 48, seed
             break
     return {
         "scenario": scenario, "trials": trials, "seed": seed, "device": str(device), "join_descent": join_descent,
-        "join_speed": join_speed,
+        "join_speed": join_speed, "join_speed_gain": join_speed_gain,
         "checkpoint": ckpt.get("path") if isinstance(checkpoint, dict) else checkpoint,
         "phase_share": dict(zip(PHASES, (phase_steps / steps).tolist())),
         "never_descended": int((~descended).sum()),
@@ -103,14 +104,18 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--join_descent", action="store_true", help="the teacher's planner with join_descent")
     ap.add_argument("--join_speed", type=float, default=0.0,
                     help="with --join_descent: the joined profile's peak speed [m/s] (0: join the full profile)")
+    ap.add_argument("--join_speed_gain", type=float, default=0.0,
+                    help="with --join_speed: descend at join_speed + gain * height [1/s], no profile (0: the profile)")
     ap.add_argument("--out", default=None, help="write the figures here (JSON)")
     a = ap.parse_args(argv)
     if a.trials < 1:
         ap.error(f"--trials must be >= 1 (got {a.trials})")
     if a.join_speed and not a.join_descent:
         ap.error("--join_speed needs --join_descent")
+    if a.join_speed_gain and not a.join_speed:
+        ap.error("--join_speed_gain needs --join_speed")
     result = teacher_phases(a.checkpoint, a.scenario, a.trials, a.seed, a.device, a.join_descent,
-                            join_speed=a.join_speed)
+                            join_speed=a.join_speed, join_speed_gain=a.join_speed_gain)
     result["command"] = "python -m rl.teacher_phases " + " ".join(sys.argv[1:] if argv is None else argv)
     if a.out:
         write_json(a.out, result)

@@ -19,7 +19,10 @@ Phases (``phase`` (N,) int):
   ``settle_height_tol``) and within ``settle_radius`` of the deck axis skips the hover and joins the
   profile at its own height, instead of being sent back up to ``hover_height``; with ``join_speed`` > 0
   it starts a profile of its own instead, from its height at rest, timed to reach the deck at
-  ``join_speed``.
+  ``join_speed``. With ``join_speed_gain`` > 0 there is no profile and no clock: every descent (joined or
+  started from the hover point) asks for the UAV's own height, falling at a speed set by that height alone,
+  ``min(join_speed + join_speed_gain * h, join_max_speed)`` (``h`` the height above the target, >= 0), so the
+  label of a state does not depend on how the UAV got there.
 * ``LANDED`` (2): touchdown seen (height within ``touchdown_tol`` of the target for ``touchdown_steps``
   frames once the profile is near its end): motors off, the deck carries the UAV.
 * ``WAIT`` (3): no filter estimate yet (gated mode, first frames dropped): hold attitude level and
@@ -83,10 +86,27 @@ class PlannerParams:
     deck at 0.37 m/s, from whatever height it was joined (falling at up to 0.7 m/s on the way). What a policy learnt
     from labels with 0.3 m/s: docs/results.md §10."""
 
+    join_speed_gain: float = 0.0
+    """With ``join_descent`` and ``join_speed`` > 0: > 0 replaces the descent profile by a descent speed set by the
+    height ``h`` [m] above the target alone, ``min(join_speed + join_speed_gain * h, join_max_speed)`` [m/s], at the
+    UAV's own height (no height error) [1/s]. A UAV that falls faster is told to slow down, never to climb back to a
+    profile's height; the speed still pauses (0) while the UAV is off-centre above ``commit_height``."""
+    join_max_speed: float = 0.75
+    """With ``join_speed_gain``: the descent speed's cap [m/s] (the full profile's peak is ~0.75 m/s)."""
+
     def __post_init__(self):
-        if isinstance(self.join_speed, bool) or not (isinstance(self.join_speed, (int, float))
-                                                     and 0.0 <= self.join_speed <= 5.0):
-            raise ValueError(f"join_speed must be in [0, 5] m/s (got {self.join_speed!r})")
+        for name, lo, hi, unit in (("join_speed", 0.0, 5.0, "m/s"), ("join_speed_gain", 0.0, 10.0, "1/s"),
+                                   ("join_max_speed", 0.05, 5.0, "m/s")):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and lo <= v <= hi):
+                raise ValueError(f"{name} must be in [{lo:g}, {hi:g}] {unit} (got {v!r})")
+        if self.join_speed_gain > 0.0 and not (self.join_descent and self.join_speed > 0.0):
+            raise ValueError("join_speed_gain > 0 needs join_descent=True and join_speed > 0 (the speed at the deck)")
+
+    @property
+    def speed_by_height(self) -> bool:
+        """Whether descents follow the height-set speed of ``join_speed_gain`` instead of a profile."""
+        return self.join_speed_gain > 0.0
 
 
 def quintic(s: torch.Tensor):
@@ -202,7 +222,7 @@ class LandingPlanner:
             start = start | join  # the clock does not also advance on the joining step
 
         # DESCEND: pause the clock while off-centre, abort when far off-centre above the commit height
-        z_d, _, _ = self.profile(tau, z_start, t_descent)
+        z_d = pos[:, 2] if p.speed_by_height else self.profile(tau, z_start, t_descent)[0]
         descending = phase == DESCEND
         abort = descending & (e_xy > p.abort_radius) & (z_d > p.commit_height)
         phase = torch.where(abort, torch.full_like(phase, APPROACH), phase)
@@ -213,6 +233,11 @@ class LandingPlanner:
 
         # touchdown
         z_d, vz_d, az_d = self.profile(tau, z_start, t_descent)
+        if p.speed_by_height:  # no profile: the UAV's own height, falling at the speed its height sets
+            h = pos[:, 2].clamp(min=0.0)
+            hold = (e_xy > p.hold_radius) & (h > p.commit_height)
+            speed = (p.join_speed + p.join_speed_gain * h).clamp(max=p.join_max_speed)
+            z_d, vz_d, az_d = pos[:, 2], torch.where(hold, torch.zeros_like(h), -speed), torch.zeros_like(h)
         near = descending & (z_d < p.touchdown_window) & (pos[:, 2] < p.touchdown_tol) & (e_xy < p.touchdown_radius)
         touch = torch.where(near, self.touch + 1, torch.zeros_like(self.touch))
         phase = torch.where(descending & (touch >= p.touchdown_steps), torch.full_like(phase, LANDED), phase)
