@@ -151,6 +151,14 @@ def test_join_descent_reaches_the_teachers_planner_in_cloning_and_labelling():
         imitation_cfg("lee_ekf:gated", teacher_join_descent=True, teacher_join_speed=9.0)
     with pytest.raises(ValueError, match="needs teacher_join_descent"):
         imitation_cfg("lee_ekf:gated", teacher_join_speed=0.4)
+    gain = imitation_cfg("lee_ekf:gated", teacher_join_descent=True, teacher_join_speed=0.2,
+                         teacher_join_speed_gain=0.5).planner_params()
+    assert gain.speed_by_height and gain.join_speed_gain == 0.5 and gain.join_speed == 0.2
+    assert make_teacher(env, "lee_ekf:gated", gain).planner.p.speed_by_height
+    with pytest.raises(ValueError, match="teacher_join_speed_gain must be in"):
+        imitation_cfg("lee_ekf:gated", teacher_join_descent=True, teacher_join_speed=0.2, teacher_join_speed_gain=20)
+    with pytest.raises(ValueError, match="needs teacher_join_speed > 0"):
+        imitation_cfg("lee_ekf:gated", teacher_join_descent=True, teacher_join_speed_gain=0.5)
 
 
 def test_teacher_phases_on_the_policys_flights():

@@ -337,6 +337,57 @@ def test_join_speed_gives_the_joined_uav_a_slow_profile_of_its_own():
         PlannerParams(join_speed=-1.0)
 
 
+def test_join_speed_gain_labels_the_descent_by_height_alone():
+    """With join_speed_gain the descent label is a function of the state: the UAV's own height, falling at
+    min(join_speed + gain * h, join_max_speed); a UAV that fell faster than that is told to slow down, never to climb;
+    off-centre above the commit height the descent holds (0 m/s); flown exactly it reaches the deck at join_speed."""
+    dt, v0, k = 0.01, 0.2, 0.5
+    pp = PlannerParams(join_descent=True, join_speed=v0, join_speed_gain=k, touchdown_steps=10 ** 6)
+    assert pp.speed_by_height and not PlannerParams().speed_by_height
+    valid = torch.ones(4, dtype=torch.bool)
+    vp = torch.zeros(4, 3)
+    pl = LandingPlanner(4, dt, pp)
+    # envs 0 and 1 joined high and flew the law; envs 2 and 3 join now at the heights 0 and 1 reach
+    pos = torch.tensor([[0.0, 0.0, 0.9], [0.0, 0.0, 0.6], [0.0, 0.0, 0.9], [0.0, 0.0, 0.6]])
+    pl.plan(-pos, vp, vp, valid)
+    for _ in range(60):
+        p_d, v_d, _ = pl.plan(-pos, vp, vp, valid)
+        pos[:2] = pos[:2] + v_d[:2] * dt
+        pos[2:] = pos[:2]  # envs 2 and 3 sit where 0 and 1 are, reset so they have no history
+        pl.reset(torch.tensor([False, False, True, True]))
+        pl.plan(-pos, vp, vp, valid)  # they join (a history of one step)
+    p_d, v_d, a_d = pl.plan(-pos, vp, vp, valid)
+    assert pl.phase.tolist() == [DESCEND] * 4
+    assert torch.equal(v_d[:2], v_d[2:]) and torch.equal(p_d[:2], p_d[2:])  # the same state, the same label
+    h = pos[:, 2]
+    assert torch.allclose(p_d[:, 2], h) and torch.allclose(-v_d[:, 2], (v0 + k * h).clamp(max=pp.join_max_speed))
+    assert torch.equal(a_d, torch.zeros_like(a_d))
+    # falling fast, far below where any profile would be: still down, at the speed of its height
+    fast = torch.tensor([[0.0, 0.0, 0.05]] * 4)
+    _, v_d, _ = pl.plan(-fast, vp, torch.tensor([[0.0, 0.0, -1.5]] * 4), valid)
+    assert torch.allclose(v_d[:, 2], torch.full((4,), -(v0 + k * 0.05)))
+    # off-centre above the commit height: hold; below it, committed
+    off = torch.tensor([[0.2, 0.0, 0.5], [0.2, 0.0, 0.1], [0.0, 0.0, 1.0], [0.0, 0.0, 2.0]])
+    _, v_d, _ = pl.plan(-off, vp, vp, valid)
+    assert float(v_d[0, 2]) == 0.0 and float(v_d[1, 2]) == pytest.approx(-(v0 + k * 0.1))
+    assert float(v_d[3, 2]) == pytest.approx(-pp.join_max_speed)  # capped
+    # flown exactly from the join, it reaches the deck at join_speed
+    pl = LandingPlanner(1, dt, pp)
+    z = torch.tensor([[0.0, 0.0, 0.8]])
+    for _ in range(1000):
+        _, v_d, _ = pl.plan(-z, vp[:1], vp[:1], valid[:1])
+        if float(z[0, 2]) <= 0.0:
+            break
+        z = z + v_d * dt
+    assert float(z[0, 2]) <= 0.0 and -float(v_d[0, 2]) == pytest.approx(v0, abs=1e-6)
+    with pytest.raises(ValueError, match="join_speed_gain must be in"):
+        PlannerParams(join_descent=True, join_speed=0.2, join_speed_gain=-1.0)
+    with pytest.raises(ValueError, match="needs join_descent=True and join_speed > 0"):
+        PlannerParams(join_descent=True, join_speed_gain=0.5)
+    with pytest.raises(ValueError, match="join_max_speed"):
+        PlannerParams(join_max_speed=0.0)
+
+
 # ---------------------------------------------------------------------------------------------------
 # the whole controller
 
