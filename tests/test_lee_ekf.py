@@ -380,6 +380,15 @@ def test_join_speed_gain_labels_the_descent_by_height_alone():
             break
         z = z + v_d * dt
     assert float(z[0, 2]) <= 0.0 and -float(v_d[0, 2]) == pytest.approx(v0, abs=1e-6)
+    # touchdown: not while still falling through the touchdown band, only once stopped on the deck
+    pl = LandingPlanner(1, dt, PlannerParams(join_descent=True, join_speed=v0, join_speed_gain=k))
+    falling = torch.tensor([[0.0, 0.0, -v0]])
+    for zi in torch.linspace(0.03, 0.0, 10):
+        pl.plan(-torch.tensor([[0.0, 0.0, float(zi)]]), vp[:1], falling, valid[:1])
+    assert pl.phase.tolist() == [DESCEND]
+    for _ in range(pl.p.touchdown_steps):
+        pl.plan(-torch.tensor([[0.0, 0.0, 0.0]]), vp[:1], vp[:1], valid[:1])
+    assert pl.phase.tolist() == [LANDED]
     with pytest.raises(ValueError, match="join_speed_gain must be in"):
         PlannerParams(join_descent=True, join_speed=0.2, join_speed_gain=-1.0)
     with pytest.raises(ValueError, match="needs join_descent=True and join_speed > 0"):

@@ -22,7 +22,10 @@ Phases (``phase`` (N,) int):
   ``join_speed``. With ``join_speed_gain`` > 0 there is no profile and no clock: every descent (joined or
   started from the hover point) asks for the UAV's own height, falling at a speed set by that height alone,
   ``min(join_speed + join_speed_gain * h, join_max_speed)`` (``h`` the height above the target, >= 0), so the
-  label of a state does not depend on how the UAV got there.
+  label of a state does not depend on how the UAV got there. Its touchdown also needs the UAV stopped on the deck
+  (relative vertical speed under ``join_speed / 2``): the profile ends pressed onto the deck, this law falls
+  at ``join_speed`` until the gear meets it, and cutting the motors while still falling (a few cm up) would
+  drop the UAV.
 * ``LANDED`` (2): touchdown seen (height within ``touchdown_tol`` of the target for ``touchdown_steps``
   frames once the profile is near its end): motors off, the deck carries the UAV.
 * ``WAIT`` (3): no filter estimate yet (gated mode, first frames dropped): hold attitude level and
@@ -239,6 +242,8 @@ class LandingPlanner:
             speed = (p.join_speed + p.join_speed_gain * h).clamp(max=p.join_max_speed)
             z_d, vz_d, az_d = pos[:, 2], torch.where(hold, torch.zeros_like(h), -speed), torch.zeros_like(h)
         near = descending & (z_d < p.touchdown_window) & (pos[:, 2] < p.touchdown_tol) & (e_xy < p.touchdown_radius)
+        if p.speed_by_height:  # on the deck, not still falling onto it: cut the motors only once stopped
+            near = near & ((v_uav[:, 2] - v_platform[:, 2]).abs() < 0.5 * p.join_speed)
         touch = torch.where(near, self.touch + 1, torch.zeros_like(self.touch))
         phase = torch.where(descending & (touch >= p.touchdown_steps), torch.full_like(phase, LANDED), phase)
 
