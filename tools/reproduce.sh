@@ -41,7 +41,8 @@ ROBUST_ITERS=${ROBUST_ITERS:-500}
 ROBUST_SEEDS=${ROBUST_SEEDS:-"0 1 2"}
 ROBUST_TEACHER=${ROBUST_TEACHER:-1}
 TEACHER_ITERS=${TEACHER_ITERS:-500}
-TEACHER_ARGS=${TEACHER_ARGS:-"--teacher lee_ekf:gated --bc action_std=0.05 rl_coef=300 critic_warmup=50 \
+TEACHER_ARGS=${TEACHER_ARGS:-"--teacher lee_ekf:gated --bc action_std=0.05 rl_coef=300 critic_warmup=50 teacher_join_descent=true \
+teacher_join_speed=0.2 teacher_join_speed_gain=0.5 \
 --agent algorithm.learning_rate=1e-4 algorithm.desired_kl=0.002"}
 BONUS=${BONUS:-800}
 BONUS_ITERS=${BONUS_ITERS:-500}
