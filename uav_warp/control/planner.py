@@ -215,7 +215,9 @@ class LandingPlanner:
         if p.join_descent:  # already under the hover point and on the axis: descend from here
             join = (phase == APPROACH) & (e_xy < p.settle_radius) & (pos[:, 2] < p.hover_height - p.settle_height_tol)
             phase = torch.where(join, torch.full_like(phase, DESCEND), phase)
-            if p.join_speed > 0.0:  # a slow profile of its own from here
+            if p.speed_by_height:  # no profile or clock to set: the descent speed follows the height (below)
+                pass
+            elif p.join_speed > 0.0:  # a slow profile of its own from here
                 z0 = pos[:, 2].clamp(min=0.0)
                 z_start = torch.where(join, z0, z_start)
                 t_descent = torch.where(join, self.joined_duration(z0), t_descent)
@@ -235,12 +237,11 @@ class LandingPlanner:
         tau = torch.where(run & ~start, torch.minimum(tau + dt, t_descent), tau)
 
         # touchdown
-        z_d, vz_d, az_d = self.profile(tau, z_start, t_descent)
-        if p.speed_by_height:  # no profile: the UAV's own height, falling at the speed its height sets
-            h = pos[:, 2].clamp(min=0.0)
-            hold = (e_xy > p.hold_radius) & (h > p.commit_height)
-            speed = (p.join_speed + p.join_speed_gain * h).clamp(max=p.join_max_speed)
-            z_d, vz_d, az_d = pos[:, 2], torch.where(hold, torch.zeros_like(h), -speed), torch.zeros_like(h)
+        if p.speed_by_height:  # no profile: its own height, falling at the speed its height sets (paused as the clock)
+            speed = (p.join_speed + p.join_speed_gain * pos[:, 2].clamp(min=0.0)).clamp(max=p.join_max_speed)
+            z_d, vz_d, az_d = pos[:, 2], torch.where(run, -speed, torch.zeros_like(speed)), torch.zeros_like(speed)
+        else:
+            z_d, vz_d, az_d = self.profile(tau, z_start, t_descent)
         near = descending & (z_d < p.touchdown_window) & (pos[:, 2] < p.touchdown_tol) & (e_xy < p.touchdown_radius)
         if p.speed_by_height:  # on the deck, not still falling onto it: cut the motors only once stopped
             near = near & ((v_uav[:, 2] - v_platform[:, 2]).abs() < 0.5 * p.join_speed)
