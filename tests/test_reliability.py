@@ -233,6 +233,7 @@ def test_a_soak_without_the_isolation_check_runs_the_faulty_env_alone_with_the_d
     assert rep.faults_lost == rep.faults_not_reset == rep.leaked_nonfinite == 0
     assert rep.healthy_mismatches is None and rep.ok and rep.to_dict()["healthy_mismatches"] is None
 
+
 def test_a_time_limited_soak_shares_the_time_among_its_scenarios_and_counts_only_the_steps_it_ran():
     import time
 

@@ -130,6 +130,7 @@ def test_pad_trajectories_equals_rsl_rls_split_and_pad():
     (a, ma), (b, mb) = split_and_pad_trajectories(x, dones), pad_trajectories(x, dones)
     assert b.shape == a.shape and torch.equal(b, a) and torch.equal(mb, ma)
 
+
 @pytest.mark.parametrize("num_mini_batches", [1, 4])
 def test_recurrent_batches_once_yields_rsl_rls_mini_batches_value_for_value(num_mini_batches):
     """The LSTM actor's mini-batches, built once per update (``recurrent_batches_once``, the default), against rsl_rl's
