@@ -8,6 +8,9 @@
 #   2b. (detcost) the env step with the deterministic contact sort and solver against without, at 4096 and 65536 envs;
 #   3. the MDP recipe end to end (4096 envs x 500 iterations) with validation every 20 iterations: env steps per
 #      second and the training time to 98 of 100 validation landings, with the defaults and with E2E_AGENT;
+#   3b. (robust) the committed robust policy's command (checkpoints/MANIFEST.json, ROBUST_ENTRY) on this device with
+#      ROBUST_ENVS envs (default 4096), once per seed of ROBUST_SEEDS (default 0), one after the other; each run's
+#      wall time, env steps and validation records, and its validation-chosen policy_best.pt, in robust.tar.gz;
 #   4. the soak at 65536 envs (6 families x STEPS control steps; STEPS=2600 is ~1 B env steps), for SOAK_S seconds
 #      or the time left, whichever is less (the soak shares its time among the families and reports the steps run).
 #
@@ -18,6 +21,7 @@
 #   OPTIONS (space-separated KEY=VALUE settings, one timed run each): the options part's list;
 #   SOAK_S, SOAK_ARGS (e.g. --no_isolation_check): the soak's seconds and extra options;
 #   E2E_RUNS ("default options"), E2E_EVAL_EVERY (20), E2E_ENVS, E2E_ITERS, E2E_AGENT: the end-to-end runs
+#   ROBUST_ENTRY (rpo_full_robust), ROBUST_ENVS (4096), ROBUST_SEEDS ("0"), ROBUST_CAP_S (600 s per run): robust
 #
 # Results land in OUT_DIR (JSON, logs, hashes); progress.txt says what finished and when.
 set -u
@@ -31,8 +35,8 @@ PARTS=${PARTS:-profile options determinism detcost e2e soak}
 E2E_AGENT=${E2E_AGENT:-fused_optimizer=true algorithm.use_mixed_precision=true}
 for part in $PARTS; do
   case "$part" in
-    profile | options | determinism | detcost | e2e | soak) ;;
-    *) echo "tools/gpu_figures.sh: unknown part '$part' in PARTS (profile options determinism detcost e2e soak)" >&2
+    profile | options | determinism | detcost | e2e | robust | soak) ;;
+    *) echo "tools/gpu_figures.sh: unknown part '$part' in PARTS (profile options determinism detcost e2e robust soak)" >&2
        exit 2 ;;
   esac
 done
@@ -133,6 +137,31 @@ print(sys.argv[1], "wall", s["wall_time_s"], "env steps/s", s["steps_per_s"], "f
 PY
     rm -f "$O"/e2e_"$run"/model_*.pt
   done
+}
+
+part_robust() {
+  local s t cmd
+  for s in ${ROBUST_SEEDS:-0}; do
+    t=$(cap "${ROBUST_CAP_S:-600}" 120) || { note "robust s$s skipped"; continue; }
+    # the manifest's train_command with this device, env count, seed and log dir (python -m rl.cli.train is
+    # uav-warp-train); a run stopped by the cap keeps its policy_best.pt and evaluations.json so far
+    cmd=$(python - "${ROBUST_ENTRY:-rpo_full_robust}" "$DEV" "${ROBUST_ENVS:-4096}" "$s" "$O/robust/s$s" <<'PY'
+import json, shlex, sys
+entry, dev, envs, seed, log_dir = sys.argv[1:]
+argv = shlex.split(json.load(open("checkpoints/MANIFEST.json"))["checkpoints"][entry]["train_command"])[1:]
+for key, value in (("--device", dev), ("--num_envs", envs), ("--seed", seed)):
+    argv[argv.index(key) + 1] = value
+print(shlex.join(["python", "-m", "rl.cli.train", *argv, "--log_dir", log_dir]))
+PY
+) || { note "robust s$s: no command"; continue; }
+    mkdir -p "$O/robust/s$s"
+    echo "$cmd" > "$O/robust/s$s/command.txt"
+    # shellcheck disable=SC2086  # cmd is the command line, quoted by shlex
+    eval timeout "$t" $cmd > "$O/robust/s$s/train.log" 2>&1
+    note "robust s$s rc=$?"
+    rm -f "$O"/robust/s"$s"/model_*.pt
+  done
+  tar -czf "$O/robust.tar.gz" -C "$O" robust && rm -rf "$O/robust"
 }
 
 part_detcost() {
