@@ -15,8 +15,8 @@
 # with `--task soft_landing` (ROBUST_ITERS iterations, default 500), rpo_full with each of ROBUST_SEEDS (default
 # "0 1 2"), ppo with the first; every one evaluated on all Table-2 rows with EVAL_SEED and EVAL_SEED2 (default 2)
 # and the rpo_full seeds' spread tabulated (python -m rl.spread). ROBUST_ONLY=1 runs only that part.
-# ROBUST_TEACHER (default 1): also rpo_full with each of ROBUST_SEEDS cloned from the gated Lee-EKF and with its
-# imitation term kept in the RL loss (TEACHER_ARGS), one command per seed: TEACHER_ITERS iterations (default 500)
+# ROBUST_TEACHER (default 1): also rpo_full with each of ROBUST_SEEDS (and ppo with the first) cloned from the gated
+# Lee-EKF and with its imitation term kept in the RL loss (TEACHER_ARGS), one command per seed: TEACHER_ITERS iterations (default 500)
 # with the default safe-landing bonus, then BONUS_ITERS more (default 500; 0: none) with the bonus raised to BONUS
 # (default 800) by the reward curriculum (--curriculum, a 50-update critic warm-up after the switch); evaluated
 # and spread alike. ROBUST_VALIDATION (default "mdp,flicker_0.3,flicker_0.5,noise_0.2"; empty: off): those runs
@@ -44,6 +44,16 @@ TEACHER_ITERS=${TEACHER_ITERS:-500}
 TEACHER_ARGS=${TEACHER_ARGS:-"--teacher lee_ekf:gated --bc action_std=0.05 rl_coef=300 critic_warmup=50 teacher_join_descent=true \
 teacher_join_speed=0.2 teacher_join_speed_gain=0.5 \
 --agent algorithm.learning_rate=1e-4 algorithm.desired_kl=0.002"}
+# ppo on the teacher recipe: its action-std floor (0.3) lowered to the recipe's exploration std; the override joins
+# TEACHER_ARGS's own --agent list, which must end it (a second --agent would replace the first)
+PPO_TEACHER_AGENT=("actor.distribution_cfg.std_range=(0.001, 2.0)")
+agent_tail=${TEACHER_ARGS##*--agent }
+if [ "$agent_tail" = "$TEACHER_ARGS" ]; then
+  PPO_TEACHER_AGENT=(--agent "${PPO_TEACHER_AGENT[@]}")
+elif [[ "$agent_tail" == *" --"* ]]; then
+  echo "tools/reproduce.sh: TEACHER_ARGS must end with its --agent list (got: $TEACHER_ARGS)" >&2
+  exit 2
+fi
 BONUS=${BONUS:-800}
 BONUS_ITERS=${BONUS_ITERS:-500}
 CURRICULUM=""
@@ -101,6 +111,9 @@ if [ "$ROBUST" = 1 ] || [ "$ROBUST_ONLY" = 1 ]; then
       robust rpo_full "$s" "rpo_full_robust_teacher_s$s" "$((TEACHER_ITERS + BONUS_ITERS))" $VALIDATION_ARGS \
         $CURRICULUM $TEACHER_ARGS
     done
+    # ppo on the same recipe (the first seed), its action-std floor lowered (PPO_TEACHER_AGENT)
+    robust ppo "$first" "ppo_robust_teacher_s$first" "$((TEACHER_ITERS + BONUS_ITERS))" $VALIDATION_ARGS \
+      $CURRICULUM $TEACHER_ARGS "${PPO_TEACHER_AGENT[@]}"
     for e in "$EVAL_SEED" "$EVAL_SEED2"; do
       python -m rl.spread --out "$OUT/robust_teacher_spread_seed$e.md" \
         "$OUT"/play/rpo_full_robust_teacher_s[0-9]*_seed"$e"/play.json
