@@ -161,7 +161,7 @@ PY
     note "robust s$s rc=$?"
     rm -f "$O"/robust/s"$s"/model_*.pt
   done
-  tar -czf "$O/robust.tar.gz" -C "$O" robust && rm -rf "$O/robust"
+  [ -d "$O/robust" ] && tar -czf "$O/robust.tar.gz" -C "$O" robust && rm -rf "$O/robust"
 }
 
 part_detcost() {

@@ -16,10 +16,10 @@
 # "0 1 2"), ppo with the first; every one evaluated on all Table-2 rows with EVAL_SEED and EVAL_SEED2 (default 2)
 # and the rpo_full seeds' spread tabulated (python -m rl.spread). ROBUST_ONLY=1 runs only that part.
 # ROBUST_TEACHER (default 1): also rpo_full with each of ROBUST_SEEDS (and ppo with the first) cloned from the gated
-# Lee-EKF and with its imitation term kept in the RL loss (TEACHER_ARGS), one command per seed: TEACHER_ITERS iterations (default 500)
-# with the default safe-landing bonus, then BONUS_ITERS more (default 500; 0: none) with the bonus raised to BONUS
-# (default 800) by the reward curriculum (--curriculum, a 50-update critic warm-up after the switch); evaluated
-# and spread alike. ROBUST_VALIDATION (default "mdp,flicker_0.3,flicker_0.5,noise_0.2"; empty: off): those runs
+# Lee-EKF and with its imitation term kept in the RL loss (TEACHER_ARGS), one command per seed: TEACHER_ITERS
+# iterations (default 500) with the default safe-landing bonus, then BONUS_ITERS more (default 500; 0: none) with
+# the bonus raised to BONUS (default 800) by the reward curriculum (--curriculum, a 50-update critic warm-up after
+# the switch); evaluated and spread alike. ROBUST_VALIDATION (default "mdp,flicker_0.3,flicker_0.5,noise_0.2"; empty: off): those runs
 # also evaluate themselves on 100 validation trials (seed 11) of these rows every 50 iterations from
 # TEACHER_ITERS on and at the end (--eval_every), and the policy with the most safe landings there
 # (policy_best.pt) is the one evaluated.
@@ -50,7 +50,7 @@ PPO_TEACHER_AGENT=("actor.distribution_cfg.std_range=(0.001, 2.0)")
 agent_tail=${TEACHER_ARGS##*--agent }
 if [ "$agent_tail" = "$TEACHER_ARGS" ]; then
   PPO_TEACHER_AGENT=(--agent "${PPO_TEACHER_AGENT[@]}")
-elif [[ "$agent_tail" == *" --"* ]]; then
+elif [ "$ROBUST_TEACHER" = 1 ] && [[ "$agent_tail" == *" --"* ]]; then
   echo "tools/reproduce.sh: TEACHER_ARGS must end with its --agent list (got: $TEACHER_ARGS)" >&2
   exit 2
 fi
