@@ -112,6 +112,13 @@ class SoftLandingRewardCfg:
     to the deck, v_safe: ``reward_touchdown_speed`` or the metric's) [1]. 0: the whole bonus for any safe touchdown;
     0.5: the whole at rest, half at v_safe. A lump sum paid later is worth less under the discount, so a
     constant bonus pays for hurrying down; a graded one pays back for touching down slower (docs/task.md §4)."""
+    safe_landing_bonus_error_grade: float = 0.0
+    """Share of ``safe_landing_bonus`` lost per unit of touchdown error over the landing radius: the bonus is also
+    multiplied by ``1 - safe_landing_bonus_error_grade * e_td / landing_radius`` (e_td: distance from the deck
+    target when the UAV first counted as landed, the metric's touchdown error [m]; ``landing_radius``: the metric's,
+    0.2 m by default) [1]. 0: the same bonus anywhere inside the radius. The paper's reward is flat near the target
+    (``1 / (1 + d^2)`` loses 4 % at 0.2 m), so without it only the bonus's cliff at the landing radius asks for
+    centring; a graded bonus pays for every centimetre (docs/task.md §4)."""
     rest_bonus_safe_only: bool = False
     """Pay ``rest_bonus`` only when the landing it ends is safe (the condition of ``safe_landing_bonus``); False pays
     it for any landed UAV the detector stops. With False, ending an episode sooner discounts its value less, so a
@@ -135,6 +142,9 @@ class SoftLandingRewardCfg:
         if not (0.0 <= self.safe_landing_bonus_grade <= 1.0):
             raise ValueError(f"SoftLandingRewardCfg.safe_landing_bonus_grade must be in [0, 1] "
                              f"(got {self.safe_landing_bonus_grade})")
+        if not (0.0 <= self.safe_landing_bonus_error_grade <= 1.0):
+            raise ValueError(f"SoftLandingRewardCfg.safe_landing_bonus_error_grade must be in [0, 1] "
+                             f"(got {self.safe_landing_bonus_error_grade})")
         if not (0.0 <= self.reward_touchdown_speed <= 10.0):
             raise ValueError(f"SoftLandingRewardCfg.reward_touchdown_speed must be in [0, 10] m/s (0: the metric's "
                              f"safe_touchdown_speed; got {self.reward_touchdown_speed})")
@@ -345,6 +355,7 @@ class LandingEnv(VecEnv):
         p.reward_safe_speed = c.soft_landing.reward_touchdown_speed or c.safe_touchdown_speed
         p.safe_landing_bonus = c.soft_landing.safe_landing_bonus
         p.bonus_grade = c.soft_landing.safe_landing_bonus_grade
+        p.bonus_error_grade = c.soft_landing.safe_landing_bonus_error_grade / c.landing_radius
         p.land_detect = int(c.land_detect.enabled)
         p.land_end = int(c.land_detect.end_episode)
         p.rest_bonus = c.soft_landing.rest_bonus

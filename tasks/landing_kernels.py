@@ -99,6 +99,7 @@ class TaskParams:
     touchdown_penalty: float
     safe_landing_bonus: float
     bonus_grade: float
+    bonus_error_grade: float  # SoftLandingRewardCfg.safe_landing_bonus_error_grade / landing_radius [1/m]
     land_detect: int
     land_end: int
     rest_bonus: float
@@ -212,9 +213,11 @@ def step_kernel(
     The soft-landing reward divides R by ``1 + envelope_gain * max(0, |v - v_deck| - (safe_speed + envelope_slope
     * |d|))`` and adds, every step, ``-approach_speed_penalty * |v - v_deck| / (1 + |d|^2)``, and once
     each ``-touchdown_penalty * max(0, v_td - reward_safe_speed)`` at the first deck contact, ``+safe_landing_bonus
-    * (1 - bonus_grade * v_td / reward_safe_speed)`` when the detector fires after a first contact within
-    ``reward_safe_speed`` and the safe tilt without a break from the deck, and ``+rest_bonus`` when ``land_end``
-    ends a landed episode (with ``rest_safe_only``: only when that first contact was safe as for the bonus)."""
+    * (1 - bonus_grade * v_td / reward_safe_speed) * (1 - error_grade * e_td / landing_radius)`` (e_td: the
+    distance to the target when the UAV first counted as landed) when the detector fires after a first contact
+    within ``reward_safe_speed`` and the safe tilt without a break from the deck, and ``+rest_bonus`` when
+    ``land_end`` ends a landed episode (with ``rest_safe_only``: only when that first contact was safe as for the
+    bonus)."""
     e = wp.tid()
     f = flags[e]
     ep = episode_length[e] + 1
@@ -270,7 +273,8 @@ def step_kernel(
                           and first_touchdown_kept_safe(lt, latch_vals[e, 0], latch_vals[e, 3], p.reward_safe_speed,
                                                         p))
             if soft and first_safe:
-                rew = rew + p.safe_landing_bonus * (1.0 - p.bonus_grade * latch_vals[e, 0] / p.reward_safe_speed)
+                rew = rew + p.safe_landing_bonus * ((1.0 - p.bonus_grade * latch_vals[e, 0] / p.reward_safe_speed)
+                                                    * (1.0 - p.bonus_error_grade * latch_vals[e, 2]))
             if p.land_end != 0:
                 settled_end = True
                 if soft and (lt & LATCH_LANDED) != 0 and (p.rest_safe_only == 0 or first_safe):

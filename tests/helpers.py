@@ -85,9 +85,10 @@ def deck_target(env):
     return torch.stack([p[:, 0], p[:, 1], torch.full_like(p[:, 0], h)], 1)
 
 
-def two_touchdowns(episode_length_s: float, **kw):
+def two_touchdowns(episode_length_s: float, offset_x: float = 0.0, **kw):
     """A 2-env ``mdp`` env (seed 4) whose UAVs start on the deck target: env 0 resting 2 mm above it, env 1 6 cm
-    above it descending at 1.5 m/s relative to the deck; rotors at zero thrust."""
+    above it descending at 1.5 m/s relative to the deck; rotors at zero thrust. ``offset_x``: both start that far
+    from the target along the world x axis [m] (still over the deck)."""
     from tasks import make_env
 
     env = make_env("mdp", num_envs=2, device="cpu", seed=4, episode_length_s=episode_length_s, **kw)
@@ -95,6 +96,6 @@ def two_touchdowns(episode_length_s: float, **kw):
     tgt = deck_target(env).numpy()
     vel = hv[:, :3].copy()
     vel[1, 2] -= 1.5
-    env.world.set_drone_state([0, 1], [tgt[0] + (0, 0, 0.002), tgt[1] + (0, 0, 0.06)], husky[:, 3:7], vel)
+    env.world.set_drone_state([0, 1], [tgt[0] + (offset_x, 0, 0.002), tgt[1] + (offset_x, 0, 0.06)], husky[:, 3:7], vel)
     env.world.thrust.zero_()
     return env

@@ -367,13 +367,13 @@ def test_critic_land_state_follows_the_land_detector():
     assert torch.all(env.get_observations()["critic"][:, cols] == 0)
 
 
-def _soft_touchdown_to_the_detector(**soft_landing):
-    """The scripted touchdowns under ``soft_landing`` with ``land_detect.end_episode``, stepped to the step the
-    detector ends env 0's episode (asserting that it ends there and not before): the env, env 0's reward there
-    minus the paper reward's, and that step's extras."""
-    env = two_touchdowns(3.0, reward="soft_landing", land_detect={"enabled": True, "end_episode": True},
-                          soft_landing=soft_landing)
-    paper = two_touchdowns(3.0)
+def _soft_touchdown_to_the_detector(offset_x: float = 0.0, **soft_landing):
+    """The scripted touchdowns (``offset_x`` from the target [m]) under ``soft_landing`` with
+    ``land_detect.end_episode``, stepped to the step the detector ends env 0's episode (asserting that it ends there
+    and not before): the env, env 0's reward there minus the paper reward's, and that step's extras."""
+    env = two_touchdowns(3.0, offset_x, reward="soft_landing", land_detect={"enabled": True, "end_episode": True},
+                         soft_landing=soft_landing)
+    paper = two_touchdowns(3.0, offset_x)
     act = torch.tensor([[-0.6] * 4, [-1.0] * 4])
     settle = int(round(env.cfg.land_detect.settle_time / env.cfg.sim.dt)) - 1
     for i in range(settle + 1):
@@ -408,6 +408,24 @@ def test_graded_safe_landing_bonus_falls_with_the_touchdown_speed():
     for bad in (-0.1, 1.5):
         with pytest.raises(ValueError, match="safe_landing_bonus_grade"):
             make_env("mdp", num_envs=2, device="cpu", soft_landing={"safe_landing_bonus_grade": bad})
+
+
+def test_error_graded_safe_landing_bonus_falls_with_the_touchdown_error():
+    """``soft_landing.safe_landing_bonus_error_grade``: a soft touchdown 12 cm from the target gets
+    ``200 * (1 - grade * e_td / 0.2)`` at the detector's step (e_td: the recorded touchdown error), the rest bonus on
+    top; the centred one nearly the whole bonus; out-of-range grades are rejected by name."""
+    grade = 0.5
+    env, extra, _ = _soft_touchdown_to_the_detector(0.12, rest_bonus=300.0, safe_landing_bonus_error_grade=grade)
+    rec = env.last_episode
+    assert rec["safe_landing"][0]
+    e_td = rec["touchdown_error"][0].item()
+    assert 0.11 < e_td < 0.13
+    assert extra == pytest.approx(200.0 * (1.0 - grade * e_td / 0.2) + 300.0, abs=1e-3)
+    env, extra, _ = _soft_touchdown_to_the_detector(0.0, rest_bonus=300.0, safe_landing_bonus_error_grade=grade)
+    assert extra > 200.0 * (1.0 - grade * 0.02 / 0.2) + 300.0 - 1e-3
+    for bad in (-0.1, 1.5):
+        with pytest.raises(ValueError, match="safe_landing_bonus_error_grade"):
+            make_env("mdp", num_envs=2, device="cpu", soft_landing={"safe_landing_bonus_error_grade": bad})
 
 
 def test_rest_bonus_safe_only_pays_the_rest_bonus_for_safe_landings_only():

@@ -21,7 +21,10 @@
 #   OPTIONS (space-separated KEY=VALUE settings, one timed run each): the options part's list;
 #   SOAK_S, SOAK_ARGS (e.g. --no_isolation_check): the soak's seconds and extra options;
 #   E2E_RUNS ("default options"), E2E_EVAL_EVERY (20), E2E_ENVS, E2E_ITERS, E2E_AGENT: the end-to-end runs
-#   ROBUST_ENTRY (rpo_full_robust), ROBUST_ENVS (4096), ROBUST_SEEDS ("0"), ROBUST_CAP_S (600 s per run): robust
+#   ROBUST_ENTRY (rpo_full_robust), ROBUST_ENVS (4096), ROBUST_SEEDS ("0"), ROBUST_CAP_S (600 s per run): robust;
+#   ROBUST_COMMAND: a uav-warp-train command line to run instead of the entry's train_command (same substitutions);
+#   ROBUST_KEEP_LAST=1 keeps each run's latest model_<it>.pt; ROBUST_RESUME=DIR resumes DIR/s<seed> (an unpacked
+#   robust.tar.gz's robust/ folder, carried in) for the rest of the command's iterations
 #
 # Results land in OUT_DIR (JSON, logs, hashes); progress.txt says what finished and when.
 set -u
@@ -140,26 +143,47 @@ PY
 }
 
 part_robust() {
-  local s t cmd
+  local s t cmd d tag resume
   for s in ${ROBUST_SEEDS:-0}; do
     t=$(cap "${ROBUST_CAP_S:-600}" 120) || { note "robust s$s skipped"; continue; }
-    # the manifest's train_command with this device, env count, seed and log dir (python -m rl.cli.train is
-    # uav-warp-train); a run stopped by the cap keeps its policy_best.pt and evaluations.json so far
-    cmd=$(python - "${ROBUST_ENTRY:-rpo_full_robust}" "$DEV" "${ROBUST_ENVS:-4096}" "$s" "$O/robust/s$s" <<'PY'
-import json, shlex, sys
-entry, dev, envs, seed, log_dir = sys.argv[1:]
-argv = shlex.split(json.load(open("checkpoints/MANIFEST.json"))["checkpoints"][entry]["train_command"])[1:]
+    d="$O/robust/s$s" tag="" resume=""
+    mkdir -p "$O/robust"
+    if [ -n "${ROBUST_RESUME:-}" ]; then  # continue the run in ROBUST_RESUME/s<seed> (from an earlier robust.tar.gz)
+      [ -d "$ROBUST_RESUME/s$s" ] || { note "robust s$s: nothing to resume in $ROBUST_RESUME"; continue; }
+      cp -r "$ROBUST_RESUME/s$s" "$d"
+      resume=$(ls "$d"/model_*.pt 2>/dev/null | sort -V | tail -1)
+      [ -n "$resume" ] || { note "robust s$s: no model_*.pt to resume"; continue; }
+      tag=_resume
+    fi
+    # the manifest's train_command (or ROBUST_COMMAND) with this device, env count, seed and log dir (python -m
+    # rl.cli.train is uav-warp-train), resumed from $resume for the rest of its iterations when given; a run
+    # stopped by the cap keeps its policy_best.pt and evaluations.json so far
+    cmd=$(ROBUST_COMMAND=${ROBUST_COMMAND:-} python - "${ROBUST_ENTRY:-rpo_full_robust}" "$DEV" "${ROBUST_ENVS:-4096}" \
+          "$s" "$d" "$resume" <<'PY'
+import json, os, re, shlex, sys
+entry, dev, envs, seed, log_dir, resume = sys.argv[1:]
+command = os.environ["ROBUST_COMMAND"] or json.load(open("checkpoints/MANIFEST.json"))["checkpoints"][entry]["train_command"]
+argv = shlex.split(command)[1:]
 for key, value in (("--device", dev), ("--num_envs", envs), ("--seed", seed)):
     argv[argv.index(key) + 1] = value
+if resume:  # model_<k>.pt is saved after iteration k; --max_iterations more follow it: k + 1 ... total - 1
+    i = argv.index("--max_iterations") + 1
+    argv[i] = str(int(argv[i]) - int(re.search(r"model_(\d+)\.pt$", resume).group(1)) - 1)
+    argv += ["--resume", resume]
 print(shlex.join(["python", "-m", "rl.cli.train", *argv, "--log_dir", log_dir]))
 PY
 ) || { note "robust s$s: no command"; continue; }
-    mkdir -p "$O/robust/s$s"
-    echo "$cmd" > "$O/robust/s$s/command.txt"
+    mkdir -p "$d"
+    echo "$cmd" > "$d/command$tag.txt"
     # shellcheck disable=SC2086  # cmd is the command line, quoted by shlex
-    eval timeout "$t" $cmd > "$O/robust/s$s/train.log" 2>&1
-    note "robust s$s rc=$?"
-    rm -f "$O"/robust/s"$s"/model_*.pt
+    eval timeout "$t" $cmd > "$d/train$tag.log" 2>&1
+    note "robust s$s$tag rc=$?"
+    # the training checkpoints: all deleted, or (ROBUST_KEEP_LAST=1) the latest kept for a later ROBUST_RESUME
+    if [ "${ROBUST_KEEP_LAST:-0}" = 1 ]; then
+      ls "$d"/model_*.pt 2>/dev/null | sort -V | head -n -1 | xargs -r rm -f
+    else
+      rm -f "$d"/model_*.pt
+    fi
   done
   [ -d "$O/robust" ] && tar -czf "$O/robust.tar.gz" -C "$O" robust && rm -rf "$O/robust"
 }
