@@ -92,9 +92,10 @@ class LandingRunner(OnPolicyRunner):
         for name, model in _models(self.alg).items():
             if name in state["hidden"] and hasattr(model, "rnn"):
                 model.rnn.hidden_state = detached_copy(state["hidden"][name], self.device)
-        torch.set_rng_state(state["torch_rng"])
+        # the generators take CPU byte tensors; a checkpoint loaded with map_location="cuda:0" holds CUDA ones
+        torch.set_rng_state(state["torch_rng"].cpu())
         if state.get("cuda_rng") is not None and torch.cuda.is_available():
-            torch.cuda.set_rng_state_all(state["cuda_rng"])
+            torch.cuda.set_rng_state_all([s.cpu() for s in state["cuda_rng"]])
         np.random.set_state(state["numpy_rng"])
         random.setstate(state["python_rng"])
         return True
