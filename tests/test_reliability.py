@@ -241,17 +241,21 @@ def test_a_time_limited_soak_shares_the_time_among_its_scenarios_and_counts_only
 
     scenarios = ["mdp", "flicker_0.3_rates"]
     # load the kernels first (a cached Warp module can take seconds to load on a slow machine, which would eat the
-    # first share), so that the timed run measures the sharing
-    soak(num_envs=32, steps=1, scenarios=scenarios, device="cpu", log=lambda m: None)
+    # first share), so that the timed run measures the sharing; its wall time (the scenarios' env builds and one
+    # step each, which no deadline can interrupt) is what the timed run may overrun its limit by
+    t0 = time.perf_counter()
+    soak(num_envs=32, steps=1, scenarios=scenarios, device="cpu", fault_fraction=0.25, fault_rate=1.0,
+         log=lambda m: None)
+    builds = time.perf_counter() - t0
     t0 = time.perf_counter()
     # fault_rate 1: every faulty env bursts at every step, so that a slow machine that fits only a step or two into
     # each share still injects (and must count) faults
     rep = soak(num_envs=32, steps=100_000, scenarios=scenarios, device="cpu", fault_fraction=0.25, fault_rate=1.0,
                log=lambda m: None, time_limit_s=10.0)
     wall = time.perf_counter() - t0
-    # one step past each share at most, and the report: seconds on a slow, loaded machine (the 100,000 steps asked
-    # for would take hours)
-    assert wall < 10.0 + 5.0, wall
+    # one step past each share and the builds at most, and the report: seconds on a slow, loaded machine (the
+    # 100,000 steps asked for would take hours)
+    assert wall < 10.0 + builds + 5.0, (wall, builds)
     assert len(rep.steps_run) == 2 and all(0 < k < 100_000 for k in rep.steps_run), rep.steps_run
     assert rep.env_steps == 32 * sum(rep.steps_run) and rep.time_limit_s == 10.0
     assert rep.faults_injected > 0 and rep.faults_counted == rep.faults_injected
