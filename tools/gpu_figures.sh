@@ -146,29 +146,31 @@ part_robust() {
   local s t cmd d tag resume
   for s in ${ROBUST_SEEDS:-0}; do
     t=$(cap "${ROBUST_CAP_S:-600}" 120) || { note "robust s$s skipped"; continue; }
-    d="$O/robust/s$s" tag="" resume=""
+    d="$O/robust/s$s" tag=""
     mkdir -p "$O/robust"
     if [ -n "${ROBUST_RESUME:-}" ]; then  # continue the run in ROBUST_RESUME/s<seed> (from an earlier robust.tar.gz)
       [ -d "$ROBUST_RESUME/s$s" ] || { note "robust s$s: nothing to resume in $ROBUST_RESUME"; continue; }
       cp -r "$ROBUST_RESUME/s$s" "$d"
-      resume=$(ls "$d"/model_*.pt 2>/dev/null | sort -V | tail -1)
-      [ -n "$resume" ] || { note "robust s$s: no model_*.pt to resume"; continue; }
       tag=_resume
     fi
     # the manifest's train_command (or ROBUST_COMMAND) with this device, env count, seed and log dir (python -m
-    # rl.cli.train is uav-warp-train), resumed from $resume for the rest of its iterations when given; a run
-    # stopped by the cap keeps its policy_best.pt and evaluations.json so far
-    cmd=$(ROBUST_COMMAND=${ROBUST_COMMAND:-} python - "${ROBUST_ENTRY:-rpo_full_robust}" "$DEV" "${ROBUST_ENVS:-4096}" \
-          "$s" "$d" "$resume" <<'PY'
-import json, os, re, shlex, sys
-entry, dev, envs, seed, log_dir, resume = sys.argv[1:]
-command = os.environ["ROBUST_COMMAND"] or json.load(open("checkpoints/MANIFEST.json"))["checkpoints"][entry]["train_command"]
+    # rl.cli.train is uav-warp-train), resumed from the log dir's latest checkpoint for the rest of its iterations
+    # with ROBUST_RESUME; a run stopped by the cap keeps its policy_best.pt and evaluations.json so far
+    cmd=$(python - "${ROBUST_ENTRY:-rpo_full_robust}" "$DEV" "${ROBUST_ENVS:-4096}" "$s" "$d" "$tag" <<'PY'
+import json, os, shlex, sys
+entry, dev, envs, seed, log_dir, tag = sys.argv[1:]
+command = (os.environ.get("ROBUST_COMMAND")
+           or json.load(open("checkpoints/MANIFEST.json"))["checkpoints"][entry]["train_command"])
 argv = shlex.split(command)[1:]
 for key, value in (("--device", dev), ("--num_envs", envs), ("--seed", seed)):
     argv[argv.index(key) + 1] = value
-if resume:  # model_<k>.pt is saved after iteration k; --max_iterations more follow it: k + 1 ... total - 1
+if tag:  # the checkpoint of iteration k is saved after it; --max_iterations more follow it: k + 1 ... total - 1
+    from rl.checkpoint import latest_checkpoint
+    from rl.training import check_resumable
+
+    resume = latest_checkpoint(log_dir)
     i = argv.index("--max_iterations") + 1
-    argv[i] = str(int(argv[i]) - int(re.search(r"model_(\d+)\.pt$", resume).group(1)) - 1)
+    argv[i] = str(int(argv[i]) - check_resumable(resume) - 1)
     argv += ["--resume", resume]
 print(shlex.join(["python", "-m", "rl.cli.train", *argv, "--log_dir", log_dir]))
 PY

@@ -19,9 +19,9 @@
 # Lee-EKF and with its imitation term kept in the RL loss (TEACHER_ARGS), one command per seed: TEACHER_ITERS
 # iterations (default 500) with the default safe-landing bonus, then BONUS_ITERS more (default 500; 0: none) with
 # the bonus raised to BONUS (default 800) by the reward curriculum (--curriculum, a 50-update critic warm-up after
-# the switch); evaluated and spread alike. ROBUST_VALIDATION (default "mdp,flicker_0.3,flicker_0.5,noise_0.2"; empty: off): those runs
-# also evaluate themselves on 100 validation trials (seed 11) of these rows every 50 iterations from
-# TEACHER_ITERS on and at the end (--eval_every), and the policy with the most safe landings there
+# the switch); evaluated and spread alike. ROBUST_VALIDATION (default "mdp,flicker_0.3,flicker_0.5,noise_0.2";
+# empty: off): those runs also evaluate themselves on 100 validation trials (seed 11) of these rows every 50
+# iterations from TEACHER_ITERS on and at the end (--eval_every), and the policy with the most safe landings there
 # (policy_best.pt) is the one evaluated.
 set -euo pipefail
 cd "$(dirname "$0")/.."
