@@ -247,17 +247,21 @@ def test_a_time_limited_soak_shares_the_time_among_its_scenarios_and_counts_only
     soak(num_envs=32, steps=1, scenarios=scenarios, device="cpu", fault_fraction=0.25, fault_rate=1.0,
          log=lambda m: None)
     builds = time.perf_counter() - t0
+    # each scenario's share (half the limit) holds both scenarios' builds and a step each, as the warm-up measured
+    # them on this machine, and 5 s more of steps: a slow machine whose builds eat a fixed share would leave the
+    # second scenario no step
+    limit = 10.0 + 2.0 * builds
     t0 = time.perf_counter()
     # fault_rate 1: every faulty env bursts at every step, so that a slow machine that fits only a step or two into
     # each share still injects (and must count) faults
     rep = soak(num_envs=32, steps=100_000, scenarios=scenarios, device="cpu", fault_fraction=0.25, fault_rate=1.0,
-               log=lambda m: None, time_limit_s=10.0)
+               log=lambda m: None, time_limit_s=limit)
     wall = time.perf_counter() - t0
     # one step past each share and the builds at most, and the report: seconds on a slow, loaded machine (the
     # 100,000 steps asked for would take hours)
-    assert wall < 10.0 + builds + 5.0, (wall, builds)
-    assert len(rep.steps_run) == 2 and all(0 < k < 100_000 for k in rep.steps_run), rep.steps_run
-    assert rep.env_steps == 32 * sum(rep.steps_run) and rep.time_limit_s == 10.0
+    assert wall < limit + builds + 5.0, (wall, builds, limit)
+    assert len(rep.steps_run) == 2 and all(0 < k < 100_000 for k in rep.steps_run), (rep.steps_run, builds, limit)
+    assert rep.env_steps == 32 * sum(rep.steps_run) and rep.time_limit_s == limit
     assert rep.faults_injected > 0 and rep.faults_counted == rep.faults_injected
     assert rep.faults_lost == rep.faults_not_reset == rep.leaked_nonfinite == rep.healthy_mismatches == 0
     with pytest.raises(ValueError, match="time_limit_s"):
