@@ -119,6 +119,15 @@ class SoftLandingRewardCfg:
     0.2 m by default) [1]. 0: the same bonus anywhere inside the radius. The paper's reward is flat near the target
     (``1 / (1 + d^2)`` loses 4 % at 0.2 m), so without it only the bonus's cliff at the landing radius asks for
     centring; a graded bonus pays for every centimetre (docs/task.md §4)."""
+    centring_bonus: float = 0.0
+    """Per-step bonus for being close to the deck target: ``+centring_bonus * exp(-|d|^2 / centring_radius^2)``
+    (|d|: distance to the target [m]), nearly 0 beyond twice ``centring_radius``. The paper's ``r_dist`` is flat
+    near the target (it loses 1 % at 0.1 m), so only the landing radius's edge asks for centring; this term pays for
+    every centimetre on the approach and at rest. It raises the per-step reward's maximum by ``centring_bonus``, so
+    with ``land_detect.end_episode`` raise ``rest_bonus`` by ``centring_bonus / (1 - gamma)`` (100 per unit for the
+    default agent), or ending a centred rest would pay less than hovering on (docs/task.md §4)."""
+    centring_radius: float = 0.1
+    """Width of ``centring_bonus``'s bell [m]: the bonus falls to 37 % at this distance from the target."""
     rest_bonus_safe_only: bool = False
     """Pay ``rest_bonus`` only when the landing it ends is safe (the condition of ``safe_landing_bonus``); False pays
     it for any landed UAV the detector stops. With False, ending an episode sooner discounts its value less, so a
@@ -132,13 +141,16 @@ class SoftLandingRewardCfg:
 
     def validate(self) -> None:
         for name in ("touchdown_penalty", "safe_landing_bonus", "approach_speed_penalty", "rest_bonus",
-                     "speed_envelope_gain"):
+                     "speed_envelope_gain", "centring_bonus"):
             v = getattr(self, name)
             if not (0.0 <= v <= 1e4):
                 raise ValueError(f"SoftLandingRewardCfg.{name} must be in [0, 1e4] (got {v})")
         if not (0.0 <= self.speed_envelope_slope <= 100.0):
             raise ValueError(f"SoftLandingRewardCfg.speed_envelope_slope must be in [0, 100] 1/s "
                              f"(got {self.speed_envelope_slope})")
+        if not (0.01 <= self.centring_radius <= 2.0):
+            raise ValueError(f"SoftLandingRewardCfg.centring_radius must be in [0.01, 2] m "
+                             f"(got {self.centring_radius})")
         if not (0.0 <= self.safe_landing_bonus_grade <= 1.0):
             raise ValueError(f"SoftLandingRewardCfg.safe_landing_bonus_grade must be in [0, 1] "
                              f"(got {self.safe_landing_bonus_grade})")
@@ -363,6 +375,8 @@ class LandingEnv(VecEnv):
         p.approach_speed_penalty = c.soft_landing.approach_speed_penalty
         p.envelope_gain = c.soft_landing.speed_envelope_gain
         p.envelope_slope = c.soft_landing.speed_envelope_slope
+        p.centring_bonus = c.soft_landing.centring_bonus
+        p.centring_inv_r2 = 1.0 / c.soft_landing.centring_radius ** 2
         p.settle_time = c.land_detect.settle_time
         p.settle_speed = c.land_detect.settle_speed
         return p

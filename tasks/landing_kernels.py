@@ -107,6 +107,8 @@ class TaskParams:
     approach_speed_penalty: float
     envelope_gain: float
     envelope_slope: float
+    centring_bonus: float
+    centring_inv_r2: float  # 1 / SoftLandingRewardCfg.centring_radius^2 [1/m^2]
     settle_time: float
     settle_speed: float
 
@@ -211,7 +213,8 @@ def step_kernel(
     when ``land_detect``; with ``land_end`` the episode ends there, terminated, and counts as stayed).
 
     The soft-landing reward divides R by ``1 + envelope_gain * max(0, |v - v_deck| - (safe_speed + envelope_slope
-    * |d|))`` and adds, every step, ``-approach_speed_penalty * |v - v_deck| / (1 + |d|^2)``, and once
+    * |d|))`` and adds, every step, ``-approach_speed_penalty * |v - v_deck| / (1 + |d|^2)`` and ``+centring_bonus *
+    exp(-|d|^2 / centring_radius^2)``, and once
     each ``-touchdown_penalty * max(0, v_td - reward_safe_speed)`` at the first deck contact, ``+safe_landing_bonus
     * (1 - bonus_grade * v_td / reward_safe_speed) * (1 - error_grade * e_td / landing_radius)`` (e_td: the
     distance to the target when the UAV first counted as landed) when the detector fires after a first contact
@@ -251,6 +254,7 @@ def step_kernel(
             excess = wp.max(0.0, rel_speed - (p.safe_speed + p.envelope_slope * dist))
             rew = rew / (1.0 + p.envelope_gain * excess)
             rew = rew - p.approach_speed_penalty * rel_speed / (1.0 + wp.dot(d, d))
+            rew = rew + p.centring_bonus * wp.exp(-wp.dot(d, d) * p.centring_inv_r2)
         rel_speed = wp.where(on_deck, rel_speed, 0.0)
         if (lt & LATCH_TOUCHED) != 0 and not on_deck:
             lt = lt | LATCH_LEFT_DECK

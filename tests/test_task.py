@@ -7,7 +7,7 @@ import pytest
 import torch
 import warp as wp
 
-from helpers import deck_target, hover, two_touchdowns
+from helpers import deck_target, drone_pose, hover, two_touchdowns
 from tasks import CRITIC_DIM, OBS_DIM, make_env
 from tasks.landing_kernels import TILT_PITCH, TILT_UP, YAW_ANGLE, YAW_RATE, landing_reward
 
@@ -426,6 +426,27 @@ def test_error_graded_safe_landing_bonus_falls_with_the_touchdown_error():
     for bad in (-0.1, 1.5):
         with pytest.raises(ValueError, match="safe_landing_bonus_error_grade"):
             make_env("mdp", num_envs=2, device="cpu", soft_landing={"safe_landing_bonus_error_grade": bad})
+
+
+def test_centring_bonus_pays_each_step_by_the_distance_to_the_target():
+    """``soft_landing.centring_bonus``: every step, the soft reward with the term minus the one without is
+    ``w * exp(-|d|^2 / r^2)`` with |d| the UAV's distance to the deck target after the step (nearly w for the
+    touchdown resting on the target, a quarter of it 12 cm off); bad values are rejected by name."""
+    w, r = 2.0, 0.1
+    kw = dict(reward="soft_landing", land_detect={"enabled": True})
+    act = torch.tensor([[-0.6] * 4, [-1.0] * 4])
+    for offset in (0.0, 0.12):
+        runs = [two_touchdowns(3.0, offset, soft_landing={"centring_bonus": b, "centring_radius": r}, **kw)
+                for b in (0.0, w)]
+        for _ in range(60):
+            r0, r1 = (env.step(act.clone())[1] for env in runs)
+            d = torch.as_tensor(drone_pose(runs[1].world)[:, :3]) - deck_target(runs[1])
+            assert torch.allclose(r1 - r0, w * torch.exp(-(d * d).sum(1) / r ** 2), atol=1e-4)
+        resting = (r1 - r0)[0].item()  # env 0 has come to rest on the deck
+        assert resting == pytest.approx(w * math.exp(-(offset / r) ** 2), rel=0.1, abs=0.02)
+    for bad in ({"centring_bonus": -1.0}, {"centring_radius": 0.0}, {"centring_radius": 5.0}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            make_env("mdp", num_envs=2, device="cpu", soft_landing=bad)
 
 
 def test_rest_bonus_safe_only_pays_the_rest_bonus_for_safe_landings_only():
