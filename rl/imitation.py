@@ -90,17 +90,17 @@ class ImitationCfg:
     (:attr:`uav_warp.control.planner.PlannerParams.join_descent`): where the actor flies, a UAV already under the
     hover point and on the deck axis is labelled with the descent from its own height, not with a climb back to
     the hover point that the teacher would fly itself (the actor seldom meets the teacher's settle condition).
-    Tried on the robust recipe: faster landings, but touchdowns too fast to be safe (docs/results.md §10)."""
+    Tried on the robust recipe: faster landings, but touchdowns too fast to be safe (docs/robust/README.md)."""
     teacher_join_speed: float = 0.0
     """With ``teacher_join_descent``: the planner's :attr:`~uav_warp.control.planner.PlannerParams.join_speed`
     [m/s], in [0, 5] (0: join the full profile mid-way; > 0: a profile of its own from the UAV's height, passing the
     deck at this speed). Tried at 0.3 on the robust recipe: more and faster landings, touchdowns still too fast to
-    be safe (docs/results.md §10)."""
+    be safe (docs/robust/README.md)."""
     teacher_join_speed_gain: float = 0.0
     """With ``teacher_join_speed`` > 0: the planner's :attr:`~uav_warp.control.planner.PlannerParams.join_speed_gain`
     [1/s], in [0, 10] (> 0: no descent profile; every descent label asks for the UAV's own height, falling at
     ``teacher_join_speed + teacher_join_speed_gain * h``, capped at 0.75 m/s, ``h`` its height above the deck [m]:
-    a label set by the state alone; docs/results.md §10)."""
+    a label set by the state alone; docs/robust/README.md)."""
 
     def validate(self) -> None:
         """``ValueError`` naming the field and its range."""

@@ -85,7 +85,7 @@ class SoftLandingRewardCfg:
     touchdown_penalty: float = 100.0
     """Penalty per m/s of speed relative to the deck above ``safe_touchdown_speed`` at the first deck contact. A crash
     onto the ground pays no such penalty, so a value far above the per-step reward a crash gives up teaches the
-    policy to crash (docs/results.md §10)."""
+    policy to crash (docs/robust/README.md)."""
     safe_landing_bonus: float = 200.0
     """Bonus when the land detector fires after a safe first contact (within ``safe_touchdown_speed`` and
     ``safe_touchdown_tilt``, landed, no break from the deck) — the reward of the safe-landing metric itself."""
@@ -137,7 +137,7 @@ class SoftLandingRewardCfg:
     """The touchdown speed relative to the deck [m/s] up to which the reward counts a first contact as safe (for
     ``safe_landing_bonus``) and above which ``touchdown_penalty`` applies. 0: the metric's ``safe_touchdown_speed``.
     A value below it asks the policy for a margin under the metric's threshold, so that the spread of its
-    touchdowns stays inside the metric's (docs/results.md §10)."""
+    touchdowns stays inside the metric's (docs/robust/README.md)."""
 
     def validate(self) -> None:
         for name in ("touchdown_penalty", "safe_landing_bonus", "approach_speed_penalty", "rest_bonus",
@@ -170,7 +170,7 @@ TASKS: dict[str, dict] = {
 """Named task variants as ``LandingEnvCfg`` overrides: ``paper`` (the reference task: Table 2) and ``soft_landing``
 (the soft-landing reward; the land detector cuts the motors and ends the episode; the episode's conditions in the
 critic; docs/task.md sections 4-5). ``end_episode`` was chosen over running on to the time-out on validation trials
-(seed 11): docs/results.md section 10."""
+(seed 11): docs/robust/README.md."""
 
 
 @dataclass
