@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 
 import pytest
 import torch
@@ -33,10 +34,12 @@ def _argv(log_dir, iterations: int = 2, evaluate: bool = True, extra=()) -> list
 
 @pytest.fixture(scope="module")
 def evaluated_run(tmp_path_factory):
-    """A landing policy fine-tuned for 2 iterations with an evaluation after each, and the same run without."""
+    """A landing policy fine-tuned for 2 iterations with an evaluation after each, and the same run without; both
+    save a training checkpoint every iteration (so that a test can resume the first)."""
     root = tmp_path_factory.mktemp("periodic_eval")
-    with_eval, _ = training.train(train.parse_args(_argv(root / "with")))
-    without, _ = training.train(train.parse_args(_argv(root / "without", evaluate=False)))
+    save = ["--agent", "save_interval=1"]
+    with_eval, _ = training.train(train.parse_args(_argv(root / "with", extra=save)))
+    without, _ = training.train(train.parse_args(_argv(root / "without", evaluate=False, extra=save)))
     return with_eval, without
 
 
@@ -79,9 +82,10 @@ def test_evaluations_change_nothing_in_the_training(evaluated_run):
     assert without["evaluation"] is None
 
 
-def test_a_resumed_run_keeps_its_earlier_evaluations(tmp_path):
+def test_a_resumed_run_keeps_its_earlier_evaluations(evaluated_run, tmp_path):
+    first, _ = evaluated_run
     log_dir = tmp_path / "run"
-    first, _ = training.train(train.parse_args(_argv(log_dir, iterations=2, extra=["--agent", "save_interval=1"])))
+    shutil.copytree(first["log_dir"], log_dir)  # resumed in a copy: the other tests read the original
     resumed, _ = training.train(train.parse_args(
         ["--resume", str(log_dir), "--max_iterations", "1", "--device", "cpu", "--num_envs", "32", "--algo", "rpo_full",
          "--episode_length_s", str(EPISODE_S), "--eval_every", "1", "--eval_trials", "8", "--eval_scenarios",
