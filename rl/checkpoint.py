@@ -15,8 +15,11 @@ from __future__ import annotations
 
 import json
 import os
+import pickle
+import re
 from typing import Any
 
+import numpy as np
 import torch
 from tensordict import TensorDict
 
@@ -94,13 +97,60 @@ def latest_checkpoint(log_dir: str) -> str:
     return os.path.join(log_dir, max(its)[1])
 
 
+RUN_POLICIES = ("policy_best.pt", "policy_small.pt")
+"""What a training run folder stands for, in order: its validation pick, else its final policy."""
+
+
+def policy_path(path: str) -> str:
+    """``path`` itself for a file; for a training run's folder its validation pick ``policy_best.pt``, else its
+    final ``policy_small.pt``, else its latest ``model_<it>.pt`` (:class:`CheckpointError` if it has none)."""
+    if not os.path.isdir(path):
+        return path
+    for name in RUN_POLICIES:
+        if os.path.isfile(os.path.join(path, name)):
+            return os.path.join(path, name)
+    try:
+        return latest_checkpoint(path)
+    except CheckpointError:
+        raise CheckpointError(f"{path}: a folder without {', '.join(RUN_POLICIES)} or model_<iteration>.pt; "
+                              f"expected {EXPECTED} or a training run's folder") from None
+
+
+def _numpy_array_globals() -> list:
+    """What pickling a numpy array references (the exact-resume state of a full checkpoint holds the env's buffers
+    and numpy's random state as arrays): the array and dtype types and numpy's array reconstructor. Loading them
+    builds arrays and nothing else."""
+    core = getattr(np, "_core", None) or np.core
+    return [np.ndarray, np.dtype, core.multiarray._reconstruct, type(np.dtype(np.uint32)), type(np.dtype(np.float32)),
+            type(np.dtype(np.int32)), type(np.dtype(np.uint8)), type(np.dtype(np.bool_)), type(np.dtype(np.int64)),
+            type(np.dtype(np.float64))]
+
+
+def safe_torch_load(path: str, map_location: str | torch.device = "cpu") -> Any:
+    """``torch.load(path, weights_only=True)``: tensors, numpy arrays and plain data (dicts, lists, numbers,
+    strings) only. A file whose pickle would call anything else (run code) is refused before it runs:
+    :class:`CheckpointError` naming the file and the refused global. Every checkpoint the project reads (``play
+    --checkpoint``, ``export --checkpoint``, ``train --init_from`` / ``--resume``, ``pick --incumbent``,
+    :func:`rl.evaluate.evaluate`) goes through here."""
+    try:
+        with torch.serialization.safe_globals(_numpy_array_globals()):
+            return torch.load(path, map_location=map_location, weights_only=True)
+    except pickle.UnpicklingError as e:
+        found = re.search(r"GLOBAL (\S+)", str(e))
+        what = f"it references {found.group(1).rstrip(',.')}" if found else "it holds objects other than tensors"
+        raise CheckpointError(f"{path}: refused: {what}, which loading would call; a checkpoint may hold tensors, "
+                              "numpy arrays and plain data only (torch.load weights_only=True)") from None
+
+
 def read_checkpoint_file(path: str, map_location: str | torch.device = "cpu") -> dict[str, Any]:
-    """``torch.load`` of a checkpoint file; :class:`CheckpointError` (one line naming the file) if it is missing,
-    unreadable, truncated or not a dict."""
+    """:func:`safe_torch_load` of a checkpoint file; :class:`CheckpointError` (one line naming the file) if it is
+    missing, unreadable, truncated, refused or not a dict."""
     if not os.path.isfile(path):
         raise CheckpointError(f"{path}: no such checkpoint file; expected {EXPECTED}")
     try:
-        raw = torch.load(path, map_location=map_location, weights_only=False)
+        raw = safe_torch_load(path, map_location=map_location)
+    except CheckpointError:
+        raise
     except Exception as e:  # noqa: BLE001 - torch raises many types for a corrupt file
         reason = " ".join(str(e).split())[:120] or type(e).__name__
         raise CheckpointError(f"{path}: not a readable checkpoint ({type(e).__name__}: {reason}); "
@@ -113,9 +163,11 @@ def read_checkpoint_file(path: str, map_location: str | torch.device = "cpu") ->
 def load_checkpoint(path: str, map_location: str | torch.device = "cpu") -> dict[str, Any]:
     """Load a full or small checkpoint into one dict.
 
-    Returns keys ``kind`` (``"small"``/``"full"``), ``actor_state_dict``, ``critic_state_dict``, ``agent_cfg``
-    and ``env_cfg`` (``None`` if unknown), ``iter``, ``path``, and ``raw`` (the loaded object).
+    ``path`` may be a training run's folder: its pick (:func:`policy_path`). Returns keys ``kind``
+    (``"small"``/``"full"``), ``actor_state_dict``, ``critic_state_dict``, ``agent_cfg`` and ``env_cfg`` (``None``
+    if unknown), ``iter``, ``path`` (the file read), and ``raw`` (the loaded object).
     """
+    path = policy_path(path)
     raw = read_checkpoint_file(path, map_location)
     if "actor_state_dict" not in raw:
         raise CheckpointError(f"{path}: not a policy checkpoint (no 'actor_state_dict'); expected {EXPECTED}")

@@ -44,6 +44,8 @@ import inspect
 from dataclasses import dataclass, field
 from typing import Any
 
+from uav_warp.config import apply_overrides
+
 ALGOS = ("ppo", "rpo", "rpo_critic", "rpo_lstm", "rpo_full")
 """Valid algorithm names, in ablation order; ``rpo_full`` is the reference method and the default."""
 
@@ -202,10 +204,16 @@ class AlgorithmCfg:
     """rsl_rl's bf16 autocast of the update's forward pass and losses (a speed option; it changes the arithmetic,
     see docs/benchmarks.md)."""
 
+    optimizer: str = "adam"
+    """rsl_rl's optimizer: ``adam`` (default), ``adamw``, ``sgd`` or ``rmsprop``. Emitted only when not ``adam``
+    (rsl_rl's own default), so that configs stored before this field existed read the same."""
+
     def to_dict(self) -> dict[str, Any]:
         d = _as_dict(self)
         if self.class_name == "PPO":
             d.pop("rpo_alpha")
+        if self.optimizer == "adam":
+            d.pop("optimizer")
         return d
 
 
@@ -326,59 +334,37 @@ def agent_cfg(algo: str = DEFAULT_ALGO) -> AgentCfg:
     return AgentCfg(algo=algo, obs_groups=asymmetric, actor=_recurrent_actor_cfg(RPO_DIST))  # rpo_full
 
 
-def _kind(value) -> str | None:
-    """The JSON kind an override must match: int, number, bool, str, list, dict (None: anything goes)."""
-    if isinstance(value, bool):
-        return "bool"
-    if isinstance(value, int):
-        return "int"
-    if isinstance(value, float):
-        return "number"
-    if isinstance(value, str):
-        return "str"
-    if isinstance(value, (list, tuple)):
-        return "list"
-    if isinstance(value, dict):
-        return "dict"
-    return None
-
-
-def _deep_update(base: dict, update: dict, path: str) -> dict:
-    """Merge ``update`` into ``base``; a value whose kind differs from the default's raises ``ValueError`` naming the
-    dotted key (keys new to ``base`` and defaults of None are left to the class-argument check)."""
-    for key, value in update.items():
-        if isinstance(value, dict) and isinstance(base.get(key), dict) and key != "obs_groups":
-            _deep_update(base[key], value, f"{path}{key}.")
-            continue
-        want = _kind(base.get(key))
-        got = _kind(value)
-        ok = got == want or (want == "number" and got == "int") or (want == "str" and value is None)
-        if want is not None and key != "logger" and not ok:
-            raise ValueError(f"{path}{key}: expected {'a ' if want in ('list', 'dict') else ''}{want}, got "
-                             f"{value!r} ({type(value).__name__})")
-        base[key] = copy.deepcopy(value)
-    return base
-
-
 def make_agent_cfg(algo: str = DEFAULT_ALGO, **overrides: Any) -> dict[str, Any]:
     """rsl_rl runner config dict for ``algo`` with optional overrides.
 
-    Overrides are top-level keys of the dict (``max_iterations=100``, ``num_steps_per_env=8``, ``seed=1``,
-    ``logger={...}``); dict-valued ones are merged recursively into the defaults, e.g.
+    Overrides are :class:`AgentCfg` fields (``max_iterations=100``, ``num_steps_per_env=8``, ``seed=1``,
+    ``logger={...}``); nested configs take a dict of their own fields, merged onto the defaults, e.g.
     ``algorithm={"rpo_alpha": 0.3}``, ``actor={"hidden_dims": [64, 64]}``,
-    ``actor={"distribution_cfg": {"init_std": 1.0}}``. ``obs_groups`` is replaced, not merged.
-    An unknown algo or top-level key raises ``ValueError`` naming the valid ones.
+    ``actor={"distribution_cfg": {"init_std": 1.0}}``. ``obs_groups`` is replaced, not merged. They resolve through
+    :func:`uav_warp.config.apply_overrides`, the engine of every configuration: an unknown algo, key or a value of the
+    wrong type raises ``ValueError`` naming the dotted key.
     """
-    cfg = agent_cfg(algo).to_dict()
-    unknown = sorted(set(overrides) - set(cfg))
-    if unknown:
-        raise ValueError(f"unknown agent config keys {unknown}; valid keys: {', '.join(sorted(cfg))}")
-    cfg = _deep_update(cfg, overrides, "")
-    if cfg["torch_compile_mode"] not in COMPILE_MODES:
-        raise ValueError(f"torch_compile_mode: expected one of {COMPILE_MODES}, got {cfg['torch_compile_mode']!r}")
-    check_class_kwargs(cfg)
-    return cfg
+    cfg = apply_overrides(agent_cfg(algo), overrides)
+    for name in ("actor", "critic"):
+        model = getattr(cfg, name)
+        given = sorted(k for k in overrides.get(name, {}) if k.startswith("rnn_"))
+        if given and model.class_name != "RNNModel":
+            raise ValueError(f"{name}.{given[0]}: only an RNNModel {name} has it ({name}.class_name is "
+                             f"{model.class_name!r})")
+    if "rpo_alpha" in overrides.get("algorithm", {}) and cfg.algorithm.class_name == "PPO":
+        raise ValueError("algorithm.rpo_alpha: only RPO has it (algorithm.class_name is 'PPO')")
+    if cfg.torch_compile_mode not in COMPILE_MODES:
+        raise ValueError(f"torch_compile_mode: expected one of {COMPILE_MODES}, got {cfg.torch_compile_mode!r}")
+    if cfg.algorithm.optimizer not in OPTIMIZERS:
+        raise ValueError(f"algorithm.optimizer: expected one of {', '.join(OPTIMIZERS)}, "
+                         f"got {cfg.algorithm.optimizer!r}")
+    out = cfg.to_dict()
+    check_class_kwargs(out)
+    return out
 
+
+OPTIMIZERS = ("adam", "adamw", "sgd", "rmsprop")
+"""``algorithm.optimizer`` values rsl_rl's PPO builds."""
 
 COMPILE_MODES = (None, "default", "max-autotune-no-cudagraphs")
 """``torch_compile_mode`` values rsl_rl accepts (its CUDA-graph modes are rejected by rsl_rl itself)."""

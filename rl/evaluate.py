@@ -167,7 +167,7 @@ def evaluate(
     apply_overrides(LandingEnvCfg(), overrides)  # a wrong key or type fails before any env is built
     result: dict[str, Any] = {
         "scenarios": {},
-        "checkpoint": ckpt["path"] if isinstance(checkpoint, dict) else checkpoint,
+        "checkpoint": ckpt["path"] if controller == "policy" else checkpoint,  # the file read (a run folder's pick)
         "controller": controller,
         "seed": seed,
         "trials": trials,

@@ -46,6 +46,7 @@ from rsl_rl.utils import unpad_trajectories
 
 from rl.env_wrapper import VecEnvWrapper
 from rl.runner import detached_copy
+from uav_warp.config import apply_overrides
 from uav_warp.control.planner import PlannerParams
 
 TEACHER_GROUP = "teacher"
@@ -151,12 +152,11 @@ class ImitationCfg:
 
 
 def imitation_cfg(teacher: str, **overrides: Any) -> ImitationCfg:
-    """An :class:`ImitationCfg` for ``teacher`` with field overrides; ``ValueError`` naming a bad one."""
-    names = {f.name for f in dataclasses.fields(ImitationCfg)} - {"teacher"}
-    unknown = sorted(set(overrides) - names)
-    if unknown:
-        raise ValueError(f"unknown field(s) {unknown}; valid: {', '.join(sorted(names))}")
-    cfg = ImitationCfg(teacher=teacher, **overrides)
+    """An :class:`ImitationCfg` for ``teacher`` with field overrides, through the typed engine of every
+    configuration (:func:`uav_warp.config.apply_overrides`); ``ValueError`` naming a bad field."""
+    if "teacher" in overrides:
+        raise ValueError("teacher: set by the teacher argument (--teacher), not as a field")
+    cfg = apply_overrides(ImitationCfg(teacher=teacher), overrides)
     cfg.validate()
     return cfg
 

@@ -18,6 +18,7 @@ import numpy as np
 import torch
 from rsl_rl.runners import OnPolicyRunner
 
+from rl.checkpoint import read_checkpoint_file
 from uav_warp.atomic import atomic_path
 
 RESUME_KEY = "resume"
@@ -53,7 +54,7 @@ class LandingRunner(OnPolicyRunner):
         self.logger.save_model(path, self.current_learning_iteration)
 
     def load(self, path: str, load_cfg: dict | None = None, strict: bool = True, map_location: str | None = None):
-        loaded = torch.load(path, weights_only=False, map_location=map_location)
+        loaded = read_checkpoint_file(path, map_location=map_location)  # weights_only: no code runs
         if self.alg.load(loaded, load_cfg, strict):
             # ``iter`` is the last complete iteration (rsl_rl saves after an iteration's update): continue with the
             # next one, whether or not the env and random states are restored below.

@@ -37,10 +37,11 @@ import numpy as np
 import torch
 
 from rl.checkpoint import SMALL_FORMAT, CheckpointError, load_checkpoint, read_checkpoint_file, save_small_checkpoint
-from rl.configs import DEFAULT_ALGO, make_agent_cfg
+from rl.configs import DEFAULT_ALGO
 from rl.curriculum import CurriculumCfg, apply_stages_until, attach_curriculum
 from rl.episode_stats import LandingStatsEnv
 from rl.periodic_eval import EvalCfg, PeriodicEvaluator
+from rl.recipes import resolved_config
 from rl.imitation import (ImitationCfg, TeacherLabelEnv, clone_teacher, freeze_actor_during_warmup,
                           keep_imitation_in_rl, set_action_std)
 from uav_warp import atomic
@@ -56,6 +57,10 @@ class TrainOptions:
     algo: str = DEFAULT_ALGO
     scenario: str = "mdp"
     max_iterations: int = 500
+    recipe: str | None = None
+    """Name of the :mod:`rl.recipes` recipe these options came from (None: assembled by hand); recorded only."""
+    task: str = "paper"
+    """Task variant of ``tasks.landing.TASKS`` whose overrides ``env_overrides`` start from; recorded only."""
     seed: int = 0
     device: str = "cpu"
     run_name: str = ""
@@ -193,17 +198,16 @@ def _init_from(runner, path: str) -> None:
 def make_runner(args: TrainOptions, log_dir: str | None, logger_cfg: Any = "tensorboard"):
     """The env, agent config and :class:`rl.runner.LandingRunner` of a run (``log_dir=None``: no log writer);
     returns ``(runner, env, agent_cfg)``. The actor's initial mean is the env's hover command unless overridden."""
+    from rl.recipes import resolve_agent_cfg
     from rl.runner import LandingRunner
     from rl.speed import apply_speed_options
 
-    overrides = args.agent_overrides
-    agent_cfg = make_agent_cfg(args.algo, **overrides)
-    agent_cfg.update(max_iterations=args.max_iterations, seed=args.seed, run_name=args.run_name, logger=logger_cfg)
     env = make_training_env(args)
-    dist_over = overrides.get("actor", {}).get("distribution_cfg", {})
-    q = getattr(env.cfg, "quadrotor", None)
-    if q is not None and "init_mean" not in dist_over and "init_mean" in agent_cfg["actor"].get("distribution_cfg", {}):
-        agent_cfg["actor"]["distribution_cfg"]["init_mean"] = q.hover_action
+    try:
+        agent_cfg = resolve_agent_cfg(args, env.cfg)
+    except ValueError as e:
+        raise TrainError(f"--agent {e}") from None
+    agent_cfg["logger"] = logger_cfg
     rollout_env = env
     if args.imitation is not None and args.imitation.rl_coef > 0.0:
         # the teacher labels the RL rollouts
@@ -250,6 +254,7 @@ def train(args: TrainOptions):
     if dist["is_main"]:
         write_json(os.path.join(log_dir, "params", "env.json"), env_cfg)
         write_json(os.path.join(log_dir, "params", "agent.json"), runner.cfg)
+        write_json(os.path.join(log_dir, "params", "config.json"), resolved_config(args))
 
     imitation = None
     if args.imitation is not None:
@@ -326,6 +331,7 @@ def train(args: TrainOptions):
     stats = stats_env.summary(last=10)
     final = stats["final"]
     summary = {
+        "recipe": args.recipe,
         "algo": args.algo,
         "scenario": args.scenario,
         "num_envs": env.num_envs,

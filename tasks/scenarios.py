@@ -192,9 +192,8 @@ def default_device() -> str:
     return "cuda:0" if torch.cuda.is_available() else "cpu"
 
 
-def make_env(scenario: str = "mdp", num_envs: int = 4096, device: str | None = None, seed: int = 0,
-             **overrides) -> LandingEnv:
-    """Build a :class:`LandingEnv` for a named scenario.
+def make_env_cfg(scenario: str = "mdp", num_envs: int = 4096, seed: int = 0, **overrides) -> LandingEnvCfg:
+    """The :class:`LandingEnvCfg` that :func:`make_env` builds (validated; no env is built).
 
     ``overrides`` are :class:`LandingEnvCfg` fields (e.g. ``episode_length_s=10.0``, ``trajectory_set="heldout"``);
     nested configurations take a dict of their own fields or an instance (``sim={"solver": "mujoco"}``,
@@ -206,10 +205,19 @@ def make_env(scenario: str = "mdp", num_envs: int = 4096, device: str | None = N
     if not isinstance(scenario, str):
         raise ConfigError(f"scenario: expected str, got {scenario!r} ({type(scenario).__name__})")
     sc = scenario_cfg(scenario)
+    overrides = dict(overrides)
     for key in ("sensors", "dynamics", "wind"):
         base = getattr(sc, key)
         if isinstance(overrides.get(key), dict):
             base = apply_overrides(base, overrides.pop(key), prefix=f"{key}.")
         overrides.setdefault(key, base)
     cfg = apply_overrides(LandingEnvCfg(), {"num_envs": num_envs, "seed": seed, "scenario": scenario, **overrides})
-    return LandingEnv(cfg, device=device or default_device())
+    cfg.validate()
+    return cfg
+
+
+def make_env(scenario: str = "mdp", num_envs: int = 4096, device: str | None = None, seed: int = 0,
+             **overrides) -> LandingEnv:
+    """Build a :class:`LandingEnv` for a named scenario on ``device`` (default: ``cuda:0`` if available, else
+    ``cpu``); ``scenario``, ``num_envs``, ``seed`` and ``overrides`` as :func:`make_env_cfg`."""
+    return LandingEnv(make_env_cfg(scenario, num_envs, seed, **overrides), device=device or default_device())

@@ -8,6 +8,11 @@ from uav_warp.params import default_husky, default_quadrotor
 from uav_warp.trajectories import training_library
 from uav_warp.world import SimCfg, World
 
+PAPER_RUN = ["--recipe", "paper", "--eval_every", "0"]
+"""``uav-warp-train`` options of a bare RL run: the paper recipe without its validation (in a tiny test run the
+validation trials would take most of the time)."""
+
+
 def make_world(num_envs=2, quad=None, sim=None, traj_ids=None, dynamics=None, wind=None, seed=0):
     quad = quad or default_quadrotor()
     w = World(num_envs, "cpu", training_library().to_device("cpu"), quad, default_husky(), sim or SimCfg(),

@@ -34,6 +34,9 @@ def bad_files(tmp_path_factory):
 
 
 # (program, argv, text the one-line error must contain); "{bad}" is the folder of bad files
+BC = ["--recipe", "paper", "--teacher", "lee_ekf:gated", "--bc"]
+"""A paper-recipe run with a teacher, then its ``--bc`` items."""
+
 CASES = [
     (train, ["--num_envs", "0"], "--num_envs"),
     (train, ["--num_envs", "four"], "--num_envs"),
@@ -54,29 +57,36 @@ CASES = [
     (train, ["--env", "quadrotor.mass=heavy"], "quadrotor.mass"),
     (train, ["--env", "quadrotor.masss=2.0"], "quadrotor"),
     (train, ["--env", "noequals"], "--env"),
-    (train, ["--bc", "iterations=5"], "--bc"),
+    (train, ["--recipe", "paper", "--bc", "iterations=5"], "--bc"),
+    (train, ["--teacher", "none", "--bc", "rl_coef=1"], "--bc"),
+    (train, ["--recipe", "fast"], "--recipe"),
+    (train, ["--recipe", "paper", "--curriculum", "5:soft_landing.rest_bonus=1"], "--curriculum"),
+    (train, ["--curriculum", "none", "--curriculum_warmup", "3"], "--curriculum_warmup"),
+    (train, ["--curriculum", "five:soft_landing.rest_bonus=1"], "--curriculum"),
+    (train, ["--eval_scenarios", "fog"], "--eval_scenarios"),
+    (train, ["--recipe", "paper", "--eval_every", "0", "--eval_seed", "3"], "--eval_seed"),
     (train, ["--teacher", "policy"], "--teacher"),
     (train, ["--teacher", "autopilot"], "--teacher"),
-    (train, ["--teacher", "lee_ekf:gated", "--bc", "iterations=-1"], "--bc"),
-    (train, ["--teacher", "lee_ekf:gated", "--bc", "iterations=0"], "--bc"),  # neither cloning nor an RL term
-    (train, ["--teacher", "lee_ekf:gated", "--bc", "rl_coef=-1"], "--bc"),
-    (train, ["--teacher", "lee_ekf:gated", "--bc", "rl_coef=abc"], "--bc"),
-    (train, ["--teacher", "lee_ekf:gated", "--bc", "rl_coef_decay_iterations=-2"], "--bc"),
-    (train, ["--teacher", "lee_ekf:gated", "--bc", "iterations=2.5"], "--bc"),
-    (train, ["--teacher", "lee_ekf:gated", "--bc", "epochs=0"], "--bc"),
-    (train, ["--teacher", "lee_ekf:gated", "--bc", "learning_rate=0"], "--bc"),
-    (train, ["--teacher", "lee_ekf:gated", "--bc", "action_std=5"], "--bc"),
-    (train, ["--teacher", "lee_ekf:gated", "--bc", "teacher_join_descent=maybe"], "--bc"),
-    (train, ["--teacher", "lee_ekf:gated", "--bc", "teacher_join_descent=true", "teacher_join_speed=9"], "--bc"),
-    (train, ["--teacher", "lee_ekf:gated", "--bc", "teacher_join_speed=0.3"], "--bc"),
-    (train, ["--teacher", "lee_ekf:gated", "--bc", "teacher_join_descent=true", "teacher_join_speed=0.2",
+    (train, [*BC, "iterations=-1"], "--bc"),
+    (train, [*BC, "iterations=0"], "--bc"),  # neither cloning nor an RL term
+    (train, [*BC, "rl_coef=-1"], "--bc"),
+    (train, [*BC, "rl_coef=abc"], "--bc"),
+    (train, [*BC, "rl_coef_decay_iterations=-2"], "--bc"),
+    (train, [*BC, "iterations=2.5"], "--bc"),
+    (train, [*BC, "epochs=0"], "--bc"),
+    (train, [*BC, "learning_rate=0"], "--bc"),
+    (train, [*BC, "action_std=5"], "--bc"),
+    (train, [*BC, "teacher_join_descent=maybe"], "--bc"),
+    (train, [*BC, "teacher_join_descent=true", "teacher_join_speed=9"], "--bc"),
+    (train, [*BC, "teacher_join_speed=0.3"], "--bc"),
+    (train, [*BC, "teacher_join_descent=true", "teacher_join_speed=0.2",
              "teacher_join_speed_gain=-1"], "--bc"),
-    (train, ["--teacher", "lee_ekf:gated", "--bc", "teacher_join_descent=true", "teacher_join_speed_gain=0.5"], "--bc"),
-    (train, ["--teacher", "lee_ekf:gated", "--bc", "critic_warmup=-1"], "--bc"),
-    (train, ["--teacher", "lee_ekf:gated", "--bc", "teacher_share_final=1.5"], "--bc"),
-    (train, ["--teacher", "lee_ekf:gated", "--bc", "teacher_decay_iterations=-3"], "--bc"),
-    (train, ["--teacher", "lee_ekf:gated", "--bc", "iteratons=5"], "--bc"),
-    (train, ["--teacher", "lee_ekf:gated", "--bc", "noequals"], "--bc"),
+    (train, [*BC, "teacher_join_descent=true", "teacher_join_speed_gain=0.5"], "--bc"),
+    (train, [*BC, "critic_warmup=-1"], "--bc"),
+    (train, [*BC, "teacher_share_final=1.5"], "--bc"),
+    (train, [*BC, "teacher_decay_iterations=-3"], "--bc"),
+    (train, [*BC, "iteratons=5"], "--bc"),
+    (train, [*BC, "noequals"], "--bc"),
     (train, ["--agent", "algorithm.gama=0.9"], "--agent"),
     (train, ["--agent", "actor.hidden_dims=64"], "actor.hidden_dims"),
     (train, ["--agent", "algorithm.learning_rate=abc"], "algorithm.learning_rate"),
@@ -145,6 +155,8 @@ CASES = [
                                                             for c in CASES])
 def test_cli_bad_input_is_one_line_naming_the_option(program, argv, text, bad_files, capsys):
     argv = [a.replace("{bad}", str(bad_files)) for a in argv]
+    if program is train:
+        argv.append("--print_config")  # a case that parses fails at once instead of training
     with pytest.raises(SystemExit) as exc:
         program.main(argv)
     assert exc.value.code == 2
@@ -173,7 +185,7 @@ def test_a_missing_cuda_device_names_the_visible_ones(monkeypatch, capsys):
     ({"sim": {"solver": 3}}, "sim.solver: expected str"),
     ({"sim": {"substeps": 3}}, "SimCfg.substeps must be an even integer"),
     ({"quadrotor": {"mass": -1.0}}, "QuadrotorParams.mass"),
-    ({"quadrotor": {"mas": 2.0}}, "quadrotor.'mas'"),
+    ({"quadrotor": {"mas": 2.0}}, "'quadrotor.mas'"),
     ({"sensors": {"flicker_p": 1.5}}, "SensorCfg.flicker_p"),
     ({"spawn_radiuss": 1.0}, "spawn_radiuss"),
     ({"num_envs": 0}, "num_envs must be >= 1"),
@@ -188,9 +200,10 @@ def test_make_env_rejects_wrong_types_and_ranges_naming_the_field(kwargs, text):
 
 @pytest.mark.parametrize("overrides, text", [
     ({"actor": {"hidden_dims": 64}}, "actor.hidden_dims: expected a list"),
-    ({"algorithm": {"learning_rate": "abc"}}, "algorithm.learning_rate: expected number"),
+    ({"algorithm": {"learning_rate": "abc"}}, "algorithm.learning_rate: expected float"),
     ({"algorithm": {"gama": 0.9}}, "gama"),
-    ({"policy": {}}, "unknown agent config keys ['policy']"),
+    ({"policy": {}}, "unknown AgentCfg option 'policy'"),
+    ({"algorithm": {"optimizer": "lbfgs"}}, "algorithm.optimizer: expected one of adam, adamw, sgd, rmsprop"),
 ])
 def test_agent_config_rejects_wrong_types_and_names(overrides, text):
     with pytest.raises(ValueError, match=None) as exc:

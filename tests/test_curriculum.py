@@ -8,14 +8,15 @@ import torch
 
 from rl import training
 from rl.cli import train
+from helpers import PAPER_RUN
 
 STAGE = ["--curriculum", "2:soft_landing.safe_landing_bonus=800", "--curriculum_warmup", "1"]
 
 
 def _train(tmp, name, iters, extra=(), resume=None):
-    argv = ["--num_envs", "16", "--algo", "rpo_full", "--task", "soft_landing", "--max_iterations", str(iters),
-            "--seed", "3", "--device", "cpu", "--episode_length_s", "0.5", "--log_dir", str(tmp / name),
-            *extra, "--agent", "save_interval=1"]
+    argv = [*PAPER_RUN, "--num_envs", "16", "--algo", "rpo_full", "--task", "soft_landing",
+            "--max_iterations", str(iters), "--seed", "3", "--device", "cpu", "--episode_length_s", "0.5",
+            "--log_dir", str(tmp / name), *extra, "--agent", "save_interval=1"]
     if resume:
         argv += ["--resume", str(resume)]
     return training.train(train.parse_args(argv))
@@ -81,7 +82,7 @@ def test_a_run_resumed_across_a_stage_ends_bit_identical_to_an_uninterrupted_one
 ])
 def test_bad_curriculum_options_exit_naming_the_option(argv, message, capsys):
     with pytest.raises(SystemExit) as e:
-        train.parse_args(argv + ["--device", "cpu"])
+        train.parse_args(PAPER_RUN + argv + ["--device", "cpu"])
     assert e.value.code == 2
     err = capsys.readouterr().err
     assert message in err and "--curriculum" in err and len(err.strip().splitlines()) == 1

@@ -9,6 +9,7 @@ import math
 import pytest
 import torch
 
+from helpers import PAPER_RUN
 from rl.imitation import ImitationCfg, clone_teacher, freeze_actor_during_warmup, sequence_means
 from rl.training import TrainOptions, make_runner, seed_everything
 
@@ -83,7 +84,7 @@ def test_train_with_a_teacher_records_the_cloning(tmp_path):
     from rl.cli import train
 
     log = tmp_path / "run"
-    code = train.main(["--num_envs", "8", "--max_iterations", "2", "--device", "cpu", "--log_dir", str(log),
+    code = train.main([*PAPER_RUN, "--num_envs", "8", "--max_iterations", "2", "--device", "cpu", "--log_dir", str(log),
                        "--teacher", "lee_ekf:gated", "--bc", "iterations=2", "steps_per_iteration=16",
                        "critic_warmup=1", "action_std=0.25"])
     assert code == 0

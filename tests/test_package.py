@@ -60,8 +60,10 @@ for _ in range(3):
 assert obs["policy"].shape == (2, 13) and torch.isfinite(rew).all()
 from rl.cli import export_usd, play, train
 assert train.main(["--num_envs", "8", "--max_iterations", "1", "--episode_length_s", "0.2", "--device", "cpu",
-                   "--log_dir", "run"]) == 0
-assert os.path.isfile("run/policy_small.pt") and os.path.isfile("run/summary.json")
+                   "--bc", "iterations=1", "steps_per_iteration=4", "--eval_trials", "2", "--log_dir", "run"]) == 0
+assert os.path.isfile("run/policy_best.pt") and os.path.isfile("run/summary.json")  # the default recipe's pick
+assert play.main(["--checkpoint", "run", "--trials", "2", "--device", "cpu", "--quiet"])["scenarios"]["mdp"]
+assert os.path.isfile("run/play/play.json")
 result = play.main(["--checkpoint", ckpt, "--trials", "2", "--seed", "1", "--device", "cpu", "--episode_length_s",
                     "0.3", "--out", "eval", "--quiet", "--usd", "eval/roll.usda", "--usd_envs", "1"])
 assert result["scenarios"]["mdp"]["trials"] == 2

@@ -14,6 +14,7 @@ from rl import training
 from rl.checkpoint import load_checkpoint
 from rl.cli import train
 from rl.periodic_eval import EvalCfg, PeriodicEvaluator
+from helpers import PAPER_RUN
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 EPISODE_S = 6.0
@@ -23,7 +24,7 @@ pytestmark = pytest.mark.usefixtures("single_torch_thread")
 
 
 def _argv(log_dir, iterations: int = 2, evaluate: bool = True, extra=()) -> list[str]:
-    argv = ["--num_envs", "32", "--algo", "rpo_full", "--max_iterations", str(iterations), "--seed", "0",
+    argv = [*PAPER_RUN, "--num_envs", "32", "--algo", "rpo_full", "--max_iterations", str(iterations), "--seed", "0",
             "--device", "cpu", "--episode_length_s", str(EPISODE_S), "--log_dir", str(log_dir),
             "--init_from", os.path.join(ROOT, "checkpoints", "rpo_full_mdp.pt"), *extra]
     if evaluate:
@@ -87,9 +88,9 @@ def test_a_resumed_run_keeps_its_earlier_evaluations(evaluated_run, tmp_path):
     log_dir = tmp_path / "run"
     shutil.copytree(first["log_dir"], log_dir)  # resumed in a copy: the other tests read the original
     resumed, _ = training.train(train.parse_args(
-        ["--resume", str(log_dir), "--max_iterations", "1", "--device", "cpu", "--num_envs", "32", "--algo", "rpo_full",
-         "--episode_length_s", str(EPISODE_S), "--eval_every", "1", "--eval_trials", "8", "--eval_scenarios",
-         ",".join(SCENARIOS), "--eval_metric", "safe_landings"]))
+        [*PAPER_RUN, "--resume", str(log_dir), "--max_iterations", "1", "--device", "cpu", "--num_envs", "32",
+         "--algo", "rpo_full", "--episode_length_s", str(EPISODE_S), "--eval_every", "1", "--eval_trials", "8",
+         "--eval_scenarios", ",".join(SCENARIOS), "--eval_metric", "safe_landings"]))
     its = [r["iteration"] for r in resumed["evaluation"]["records"]]
     assert its == [0, 1, 2]
     assert resumed["evaluation"]["records"][:2] == json.loads(json.dumps(first["evaluation"]["records"]))
@@ -107,7 +108,7 @@ def test_a_resumed_run_keeps_its_earlier_evaluations(evaluated_run, tmp_path):
 ])
 def test_bad_evaluation_options_name_the_option(capsys, argv, option):
     with pytest.raises(SystemExit) as exc:
-        train.parse_args(argv)
+        train.parse_args(PAPER_RUN + argv)
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert option in err.strip().splitlines()[-1]

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 
+from helpers import PAPER_RUN
 from tasks import make_env
 
 
@@ -111,7 +112,8 @@ def _train(tmp, name, iters, algo, resume=None):
 
     from rl import training
 
-    argv = ["--num_envs", "16", "--algo", algo, "--max_iterations", str(iters), "--seed", "3", "--device", "cpu",
+    argv = [*PAPER_RUN, "--num_envs", "16", "--algo", algo, "--max_iterations", str(iters), "--seed", "3",
+            "--device", "cpu",
             "--episode_length_s", "0.5", "--log_dir", str(tmp / name), "--agent", "save_interval=1"]
     if resume:
         argv += ["--resume", str(resume)]
@@ -188,7 +190,8 @@ def test_a_training_killed_while_writing_checkpoints_resumes_from_the_last_compl
 
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     log = tmp_path / "run"
-    cmd = [sys.executable, os.path.join(root, "tools", "train.py"), "--num_envs", "16", "--algo", "rpo", "--seed", "3",
+    cmd = [sys.executable, os.path.join(root, "tools", "train.py"), *PAPER_RUN, "--num_envs", "16", "--algo", "rpo",
+           "--seed", "3",
            "--max_iterations", "10000", "--device", "cpu", "--episode_length_s", "0.5", "--log_dir", str(log),
            "--agent", "save_interval=1"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from helpers import collect_rollout
+from helpers import PAPER_RUN, collect_rollout
 from rl.configs import make_agent_cfg
 from rl.training import TrainOptions, make_runner
 
@@ -163,7 +163,8 @@ def test_recurrent_batches_once_trains_the_same_weights_as_rsl_rls_generator(tmp
 
     weights = []
     for once in ("true", "false"):
-        argv = ["--num_envs", "16", "--algo", "rpo_full", "--max_iterations", "2", "--seed", "3", "--device", "cpu",
+        argv = [*PAPER_RUN, "--num_envs", "16", "--algo", "rpo_full", "--max_iterations", "2", "--seed", "3",
+                "--device", "cpu",
                 "--episode_length_s", "0.5", "--log_dir", str(tmp_path / once), "--agent",
                 f"recurrent_batches_once={once}"]
         _, runner = training.train(train.parse_args(argv))

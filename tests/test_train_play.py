@@ -34,6 +34,8 @@ from rl import selection, training
 from rl.cli import common, pick_checkpoint, play, train
 from tasks.evaluation import failure_table, per_trial_rows, trial_metrics, wilson_interval
 
+from helpers import PAPER_RUN
+
 EPISODE_S = "2.0"
 
 
@@ -42,7 +44,7 @@ pytestmark = pytest.mark.usefixtures("single_torch_thread")
 
 def train_summary(argv: list[str]) -> dict:
     """Train in-process with the CLI's options; the run's summary."""
-    summary, _ = training.train(train.parse_args(argv))
+    summary, _ = training.train(train.parse_args(PAPER_RUN + argv))
     return summary
 
 
@@ -69,8 +71,8 @@ def test_train_rejects_invalid_options(capsys, argv, option):
 
 def test_train_rejects_unknown_env_option(tmp_path, capsys):
     with pytest.raises(SystemExit):
-        train.parse_args(["--num_envs", "2", "--env", "spawn_radiuss=1", "--log_dir", str(tmp_path), "--device",
-                          "cpu", "--max_iterations", "0"])
+        train.parse_args([*PAPER_RUN, "--num_envs", "2", "--env", "spawn_radiuss=1", "--log_dir", str(tmp_path),
+                          "--device", "cpu", "--max_iterations", "0"])
     assert "--env" in capsys.readouterr().err
 
 
@@ -95,11 +97,11 @@ def test_override_parsing():
 
 
 def test_task_option_sets_the_variant_and_env_overrides_apply_on_top():
-    opts = train.parse_args(["--task", "soft_landing", "--env", "land_detect.end_episode=false"])
+    opts = train.parse_args(["--recipe", "paper", "--task", "soft_landing", "--env", "land_detect.end_episode=false"])
     env = opts.env_overrides
     assert env["reward"] == "soft_landing" and env["privileged_critic"] is True
     assert env["land_detect"] == {"enabled": True, "end_episode": False}
-    assert train.parse_args([]).env_overrides == {}
+    assert train.parse_args(["--recipe", "paper"]).env_overrides == {}
 
 
 def test_wilson_interval():
@@ -177,7 +179,7 @@ class _FakeTask(VecEnv):
 def test_train_pipeline_learns_fake_task(tmp_path, monkeypatch):
     monkeypatch.setattr(tasks, "make_env", lambda **kw: _FakeTask(**kw))
     summary, _ = training.train(train.parse_args([
-        "--num_envs", "64", "--algo", "rpo", "--max_iterations", "40", "--seed", "1", "--device", "cpu",
+        *PAPER_RUN, "--num_envs", "64", "--algo", "rpo", "--max_iterations", "40", "--seed", "1", "--device", "cpu",
         "--log_dir", str(tmp_path / "fake"), "--agent", "actor.hidden_dims=[64,64]", "critic.hidden_dims=[64,64]"]))
     assert summary["iterations"] == 40 and summary["env_steps"] == 64 * 16 * 40
     first, last = summary["mean_step_reward_first"], summary["mean_step_reward_last"]
@@ -190,7 +192,7 @@ def test_train_pipeline_learns_fake_task(tmp_path, monkeypatch):
 def trained(tmp_path_factory):
     """rpo, 256 envs, 2 s episodes, 12 iterations on the CPU (save_interval lowered so several ckpts exist)."""
     log_dir = tmp_path_factory.mktemp("train") / "rpo"
-    args = train.parse_args(["--num_envs", "256", "--algo", "rpo", "--max_iterations", "12", "--seed", "0",
+    args = train.parse_args([*PAPER_RUN, "--num_envs", "256", "--algo", "rpo", "--max_iterations", "12", "--seed", "0",
                              "--device", "cpu", "--episode_length_s", EPISODE_S, "--log_dir", str(log_dir),
                              "--run_name", "smoke", "--agent", "save_interval=5"])
     summary, runner = training.train(args)
@@ -259,7 +261,7 @@ def test_checkpoints_reload_to_identical_actions(trained):
 
 def test_recurrent_checkpoint_roundtrip(tmp_path):
     summary, runner = training.train(train.parse_args([
-        "--num_envs", "16", "--algo", "rpo_full", "--max_iterations", "2", "--device", "cpu",
+        *PAPER_RUN, "--num_envs", "16", "--algo", "rpo_full", "--max_iterations", "2", "--device", "cpu",
         "--episode_length_s", "0.5", "--log_dir", str(tmp_path / "lstm")]))
     reference = _rollout_actions(runner.get_inference_policy(device="cpu"))
     env = tasks.make_env(num_envs=16, device="cpu", seed=3, episode_length_s=0.2)
@@ -275,7 +277,7 @@ def test_init_from_small_and_full_checkpoints(trained, tmp_path):
     source = runner.alg.actor.state_dict()
     for name, ckpt in (("small", summary["small_checkpoint"]), ("full", summary["checkpoint"])):
         out, r2 = training.train(train.parse_args([
-            "--num_envs", "8", "--algo", "rpo", "--max_iterations", "0", "--device", "cpu", "--scenario",
+            *PAPER_RUN, "--num_envs", "8", "--algo", "rpo", "--max_iterations", "0", "--device", "cpu", "--scenario",
             "flicker_0.3", "--init_from", ckpt, "--log_dir", str(tmp_path / name)]))
         loaded = r2.alg.actor.state_dict()
         assert all(torch.equal(source[k], loaded[k]) for k in source)
@@ -312,7 +314,7 @@ def test_ctrl_c_saves_checkpoint(tmp_path, monkeypatch):
 
     monkeypatch.setattr(LandingStatsEnv, "step", interrupting_step)
     log_dir = tmp_path / "interrupted"
-    assert train.main(["--num_envs", "8", "--algo", "rpo", "--max_iterations", "10", "--device", "cpu",
+    assert train.main([*PAPER_RUN, "--num_envs", "8", "--algo", "rpo", "--max_iterations", "10", "--device", "cpu",
                        "--episode_length_s", EPISODE_S, "--log_dir", str(log_dir)]) == 130  # Ctrl-C's status
     summary = json.load(open(log_dir / "summary.json"))
     assert summary["interrupted"] and summary["iterations"] == 2

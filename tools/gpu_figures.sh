@@ -107,7 +107,8 @@ part_determinism() {
   [ "${DET_TRAIN:-1}" = 1 ] || return  # DET_TRAIN=0: the plays only
   for r in 1 2; do
     t=$(cap 90) || { note "train $r skipped"; continue; }
-    timeout "$t" python tools/train.py --algo rpo_full --num_envs 4096 --max_iterations 3 --seed 0 --device "$DEV" \
+    timeout "$t" python tools/train.py --recipe paper --eval_every 0 --num_envs 4096 --max_iterations 3 --seed 0 \
+      --device "$DEV" \
       --log_dir "$O/determinism/train_$r" > "$O/determinism/train_$r.log" 2>&1
     note "train $r rc=$?"
   done
@@ -127,7 +128,7 @@ part_e2e() {
   for run in ${E2E_RUNS:-default options}; do
     agent=(); [ "$run" = options ] && read -r -a agent <<< "--agent $E2E_AGENT"
     left=$(cap "$BUDGET_S" 120) || { note "e2e $run skipped"; continue; }
-    timeout "$left" python tools/train.py --num_envs "${E2E_ENVS:-4096}" --max_iterations "${E2E_ITERS:-500}" \
+    timeout "$left" python tools/train.py --recipe paper --num_envs "${E2E_ENVS:-4096}" --max_iterations "${E2E_ITERS:-500}" \
       --seed 0 --device "$DEV" \
       --log_dir "$O/e2e_$run" --eval_every "${E2E_EVAL_EVERY:-20}" --eval_scenarios mdp "${agent[@]}" > "$O/log_e2e_$run.txt" 2>&1
     note "e2e $run rc=$?"
@@ -162,15 +163,25 @@ entry, dev, envs, seed, log_dir, tag = sys.argv[1:]
 command = (os.environ.get("ROBUST_COMMAND")
            or json.load(open("checkpoints/MANIFEST.json"))["checkpoints"][entry]["train_command"])
 argv = shlex.split(command)[1:]
+
+
+def put(key, value):  # the option's value replaced, or the option added
+    if key in argv:
+        argv[argv.index(key) + 1] = value
+    else:
+        argv.extend((key, value))
+
+
 for key, value in (("--device", dev), ("--num_envs", envs), ("--seed", seed)):
-    argv[argv.index(key) + 1] = value
+    put(key, value)
 if tag:  # the checkpoint of iteration k is saved after it; --max_iterations more follow it: k + 1 ... total - 1
     from rl.checkpoint import latest_checkpoint
+    from rl.cli.train import parse_args
     from rl.training import check_resumable
 
     resume = latest_checkpoint(log_dir)
-    i = argv.index("--max_iterations") + 1
-    argv[i] = str(int(argv[i]) - check_resumable(resume) - 1)
+    total = parse_args([*argv, "--log_dir", log_dir]).max_iterations  # the command's, else its recipe's
+    put("--max_iterations", str(total - check_resumable(resume) - 1))
     argv += ["--resume", resume]
 print(shlex.join(["python", "-m", "rl.cli.train", *argv, "--log_dir", log_dir]))
 PY

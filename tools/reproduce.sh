@@ -72,8 +72,8 @@ mkdir -p "$OUT/checkpoints"
 train() {  # algo scenario [--init_from CKPT]
   local algo=$1 scen=$2; shift 2
   local iters=$ITERS; [ "$scen" = mdp ] || iters=$FT_ITERS
-  python tools/train.py --num_envs "$NUM_ENVS" --algo "$algo" --scenario "$scen" --max_iterations "$iters" \
-    --seed "$SEED" --device "$DEVICE" --log_dir "$OUT/logs/${algo}_${scen}" "$@"
+  python tools/train.py --recipe paper --eval_every 0 --num_envs "$NUM_ENVS" --algo "$algo" --scenario "$scen" \
+    --max_iterations "$iters" --seed "$SEED" --device "$DEVICE" --log_dir "$OUT/logs/${algo}_${scen}" "$@"
   local best=policy_small.pt
   if [ "$scen" != mdp ] && [ "$PICK" -gt 0 ]; then
     python tools/pick_checkpoint.py --log_dir "$OUT/logs/${algo}_${scen}" --scenario "$scen" --trials "$PICK" \
@@ -89,7 +89,8 @@ evaluate() {  # algo scenario
 
 robust() {  # algo seed [name iterations extra train args...]
   local name=${3:-"$1_robust_s$2"} iters=${4:-$ROBUST_ITERS}
-  python tools/train.py --num_envs "$NUM_ENVS" --algo "$1" --scenario robust --task soft_landing \
+  python tools/train.py --recipe paper --eval_every 0 --num_envs "$NUM_ENVS" --algo "$1" --scenario robust \
+    --task soft_landing \
     --max_iterations "$iters" --seed "$2" --device "$DEVICE" --log_dir "$OUT/logs/$name" "${@:5}"
   local kept=policy_small.pt
   [ -f "$OUT/logs/$name/policy_best.pt" ] && kept=policy_best.pt  # chosen on validation trials (--eval_every)

@@ -28,6 +28,11 @@ def _type_name(tp) -> str:
         if len(args) == 2 and args[1] is Ellipsis:
             return f"a list of {_type_name(args[0])}"
         return f"a list of {len(args)} ({', '.join(_type_name(a) for a in args)})"
+    if origin is list:
+        (arg,) = typing.get_args(tp) or (Any,)
+        return f"a list of {_type_name(arg)}"
+    if origin is dict:
+        return "a dict"
     if tp is type(None):
         return "None"
     if dataclasses.is_dataclass(tp):
@@ -70,6 +75,16 @@ def coerce(key: str, tp, value, current=None):
         if len(value) != len(args):
             raise _fail(key, tp, value)
         return tuple(coerce(f"{key}[{i}]", a, v) for i, (a, v) in enumerate(zip(args, value)))
+    if origin is list:
+        (arg,) = typing.get_args(tp) or (Any,)
+        if not isinstance(value, (list, tuple)):
+            raise _fail(key, tp, value)
+        return [coerce(f"{key}[{i}]", arg, v) for i, v in enumerate(value)]
+    if origin is dict:
+        karg, varg = typing.get_args(tp) or (Any, Any)
+        if not isinstance(value, dict):
+            raise _fail(key, tp, value)
+        return {coerce(f"{key} key", karg, k): coerce(f"{key}.{k}", varg, v) for k, v in value.items()}
     if tp is bool:
         if isinstance(value, bool):
             return value
@@ -101,7 +116,7 @@ def apply_overrides(cfg, overrides: dict[str, Any], prefix: str = ""):
     changes = {}
     for key, value in overrides.items():
         if key not in names:
-            raise ConfigError(f"unknown {cls.__name__} option {prefix}{key!r}; valid: {', '.join(names)}")
+            raise ConfigError(f"unknown {cls.__name__} option '{prefix}{key}'; valid: {', '.join(names)}")
         changes[key] = coerce(f"{prefix}{key}", hints[key], value, getattr(cfg, key))
     return dataclasses.replace(cfg, **changes)
 

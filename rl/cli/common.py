@@ -62,16 +62,25 @@ def parse_eval_overrides(items: list[str], parser: argparse.ArgumentParser, owne
     return check_env_overrides(overrides, "--env", parser)
 
 
+def typed_values(overrides: dict[str, Any], config: dict[str, Any]) -> dict[str, Any]:
+    """``overrides``' keys with the values ``config`` (the ``to_dict()`` of the config they were applied to) holds for
+    them: each value as its field's type made it (``800`` -> ``800.0`` for a float field)."""
+    return {k: typed_values(v, config[k]) if isinstance(v, dict) and isinstance(config.get(k), dict) else config[k]
+            for k, v in overrides.items()}
+
+
 def check_env_overrides(overrides: dict[str, Any], option: str, parser: argparse.ArgumentParser) -> dict[str, Any]:
-    """``overrides`` if they make a valid ``LandingEnvCfg`` (names, types and ranges), else exit naming ``option``."""
+    """``overrides`` with typed values (:func:`typed_values`) if they make a valid ``LandingEnvCfg`` (names, types
+    and ranges), else exit naming ``option``."""
     from tasks import LandingEnvCfg
     from uav_warp.config import apply_overrides
 
     try:
-        apply_overrides(LandingEnvCfg(), overrides).validate()
+        cfg = apply_overrides(LandingEnvCfg(), overrides)
+        cfg.validate()
     except ValueError as e:
         parser.error(f"{option} {e}")
-    return overrides
+    return typed_values(overrides, cfg.to_dict())
 
 
 def resolve_device(device: str, option: str = "--device") -> str:

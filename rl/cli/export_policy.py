@@ -15,7 +15,9 @@ from rl.export import export_policy
 
 def build_parser() -> CliParser:
     p = CliParser(prog="uav-warp-export-policy", description="Export a trained policy for deployment.")
-    p.add_argument("--checkpoint", required=True, help="small (policy_small.pt) or full (model_<it>.pt) checkpoint")
+    p.add_argument("--checkpoint", required=True,
+                   help="small (policy_small.pt) or full (model_<it>.pt) checkpoint, or a training run's folder "
+                        "(its validation pick policy_best.pt, else policy_small.pt)")
     p.add_argument("--out", required=True, help="output directory")
     return p
 

@@ -29,14 +29,16 @@ from tasks.evaluation import failure_table, markdown_table, write_outputs
 
 def build_parser() -> CliParser:
     p = CliParser(prog="uav-warp-play", description="Evaluate a landing controller on held-out trajectories.")
-    p.add_argument("--checkpoint", default=None, help="full (model_<it>.pt) or small (policy_small.pt) checkpoint")
+    p.add_argument("--checkpoint", default=None,
+                   help="full (model_<it>.pt) or small (policy_small.pt) checkpoint, or a training run's folder "
+                        "(its validation pick policy_best.pt, else policy_small.pt)")
     p.add_argument("--controller", default="policy", help=f"one of {', '.join(CONTROLLERS)} (default policy)")
     p.add_argument("--scenarios", default="mdp",
                    help=f"comma-separated scenario names, or {' / '.join(SCENARIO_GROUPS)} (default mdp)")
     p.add_argument("--trials", type=int, default=100, help="trials (parallel envs) per scenario (default 100)")
     p.add_argument("--seed", type=int, default=0, help="env seed and held-out trajectory seed (default 0)")
     p.add_argument("--device", default="auto", help="cpu, cuda[:i] or auto (default: cuda:0 if available)")
-    p.add_argument("--out", default=None, help="output dir (default <checkpoint dir>/play)")
+    p.add_argument("--out", default=None, help="output dir (default <checkpoint dir or run folder>/play)")
     p.add_argument("--episode_length_s", type=float, default=None,
                    help="episode limit in s (default: the checkpoint's, else 20)")
     p.add_argument("--env", nargs="+", default=[], metavar="KEY=VALUE",
@@ -80,7 +82,8 @@ def parse_args(argv: list[str] | None = None):
     except ValueError as e:
         parser.error(str(e))
     if args.out is None:
-        base = os.path.dirname(os.path.abspath(args.checkpoint)) if args.checkpoint else os.getcwd()
+        ckpt = os.path.abspath(args.checkpoint) if args.checkpoint else None
+        base = (ckpt if os.path.isdir(ckpt) else os.path.dirname(ckpt)) if ckpt else os.getcwd()
         args.out = os.path.join(base, "play")
     return args
 
