@@ -25,6 +25,7 @@ from tensordict import TensorDict
 
 from rsl_rl.utils import resolve_class, resolve_obs_groups
 
+from rl.console import quiet
 from uav_warp.atomic import atomic_path
 
 class CheckpointError(ValueError):
@@ -203,7 +204,8 @@ def build_actor(
     keep their hidden state between calls (``reset()`` / ``reset(dones)``).
     """
     actor_class, actor_cfg = resolve_class(agent_cfg["actor"])
-    obs_groups = resolve_obs_groups(obs, dict(agent_cfg["obs_groups"]), ["actor", "critic"])
+    with quiet():  # rsl_rl prints the resolved sets each time
+        obs_groups = resolve_obs_groups(obs, dict(agent_cfg["obs_groups"]), ["actor", "critic"])
     actor = actor_class(obs, obs_groups, "actor", num_actions, **actor_cfg).to(device)
     if state_dict is not None:
         actor.load_state_dict(state_dict, strict=True)

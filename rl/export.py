@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import warnings
 from typing import Any
 
 import torch
@@ -132,10 +133,16 @@ def export_policy(checkpoint_path: str, out_dir: str) -> dict[str, str]:
     batch.update({n: {1: "batch"} for n in names_in[1:] + names_out[1:]})
     paths = {"onnx": os.path.join(out_dir, "policy.onnx"), "torchscript": os.path.join(out_dir, "policy.pt"),
              "contract": os.path.join(out_dir, "contract.json")}
-    with atomic_path(paths["onnx"]) as tmp:
+    with atomic_path(paths["onnx"]) as tmp, warnings.catch_warnings():
+        # the LSTM's state is an explicit input and output (h0/c0 given), which is what torch's batch-size warning
+        # asks for; the tracer's notes on the LSTM's shape checks concern inputs of another size than declared
+        warnings.filterwarnings("ignore", message="Exporting a model to ONNX with a batch_size other than 1")
+        warnings.filterwarnings("ignore", category=torch.jit.TracerWarning)
         torch.onnx.export(module, dummy, tmp, export_params=True, opset_version=18, input_names=names_in,
                           output_names=names_out, dynamic_axes=batch, dynamo=False)
-    with atomic_path(paths["torchscript"]) as tmp, torch.no_grad():
+    with atomic_path(paths["torchscript"]) as tmp, torch.no_grad(), warnings.catch_warnings():
+        warnings.filterwarnings("ignore", category=torch.jit.TracerWarning)
+        warnings.filterwarnings("ignore", category=DeprecationWarning, message=".*torch.jit")
         torch.jit.save(torch.jit.trace(module, dummy), tmp)
     write_json(paths["contract"], contract(ckpt, cfg, module))
     return paths

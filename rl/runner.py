@@ -19,6 +19,7 @@ import torch
 from rsl_rl.runners import OnPolicyRunner
 
 from rl.checkpoint import read_checkpoint_file
+from rl.console import CompactLogger, quiet
 from uav_warp.atomic import atomic_path
 
 RESUME_KEY = "resume"
@@ -38,11 +39,20 @@ def detached_copy(x, device):
 
 
 class LandingRunner(OnPolicyRunner):
-    """``OnPolicyRunner`` whose checkpoints are written atomically and carry what an exact resume needs."""
+    """``OnPolicyRunner`` whose checkpoints are written atomically and carry what an exact resume needs, and whose
+    console output is one line per iteration unless ``verbose`` (:class:`rl.console.CompactLogger`)."""
 
     resumed_exactly = False
     """True after :meth:`load` restored a checkpoint's env and random states (then learn() must not randomise the
     episode lengths again)."""
+
+    def __init__(self, env, train_cfg: dict, log_dir: str | None = None, device: str = "cpu",
+                 verbose: bool = False) -> None:
+        with quiet(not verbose):  # rsl_rl prints the observation sets and both models while it builds them
+            super().__init__(env, train_cfg, log_dir, device)
+        self.logger = CompactLogger(log_dir=log_dir, cfg=self.cfg, env_cfg=self.env.cfg, num_envs=self.env.num_envs,
+                                    is_distributed=self.is_distributed, gpu_world_size=self.gpu_world_size,
+                                    gpu_global_rank=self.gpu_global_rank, device=self.device, verbose=verbose)
 
     def save(self, path: str, infos: dict | None = None) -> None:
         saved = self.alg.save()

@@ -70,6 +70,8 @@ class TrainOptions:
     resume: str | None = None
     """Resume an rsl_rl checkpoint (weights, optimizer, iteration)."""
     logger: str = "tensorboard"
+    verbose: bool = False
+    """rsl_rl's full console output (models, the per-iteration block) instead of one line per iteration."""
     env_overrides: dict[str, Any] = field(default_factory=dict)
     """``make_env`` overrides (``LandingEnvCfg`` fields; nested ones as dicts)."""
     agent_overrides: dict[str, Any] = field(default_factory=dict)
@@ -213,7 +215,7 @@ def make_runner(args: TrainOptions, log_dir: str | None, logger_cfg: Any = "tens
         # the teacher labels the RL rollouts
         rollout_env = TeacherLabelEnv(env, args.imitation.teacher, args.imitation.planner_params())
     stats_env = LandingStatsEnv(rollout_env, agent_cfg["num_steps_per_env"])
-    runner = LandingRunner(stats_env, agent_cfg, log_dir=log_dir, device=args.device)
+    runner = LandingRunner(stats_env, agent_cfg, log_dir=log_dir, device=args.device, verbose=args.verbose)
     try:
         apply_speed_options(runner.alg, agent_cfg)
     except ValueError as e:

@@ -12,7 +12,21 @@ import torch
 
 
 class CliParser(argparse.ArgumentParser):
-    """``argparse`` with a one-line error (``prog: error: message``, exit status 2) instead of usage + error."""
+    """``argparse`` with a one-line error (``prog: error: message``, exit status 2) instead of usage + error, and
+    ``--verbose`` on every tool: without it Warp's banner and module-load lines are off (:mod:`rl.console`)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.add_argument("--verbose", action="store_true",
+                          help="print Warp's banner and kernel loads, rsl_rl's model printouts and its full "
+                               "per-iteration block (default: one line per training iteration)")
+
+    def parse_known_args(self, args=None, namespace=None):
+        ns, rest = super().parse_known_args(args, namespace)
+        from rl.console import set_warp_verbosity
+
+        set_warp_verbosity(bool(getattr(ns, "verbose", False)))
+        return ns, rest
 
     def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")

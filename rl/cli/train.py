@@ -286,7 +286,8 @@ def parse_command(argv: list[str] | None = None) -> ParsedArgs:
         except TrainError as e:
             parser.error(str(e))
     opts = recipe.train_options(seed=seed, device=device, run_name=a.run_name, log_dir=a.log_dir,
-                                init_from=a.init_from, resume=a.resume, logger=a.logger, dist=dist)
+                                init_from=a.init_from, resume=a.resume, logger=a.logger, dist=dist,
+                                verbose=a.verbose)
     return ParsedArgs(options=opts, print_config=a.print_config)
 
 
