@@ -23,7 +23,9 @@ from rl.checkpoint import build_actor, load_checkpoint
 from tasks import LandingEnvCfg, make_env
 from tasks.evaluation import Controller, TrialObserver, per_trial_rows, run_trials, trial_metrics
 from tasks.evaluation.observers import PlotObserver, UsdObserver
+from tasks.scenarios import expand_scenarios
 from uav_warp.config import apply_overrides
+from uav_warp.rng import check_seed
 
 EVAL_FIELDS = ("num_envs", "seed", "scenario", "sensors", "dynamics", "wind", "trajectory_set", "heldout_seed",
                "heldout_count")
@@ -129,7 +131,7 @@ def _fmt(d: dict) -> str:
 
 def evaluate(
     checkpoint: str | dict | None,
-    scenarios: list[str],
+    scenarios: list[str] | str,
     trials: int = 100,
     seed: int = 0,
     device: str = "cpu",
@@ -147,6 +149,8 @@ def evaluate(
     ``checkpoint``: a file, or a dict of the form :func:`rl.checkpoint.load_checkpoint` returns (a policy held in
     memory, e.g. by a running training: see :mod:`rl.periodic_eval`).
 
+    ``scenarios``: names, or one string as ``--scenarios`` takes it (comma-separated, or a group such as
+    ``table2``). ``trials`` >= 1 and ``seed`` in [0, 2**31 - 1] are checked first (``ValueError`` naming them).
     ``per_trial``: if given, filled with scenario -> per-trial rows (what ``trials.csv`` holds).
     ``usd``: record the first ``usd_envs`` trials of each scenario to this stage (``<stem>_<scenario><ext>``
     when several scenarios run); ``plot_dir``: write ``<scenario>_paths.png`` per scenario and, for several
@@ -155,6 +159,11 @@ def evaluate(
     """
     if controller not in CONTROLLERS:
         raise ValueError(f"unknown controller {controller!r}; valid: {', '.join(CONTROLLERS)}")
+    if isinstance(scenarios, str):  # "mdp" or "mdp,flicker_0.3" or "table2", as on the command line
+        scenarios = expand_scenarios(scenarios)
+    if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
+        raise ValueError(f"trials must be an int >= 1 (got {trials!r})")
+    check_seed(seed, "seed")
     check_usd(usd, usd_envs)
     ckpt = None
     overrides = dict(env_overrides or {})

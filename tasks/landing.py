@@ -35,7 +35,7 @@ from uav_warp.config import apply_overrides
 from uav_warp.dynamics import DynamicsCfg
 from uav_warp.events import make_event_geometry
 from uav_warp.params import HuskyParams, QuadrotorParams, default_husky, default_quadrotor
-from uav_warp.rng import STREAM_RESET, STREAM_SENSOR, env_streams
+from uav_warp.rng import STREAM_RESET, STREAM_SENSOR, check_seed, env_streams
 from uav_warp.sensors import SensorCfg, corrupt_kernel, delay_kernel, make_sensor_params, sensor_reset_kernel
 from uav_warp.trajectories import make_trajectory_set
 from uav_warp.wind import WindCfg
@@ -262,6 +262,8 @@ class LandingEnvCfg:
         """Raise ``ValueError`` naming the first field outside its valid range."""
         if self.num_envs < 1:
             raise ValueError(f"num_envs must be >= 1 (got {self.num_envs})")
+        check_seed(self.seed, "seed")
+        check_seed(self.heldout_seed, "heldout_seed")
         if not (0.0 < self.episode_length_s <= 600.0):
             raise ValueError(f"episode_length_s must be in (0, 600] s (got {self.episode_length_s})")
         if self.yaw_term not in YAW_TERMS:

@@ -12,7 +12,7 @@ import os
 import pytest
 import torch
 
-from rl.cli import benchmark, export_usd, pick_checkpoint, play, soak, tables, train
+from rl.cli import benchmark, export_policy, export_usd, pick_checkpoint, play, robustness, soak, tables, train
 from rl.configs import make_agent_cfg
 from tasks import make_env
 
@@ -148,6 +148,26 @@ CASES = [
     (soak, ["--time_limit_s", "0"], "--time_limit_s"),
     (soak, ["--scenarios", "rain"], "rain"),
     (soak, ["--device", "gpu"], "gpu"),
+    # one seed rule for every tool: an int in [0, 2**31 - 1]
+    (play, ["--checkpoint", CKPT, "--seed", "-1"], "--seed must be an int in [0, 2147483647]"),
+    (play, ["--checkpoint", CKPT, "--seed", "99999999999999999999"], "--seed must be an int in [0, 2147483647]"),
+    (train, ["--seed", "-1"], "--seed must be an int in [0, 2147483647]"),
+    (train, ["--eval_seed", "-3"], "--eval_seed"),
+    (soak, ["--seed", "-1"], "--seed"),
+    # output paths that cannot be written fail before anything runs
+    (play, ["--checkpoint", CKPT, "--out", "/proc/uav_warp_x"], "--out /proc/uav_warp_x: cannot write"),
+    (play, ["--checkpoint", CKPT, "--out", "{bad}/bad.toml"], "is not a directory"),
+    (play, ["--checkpoint", CKPT, "--plot", "{bad}/bad.toml/plots"], "--plot"),
+    (play, ["--checkpoint", CKPT, "--usd", "{bad}/logdir"], "--usd"),
+    (play, ["--checkpoint", CKPT, "--usd", "/proc/uav_warp_x/roll.usda"], "--usd"),
+    (train, ["--log_dir", "{bad}/bad.toml"], "--log_dir"),
+    (train, ["--log_dir", "/proc/uav_warp_x"], "--log_dir"),
+    (soak, ["--out", "{bad}/logdir"], "--out"),
+    (benchmark, ["--out", "/proc/uav_warp_x/b.json"], "--out"),
+    (tables, ["--out", "{bad}/bad.toml"], "--out"),
+    (export_usd, ["--out", "/proc/uav_warp_x"], "--out"),
+    (export_policy, ["--checkpoint", CKPT, "--out", "{bad}/bad.toml"], "--out"),
+    (robustness, ["--policy", f"p={CKPT}", "--out", "/proc/uav_warp_x"], "--out"),
 ]
 
 
@@ -292,3 +312,16 @@ def test_every_config_field_rejects_an_unknown_name():
         with pytest.raises(ValueError, match="no_such_option"):
             make_env(num_envs=2, device="cpu", **value)
     assert LandingEnvCfg().num_envs == 4096
+
+
+def test_evaluate_names_its_arguments():
+    from rl.evaluate import evaluate
+
+    with pytest.raises(ValueError, match="trials must be an int >= 1"):
+        evaluate(CKPT, ["mdp"], trials=0, seed=1, device="cpu")
+    with pytest.raises(ValueError, match=r"seed must be an int in \[0, 2147483647\]"):
+        evaluate(CKPT, ["mdp"], trials=1, seed=-1, device="cpu")
+    with pytest.raises(ValueError, match="unknown scenario 'fog'"):
+        evaluate(CKPT, "mdp,fog", trials=1, seed=1, device="cpu")  # a string is read as --scenarios reads it
+    with pytest.raises(ValueError, match="seed must be an int"):
+        make_env("mdp", num_envs=2, device="cpu", seed=-5)

@@ -9,6 +9,18 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+SEED_MAX = 2**31 - 1
+"""Every seed (env, trials, training, validation) is an int in [0, SEED_MAX]: numpy, torch and the per-env streams
+all take it."""
+
+
+def check_seed(seed, name: str = "seed") -> int:
+    """``seed`` if it is an int in [0, :data:`SEED_MAX`], else ``ValueError`` naming ``name`` and the range."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed <= SEED_MAX:
+        raise ValueError(f"{name} must be an int in [0, {SEED_MAX}] (got {seed!r})")
+    return int(seed)
+
+
 STREAM_RESET = 1
 STREAM_SENSOR = 2
 STREAM_DYNAMICS = 3

@@ -48,7 +48,7 @@ def build_parser() -> CliParser:
     ap.add_argument("--compare_env", nargs="+", default=[], metavar="KEY=VALUE",
                     help="also time the first scenario with these env overrides (LandingEnvCfg fields, dotted for "
                          "nested ones), alternately with it, e.g. --compare_env sim.deterministic_contacts=true")
-    ap.add_argument("--out", default=None, help="write the results as JSON here")
+    ap.add_output("--out", kind="file", default=None, help="write the results as JSON here")
     return ap
 
 

@@ -5,7 +5,10 @@ from __future__ import annotations
 import argparse
 import ast
 import json
+import os
+import shutil
 import sys
+import tempfile
 from typing import Any, NoReturn
 
 import torch
@@ -17,16 +20,55 @@ class CliParser(argparse.ArgumentParser):
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
+        self._outputs: list[tuple[str, str, str]] = []
         self.add_argument("--verbose", action="store_true",
                           help="print Warp's banner and kernel loads, rsl_rl's model printouts and its full "
                                "per-iteration block (default: one line per training iteration)")
+
+    def add_output(self, *flags: str, kind: str = "dir", **kwargs):
+        """An output-path option (``kind``: ``"dir"`` or ``"file"``), checked as soon as the arguments are parsed
+        (:meth:`check_output`), before any env is built or any trial runs."""
+        action = self.add_argument(*flags, **kwargs)
+        self._outputs.append((action.dest, flags[0], kind))
+        return action
 
     def parse_known_args(self, args=None, namespace=None):
         ns, rest = super().parse_known_args(args, namespace)
         from rl.console import set_warp_verbosity
 
         set_warp_verbosity(bool(getattr(ns, "verbose", False)))
+        from uav_warp.rng import check_seed
+
+        for dest in ("seed", "eval_seed"):  # one seed rule for every tool
+            if getattr(ns, dest, None) is not None:
+                try:
+                    check_seed(getattr(ns, dest), f"--{dest}")
+                except ValueError as e:
+                    self.error(str(e))
+        for dest, flag, kind in self._outputs:
+            if getattr(ns, dest, None):
+                self.check_output(getattr(ns, dest), flag, kind)
         return ns, rest
+
+    def check_output(self, path: str, option: str, kind: str = "dir") -> None:
+        """Exit (one line naming ``option``) unless ``path`` can be written as a directory (``kind="dir"``) or a file:
+        not the other kind where it exists, and the nearest existing folder above it takes a new entry (probed with a
+        temporary folder, removed at once; nothing is created for ``path`` itself)."""
+        p = os.path.abspath(path)
+        if kind == "dir" and os.path.exists(p) and not os.path.isdir(p):
+            self.error(f"{option} {path}: exists and is not a directory")
+        if kind == "file":
+            if os.path.isdir(p):
+                self.error(f"{option} {path}: is a directory; expected a file path")
+            p = os.path.dirname(p)
+        while not os.path.exists(p):
+            p = os.path.dirname(p)
+        if not os.path.isdir(p):
+            self.error(f"{option} {path}: {p} is not a directory")
+        try:
+            shutil.rmtree(tempfile.mkdtemp(prefix=".uav-warp-probe-", dir=p))
+        except OSError as e:
+            self.error(f"{option} {path}: cannot write under {p} ({e.strerror or e})")
 
     def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")

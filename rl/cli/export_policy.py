@@ -18,7 +18,7 @@ def build_parser() -> CliParser:
     p.add_argument("--checkpoint", required=True,
                    help="small (policy_small.pt) or full (model_<it>.pt) checkpoint, or a training run's folder "
                         "(its validation pick policy_best.pt, else policy_small.pt)")
-    p.add_argument("--out", required=True, help="output directory")
+    p.add_output("--out", required=True, help="output directory")
     return p
 
 

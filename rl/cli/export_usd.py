@@ -20,7 +20,7 @@ from uav_warp.usd import export_assets
 def main(argv=None) -> dict:
     ap = CliParser(prog="uav-warp-export-usd", description=__doc__,
                    formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--out", required=True, help="output directory")
+    ap.add_output("--out", required=True, help="output directory")
     ap.add_argument("--quadrotor", default=None,
                     help="airframe TOML (default: the built-in X500, as in assets/x500.toml)")
     ap.add_argument("--husky", default=None, help="platform TOML (default: the built-in Husky, as in assets/husky.toml)")

@@ -38,15 +38,15 @@ def build_parser() -> CliParser:
     p.add_argument("--trials", type=int, default=100, help="trials (parallel envs) per scenario (default 100)")
     p.add_argument("--seed", type=int, default=0, help="env seed and held-out trajectory seed (default 0)")
     p.add_argument("--device", default="auto", help="cpu, cuda[:i] or auto (default: cuda:0 if available)")
-    p.add_argument("--out", default=None, help="output dir (default <checkpoint dir or run folder>/play)")
+    p.add_output("--out", default=None, help="output dir (default <checkpoint dir or run folder>/play)")
     p.add_argument("--episode_length_s", type=float, default=None,
                    help="episode limit in s (default: the checkpoint's, else 20)")
     p.add_argument("--env", nargs="+", default=[], metavar="KEY=VALUE",
                    help="env overrides of the evaluation envs (LandingEnvCfg fields, dotted for nested ones), e.g. "
                         "--env obs_frame=world sim.solver=mujoco")
-    p.add_argument("--usd", default=None, help="record the first trials to this USD stage (.usdc, or .usda)")
+    p.add_output("--usd", kind="file", default=None, help="record the first trials to this USD stage (.usdc, or .usda)")
     p.add_argument("--usd_envs", type=int, default=16, help="trials recorded with --usd (default 16)")
-    p.add_argument("--plot", default=None, metavar="DIR", help="write landing-path and success-rate PNGs here")
+    p.add_output("--plot", default=None, metavar="DIR", help="write landing-path and success-rate PNGs here")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     return p
 
@@ -85,6 +85,7 @@ def parse_args(argv: list[str] | None = None):
         ckpt = os.path.abspath(args.checkpoint) if args.checkpoint else None
         base = (ckpt if os.path.isdir(ckpt) else os.path.dirname(ckpt)) if ckpt else os.getcwd()
         args.out = os.path.join(base, "play")
+        parser.check_output(args.out, "--out (default)")
     return args
 
 

@@ -32,7 +32,7 @@ def build_parser() -> CliParser:
     p.add_argument("--device", default="auto", help="cpu, cuda[:i] or auto (default)")
     p.add_argument("--env", nargs="+", default=[], metavar="KEY=VALUE",
                    help="env overrides for every point (not the fields the sweep sets), e.g. episode_length_s=10")
-    p.add_argument("--out", required=True, help="output folder")
+    p.add_output("--out", required=True, help="output folder")
     p.add_argument("--merge", nargs="+", default=None, metavar="JSON",
                    help="merge these robustness.json files into --out instead of evaluating")
     return p

@@ -32,7 +32,7 @@ def build_parser() -> CliParser:
                         "contact sort or solver): every check but the healthy envs' bit-identity; much faster on CUDA")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="auto", help="cpu, cuda[:i] or auto (default)")
-    p.add_argument("--out", default=None, help="write the report as JSON here")
+    p.add_output("--out", kind="file", default=None, help="write the report as JSON here")
     return p
 
 

@@ -56,7 +56,7 @@ def build_parser() -> CliParser:
                     help="TensorBoard event files or a curves JSON: reward and success rate per run")
     ap.add_argument("--scenario_curves", nargs="+", default=[], metavar="FILE",
                     help="<algo>_<scenario>.tfevents files and/or curves.json: reward per scenario panel")
-    ap.add_argument("--out", required=True, help="output directory")
+    ap.add_output("--out", required=True, help="output directory")
     return ap
 
 

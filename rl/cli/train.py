@@ -63,7 +63,7 @@ def build_parser() -> CliParser:
     p.add_argument("--seed", type=int, default=0, help="seed of torch, numpy and the env (default 0)")
     p.add_argument("--device", default="auto", help="cpu, cuda[:i] or auto (default: cuda:0 if available)")
     p.add_argument("--run_name", default="", help="suffix of the default log dir; shown in the console log")
-    p.add_argument("--log_dir", default=None, help="output dir (default logs/<algo>/<scenario>/<time>[_<run>])")
+    p.add_output("--log_dir", default=None, help="output dir (default logs/<algo>/<scenario>/<time>[_<run>])")
     p.add_argument("--init_from", default=None, metavar="CKPT|DIR",
                    help="initialise actor (and critic if compatible) from a full or small checkpoint, or a run "
                         "folder's pick (policy_best.pt); fresh optimizer and iteration counter (fine-tuning)")
