@@ -6,15 +6,19 @@
   deterministic tanh-bounded mean). Recurrent actors take and return their state explicitly:
   ``(obs, h_in, c_in) -> (actions, h_out, c_out)``; MLP actors ``obs -> actions``. The batch dimension is free.
 - ``policy.pt``: the same module as TorchScript (traced), with the same inputs and outputs.
-- ``contract.json``: what a flight stack must feed and how to read the output — observation names, order, units,
-  frames and scales (the task's ``policy`` layout), the quaternion order, the observation frame and how to
-  compute it on a vehicle, the control rate, the action-to-thrust map and rotor geometry, and the initial
-  recurrent state.
+- ``contract.json``: what a flight stack must feed and how to read the output — the shape of every input and output
+  (``"batch"`` for the free dimension), observation names, order, units, frames and scales (the task's ``policy``
+  layout), the quaternion order, the observation frame and how to compute it on a vehicle, the control rate, the
+  action-to-thrust map and rotor geometry, the recurrent state (shape, initial value, reset rule), the land
+  detector the policy was trained with, and the ``make_env`` options that rebuild its training env
+  (docs/deploy.md flies the env from this file alone).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
+import json
 import os
 import warnings
 from typing import Any
@@ -44,16 +48,23 @@ def training_env_overrides(checkpoint: dict) -> dict[str, Any]:
     return stored_env_overrides(checkpoint.get("env_cfg"), log=lambda msg: None)
 
 
-def contract(checkpoint: dict, cfg: LandingEnvCfg, module) -> dict[str, Any]:
-    """The deployment contract (see the module docstring) of a loaded checkpoint."""
+def contract(checkpoint: dict, cfg: LandingEnvCfg, module, env_overrides: dict[str, Any] | None = None
+             ) -> dict[str, Any]:
+    """The deployment contract (see the module docstring) of a loaded checkpoint; ``env_overrides``: the
+    ``make_env`` options that rebuild its training env (default: from the checkpoint)."""
     layout = policy_layout(cfg)
     q = cfg.quadrotor
     recurrent = bool(getattr(module, "is_recurrent", False))
     state = None
+    shapes: dict[str, list] = {module.input_names[0]: ["batch", layout.dim], module.output_names[0]: ["batch", 4]}
     if recurrent:
-        shape = [module.num_layers, 1, module.hidden_size]
-        state = {"names": module.input_names[1:], "shape": shape, "initial": "zeros",
-                 "reset": "set to zeros at the start of every landing attempt (the policy was trained so)"}
+        shape = [module.num_layers, "batch", module.hidden_size]
+        state = {"names": module.input_names[1:], "outputs": module.output_names[1:], "shape": shape,
+                 "dtype": "float32", "initial": "zeros",
+                 "reset": "set to zeros at the start of every landing attempt (the policy was trained so); carry "
+                          "each output into the next step's input of the same position"}
+        shapes.update({n: shape for n in module.input_names[1:] + module.output_names[1:]})
+    overrides = training_env_overrides(checkpoint) if env_overrides is None else env_overrides
     land = cfg.land_detect
     landing_detection = None
     if land.enabled:
@@ -71,6 +82,7 @@ def contract(checkpoint: dict, cfg: LandingEnvCfg, module) -> dict[str, Any]:
                            "scenario"), "iteration": checkpoint["iter"]},
         "inputs": module.input_names,
         "outputs": module.output_names,
+        "shapes": shapes,
         "observation": {
             "dim": layout.dim,
             "terms": [{"name": t.name, "slice": [t.start, t.stop], "frame": t.frame, "unit": t.unit,
@@ -95,6 +107,15 @@ def contract(checkpoint: dict, cfg: LandingEnvCfg, module) -> dict[str, Any]:
             "motor_time_constants_s": {"up": q.tau_up, "down": q.tau_down},
         },
         "control_rate_hz": 1.0 / cfg.sim.dt,
+        "env": {
+            "make_env_overrides": json.loads(json.dumps(overrides, default=list)),
+            "episode_length_s": cfg.episode_length_s,
+            "obs_frame": cfg.obs_frame,
+            "land_detect": dataclasses.asdict(cfg.land_detect),
+            "note": "tasks.make_env(scenario, num_envs, **make_env_overrides) builds the simulator as the policy was "
+                    "trained (the scenario sets the sensor faults); the land detector, if enabled, is part of what "
+                    "the policy expects",
+        },
         "landing_detection": landing_detection,
         "recurrent_state": state,
         "airframe": {"mass_kg": q.mass, "inertia_kg_m2": list(q.inertia), "arm_length_m": q.arm_length},
@@ -144,7 +165,7 @@ def export_policy(checkpoint_path: str, out_dir: str) -> dict[str, str]:
         warnings.filterwarnings("ignore", category=torch.jit.TracerWarning)
         warnings.filterwarnings("ignore", category=DeprecationWarning, message=".*torch.jit")
         torch.jit.save(torch.jit.trace(module, dummy), tmp)
-    write_json(paths["contract"], contract(ckpt, cfg, module))
+    write_json(paths["contract"], contract(ckpt, cfg, module, overrides))
     return paths
 
 

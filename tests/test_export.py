@@ -49,7 +49,7 @@ def _record(steps=200, seed=4):
 def test_onnx_and_torchscript_match_the_torch_policy_over_200_recurrent_steps(exported):
     obs, ref, dones = _record()
     contract = json.loads((exported / "contract.json").read_text())
-    shape = contract["recurrent_state"]["shape"]
+    shape = [1 if d == "batch" else d for d in contract["recurrent_state"]["shape"]]  # one env at a time
     sess = ort.InferenceSession(str(exported / "policy.onnx"))
     jit = torch.jit.load(str(exported / "policy.pt"))
     h = c = np.zeros(shape, dtype=np.float32)
@@ -78,7 +78,7 @@ def test_the_contract_names_the_layout_rate_and_thrust_map(exported):
     assert c["inputs"] == ["obs", "h_in", "c_in"] and c["outputs"] == ["actions", "h_out", "c_out"]
     assert c["control_rate_hz"] == pytest.approx(100.0) and c["action"]["thrust_max_N"] == pytest.approx(14.7)
     assert c["observation"]["quaternion_order"].startswith("x, y, z, w") and c["observation"]["obs_frame"] == "heading"
-    assert c["recurrent_state"]["shape"] == [1, 1, 128] and len(c["checkpoint"]["sha256"]) == 64
+    assert c["recurrent_state"]["shape"] == [1, "batch", 128] and len(c["checkpoint"]["sha256"]) == 64
     assert c["landing_detection"] is None  # the paper's task has no land detector
 
 
