@@ -22,7 +22,7 @@ import torch
 from rl.checkpoint import build_actor, load_checkpoint
 from tasks import LandingEnvCfg, make_env
 from tasks.evaluation import Controller, TrialObserver, per_trial_rows, run_trials, trial_metrics
-from tasks.evaluation.observers import PlotObserver, UsdObserver
+from tasks.evaluation.observers import PlotObserver, UsdObserver, VideoObserver
 from tasks.scenarios import expand_scenarios
 from uav_warp.config import apply_overrides
 from uav_warp.rng import check_seed
@@ -140,6 +140,8 @@ def evaluate(
     usd: str | None = None,
     usd_envs: int = 16,
     plot_dir: str | None = None,
+    video: str | None = None,
+    video_trials: int = 4,
     per_trial: dict[str, list[dict[str, Any]]] | None = None,
     log: Callable[[str], None] = print,
     progress: Callable[[str, int, int], None] | None = None,
@@ -154,8 +156,9 @@ def evaluate(
     ``per_trial``: if given, filled with scenario -> per-trial rows (what ``trials.csv`` holds).
     ``usd``: record the first ``usd_envs`` trials of each scenario to this stage (``<stem>_<scenario><ext>``
     when several scenarios run); ``plot_dir``: write ``<scenario>_paths.png`` per scenario and, for several
-    scenarios, ``success_rates.png``. ``log`` receives notes on the env configuration, ``progress(scenario,
-    done, total)`` the number of finished trials.
+    scenarios, ``success_rates.png``; ``video``: an animation (``.gif``, or ``.mp4`` with ffmpeg) of the first
+    ``video_trials`` trials, ``<stem>_<scenario><ext>`` when several scenarios run. ``log`` receives notes on the
+    env configuration, ``progress(scenario, done, total)`` the number of finished trials.
     """
     if controller not in CONTROLLERS:
         raise ValueError(f"unknown controller {controller!r}; valid: {', '.join(CONTROLLERS)}")
@@ -165,6 +168,7 @@ def evaluate(
         raise ValueError(f"trials must be an int >= 1 (got {trials!r})")
     check_seed(seed, "seed")
     check_usd(usd, usd_envs)
+    check_video(video, video_trials)
     ckpt = None
     overrides = dict(env_overrides or {})
     if controller == "policy":
@@ -194,8 +198,16 @@ def evaluate(
             stem, ext = os.path.splitext(usd)
             observers.append(UsdObserver(usd if len(scenarios) == 1 else f"{stem}_{scenario}{ext}", usd_envs))
         if plot_dir:
-            observers.append(PlotObserver(os.path.join(plot_dir, f"{scenario}_paths.png"), 6,
-                                          f"{controller} on {scenario} (held-out seed {seed})"))
+            shown = min(6, trials)
+            observers.append(PlotObserver(os.path.join(plot_dir, f"{scenario}_paths.png"), shown,
+                                          f"{controller} on {scenario}: the first {shown} of {trials} trials "
+                                          f"(held-out seed {seed})"))
+        if video:
+            stem, ext = os.path.splitext(video)
+            shown = min(video_trials, trials)
+            observers.append(VideoObserver(video if len(scenarios) == 1 else f"{stem}_{scenario}{ext}", shown,
+                                           f"{controller} on {scenario}: the first {shown} of {trials} trials "
+                                           f"(held-out seed {seed})"))
         report = (lambda done, total, s=scenario: progress(s, done, total)) if progress else None
         records = run_trials(env, ctrl, observers=tuple(observers), progress=report)
         result["scenarios"][scenario] = trial_metrics(records)
@@ -210,6 +222,19 @@ def evaluate(
     return result
 
 
+def check_video(video: str | None, video_trials: int) -> None:
+    """ValueError naming ``--video`` / ``--video_trials`` when the animation path or the trial count is invalid."""
+    if video and os.path.splitext(video)[1] not in (".gif", ".mp4"):
+        raise ValueError(f"--video must end in .gif or .mp4 (got {video!r})")
+    if video and video.endswith(".mp4"):
+        from matplotlib import animation
+
+        if not animation.FFMpegWriter.isAvailable():
+            raise ValueError(f"--video {video!r}: writing .mp4 needs ffmpeg on the PATH; use a .gif")
+    if not 1 <= video_trials <= 8:
+        raise ValueError(f"--video_trials must be in [1, 8] (got {video_trials})")
+
+
 def check_usd(usd: str | None, usd_envs: int) -> None:
     """ValueError naming ``--usd`` / ``--usd_envs`` when the stage path or the recorded-trial count is invalid."""
     if usd and os.path.splitext(usd)[1] not in (".usdc", ".usda", ".usd"):
@@ -218,5 +243,5 @@ def check_usd(usd: str | None, usd_envs: int) -> None:
         raise ValueError(f"--usd_envs must be >= 1 (got {usd_envs})")
 
 
-__all__ = ["CONTROLLERS", "EVAL_FIELDS", "PolicyController", "check_usd", "evaluate", "lee_ekf_controller",
-           "stored_env_overrides"]
+__all__ = ["CONTROLLERS", "EVAL_FIELDS", "PolicyController", "check_usd", "check_video", "evaluate",
+           "lee_ekf_controller", "stored_env_overrides"]

@@ -148,6 +148,9 @@ CASES = [
     (soak, ["--time_limit_s", "0"], "--time_limit_s"),
     (soak, ["--scenarios", "rain"], "rain"),
     (soak, ["--device", "gpu"], "gpu"),
+    (play, ["--checkpoint", CKPT, "--video", "landings.avi"], "--video must end in .gif or .mp4"),
+    (play, ["--checkpoint", CKPT, "--video", "l.gif", "--video_trials", "9"], "--video_trials must be in [1, 8]"),
+    (play, ["--checkpoint", CKPT, "--video", "{bad}/logdir"], "--video"),
     # one seed rule for every tool: an int in [0, 2**31 - 1]
     (play, ["--checkpoint", CKPT, "--seed", "-1"], "--seed must be an int in [0, 2147483647]"),
     (play, ["--checkpoint", CKPT, "--seed", "99999999999999999999"], "--seed must be an int in [0, 2147483647]"),

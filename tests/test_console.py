@@ -41,3 +41,18 @@ def test_a_default_two_trial_play_prints_at_most_15_lines(tmp_path):
     lines = (done.stdout + done.stderr).splitlines()
     assert len(lines) <= 15, "\n".join(lines)
     assert not any(ln.startswith("Module ") or ln.startswith("Warp 1.") for ln in lines), "\n".join(lines)
+
+
+def test_play_writes_an_animation_of_the_first_trials(tmp_path):
+    from PIL import Image
+
+    from rl.cli import play
+
+    gif = tmp_path / "landings.gif"
+    result = play.main(["--checkpoint", os.path.join(ROOT, "checkpoints", "rpo_full_robust.pt"), "--trials", "3",
+                        "--video", str(gif), "--video_trials", "2", "--episode_length_s", "1.0", "--device", "cpu",
+                        "--out", str(tmp_path / "play"), "--quiet"])
+    assert result["scenarios"]["mdp"]["trials"] == 3
+    with Image.open(gif) as im:
+        assert im.n_frames >= 10  # 1 s at 10 frames per second, played in real time
+        assert im.size[0] > im.size[1] > 200  # two columns (trials) of top-down and side views

@@ -22,7 +22,7 @@ from typing import Any
 
 from rl.checkpoint import CheckpointError, load_checkpoint
 from rl.cli.common import CliParser, parse_eval_overrides, resolve_device, run
-from rl.evaluate import CONTROLLERS, check_usd, evaluate
+from rl.evaluate import CONTROLLERS, check_usd, check_video, evaluate
 from tasks import SCENARIO_GROUPS, expand_scenarios
 from tasks.evaluation import failure_table, markdown_table, write_outputs
 
@@ -46,6 +46,9 @@ def build_parser() -> CliParser:
                         "--env obs_frame=world sim.solver=mujoco")
     p.add_output("--usd", kind="file", default=None, help="record the first trials to this USD stage (.usdc, or .usda)")
     p.add_argument("--usd_envs", type=int, default=16, help="trials recorded with --usd (default 16)")
+    p.add_output("--video", kind="file", default=None, metavar="FILE",
+                 help="write an animation of the first trials of each scenario here (.gif; .mp4 with ffmpeg)")
+    p.add_argument("--video_trials", type=int, default=4, help="trials in the animation, 1-8 (default 4)")
     p.add_output("--plot", default=None, metavar="DIR", help="write landing-path and success-rate PNGs here")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     return p
@@ -78,6 +81,7 @@ def parse_args(argv: list[str] | None = None):
         args.env, parser, "the evaluation itself (use --trials, --seed and --scenarios)", extra)
     try:
         check_usd(args.usd, args.usd_envs)
+        check_video(args.video, args.video_trials)
         args.device = resolve_device(args.device)
     except ValueError as e:
         parser.error(str(e))
@@ -108,7 +112,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     per_trial: dict = {}
     result = evaluate(args.checkpoint, args.scenarios, trials=args.trials, seed=args.seed, device=args.device,
                       controller=args.controller, env_overrides=args.env_overrides, usd=args.usd,
-                      usd_envs=args.usd_envs, plot_dir=args.plot, per_trial=per_trial,
+                      usd_envs=args.usd_envs, plot_dir=args.plot, video=args.video,
+                      video_trials=args.video_trials, per_trial=per_trial,
                       progress=None if args.quiet else Progress())
     paths = write_outputs(result, args.out, per_trial)
     print(markdown_table(result))

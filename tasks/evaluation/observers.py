@@ -1,4 +1,4 @@
-"""Observers of the first trials of an evaluation: an animated USD stage and landing-path plots."""
+"""Observers of the first trials of an evaluation: an animated USD stage, landing-path plots and an animation."""
 
 from __future__ import annotations
 
@@ -78,3 +78,26 @@ class PlotObserver(_FirstTrials):
         touch = [tuple(uav[np.argmax(on[:, i]), i]) if on[:, i].any() else None for i in range(uav.shape[1])]
         plot_landing_paths(self.path, uav, deck, alive, touch, [_outcome(records, i) for i in range(uav.shape[1])],
                            self.title)
+
+
+class VideoObserver(_FirstTrials):
+    """The first K trials as a headless animation (:func:`tasks.evaluation.video.render_landings`)."""
+
+    def __init__(self, path: str, k: int, title: str):
+        super().__init__(k)
+        self.path, self.title = path, title
+
+    def start(self, env, obs) -> None:
+        q, h = env.cfg.quadrotor, env.cfg.husky
+        self.arms, self.deck_size, self.deck_height, self.dt = np.array(q.rotor_positions()), h.deck_size, \
+            h.deck_height, env.cfg.sim.dt
+        super().start(env, obs)
+
+    def finish(self, records) -> None:
+        from .video import render_landings
+
+        k = self.uav[0].shape[0]
+        render_landings(self.path, np.stack(self.uav), np.stack(self.husky), np.stack(self.alive),
+                        [_outcome(records, i) for i in range(k)], self.arms, self.deck_size, self.deck_height,
+                        self.dt, title=self.title)
+
