@@ -143,6 +143,16 @@ def safe_torch_load(path: str, map_location: str | torch.device = "cpu") -> Any:
                               "numpy arrays and plain data only (torch.load weights_only=True)") from None
 
 
+def check_policy_checkpoint(path: str) -> dict[str, Any]:
+    """:func:`load_checkpoint` of a file (or run folder) that must rebuild its actor on its own: a full checkpoint
+    moved away from its run's ``params/agent.json`` is refused (:class:`CheckpointError`) as an unreadable one is."""
+    ckpt = load_checkpoint(path)
+    if ckpt["agent_cfg"] is None:
+        raise CheckpointError(f"{ckpt['path']}: a full checkpoint without params/agent.json next to it, so its actor "
+                              "cannot be rebuilt; give the run's policy_small.pt or keep the file in its run folder")
+    return ckpt
+
+
 def read_checkpoint_file(path: str, map_location: str | torch.device = "cpu") -> dict[str, Any]:
     """:func:`safe_torch_load` of a checkpoint file; :class:`CheckpointError` (one line naming the file) if it is
     missing, unreadable, truncated, refused or not a dict."""

@@ -30,6 +30,10 @@ def bad_files(tmp_path_factory):
     torch.save({"weights": torch.zeros(2)}, d / "foreign.pt")
     (d / "bad.toml").write_text("[quadrotor]\nmass = 'heavy'\n")
     (d / "logdir").mkdir()
+    (d / "moved").mkdir()
+    torch.save({"actor_state_dict": {}, "critic_state_dict": {}, "optimizer_state_dict": {}, "iter": 3},
+               d / "moved" / "model_3.pt")  # a full checkpoint moved away from its run's params/
+    (d / "policy.onnx").write_bytes(b"\x08\x07onnx")
     return d
 
 
@@ -151,6 +155,9 @@ CASES = [
     (play, ["--checkpoint", CKPT, "--video", "landings.avi"], "--video must end in .gif or .mp4"),
     (play, ["--checkpoint", CKPT, "--video", "l.gif", "--video_trials", "9"], "--video_trials must be in [1, 8]"),
     (play, ["--checkpoint", CKPT, "--video", "{bad}/logdir"], "--video"),
+    (play, ["--checkpoint", "{bad}/moved/model_3.pt"], "without params/agent.json"),
+    (robustness, ["--policy", "x={bad}/policy.onnx", "--out", "{bad}/rob"], "--policy x"),
+    (robustness, ["--policy", "x={bad}/none.pt", "--out", "{bad}/rob"], "--policy x"),
     # one seed rule for every tool: an int in [0, 2**31 - 1]
     (play, ["--checkpoint", CKPT, "--seed", "-1"], "--seed must be an int in [0, 2147483647]"),
     (play, ["--checkpoint", CKPT, "--seed", "99999999999999999999"], "--seed must be an int in [0, 2147483647]"),

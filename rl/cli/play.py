@@ -20,7 +20,7 @@ import sys
 import time
 from typing import Any
 
-from rl.checkpoint import CheckpointError, load_checkpoint
+from rl.checkpoint import CheckpointError, check_policy_checkpoint
 from rl.cli.common import CliParser, parse_eval_overrides, resolve_device, run
 from rl.evaluate import CONTROLLERS, check_usd, check_video, evaluate
 from tasks import SCENARIO_GROUPS, expand_scenarios
@@ -63,7 +63,7 @@ def parse_args(argv: list[str] | None = None):
         if not args.checkpoint:
             parser.error("--checkpoint is required for --controller policy")
         try:
-            load_checkpoint(args.checkpoint)
+            check_policy_checkpoint(args.checkpoint)
         except CheckpointError as e:
             parser.error(f"--checkpoint: {e}")
     if args.trials < 1:

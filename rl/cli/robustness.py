@@ -15,6 +15,7 @@ import json
 import os
 import sys
 
+from rl.checkpoint import CheckpointError, check_policy_checkpoint
 from rl.cli.common import CliParser, parse_eval_overrides, resolve_device, run
 from rl.robustness import SWEEPS, markdown, merge, parse_controllers, plot, run_robustness
 from uav_warp.atomic import write_text
@@ -58,9 +59,13 @@ def main(argv=None) -> dict:
             device = resolve_device(a.device)
         except ValueError as e:
             p.error(str(e))
-        for _, ckpt in controllers.values():
-            if ckpt is not None and not os.path.isfile(ckpt):
-                p.error(f"--policy: no checkpoint file {ckpt!r}")
+        for label, (_, ckpt) in controllers.items():
+            if ckpt is None:
+                continue
+            try:
+                check_policy_checkpoint(ckpt)
+            except CheckpointError as e:
+                p.error(f"--policy {label}: {e}")
         overrides = parse_eval_overrides(a.env, p, "the sweep itself")
         result = run_robustness(controllers, sweeps, a.trials, a.seed, device, env_overrides=overrides,
                                 log=lambda m: print(m, flush=True))
