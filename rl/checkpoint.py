@@ -143,14 +143,18 @@ def safe_torch_load(path: str, map_location: str | torch.device = "cpu") -> Any:
                               "numpy arrays and plain data only (torch.load weights_only=True)") from None
 
 
-def check_policy_checkpoint(path: str) -> dict[str, Any]:
-    """:func:`load_checkpoint` of a file (or run folder) that must rebuild its actor on its own: a full checkpoint
-    moved away from its run's ``params/agent.json`` is refused (:class:`CheckpointError`) as an unreadable one is."""
-    ckpt = load_checkpoint(path)
+def require_agent_cfg(ckpt: dict[str, Any]) -> dict[str, Any]:
+    """``ckpt`` (a :func:`load_checkpoint` dict) if it can rebuild its actor on its own; a full checkpoint moved away
+    from its run's ``params/agent.json`` raises :class:`CheckpointError`, as an unreadable file does."""
     if ckpt["agent_cfg"] is None:
         raise CheckpointError(f"{ckpt['path']}: a full checkpoint without params/agent.json next to it, so its actor "
                               "cannot be rebuilt; give the run's policy_small.pt or keep the file in its run folder")
     return ckpt
+
+
+def check_policy_checkpoint(path: str) -> dict[str, Any]:
+    """:func:`load_checkpoint` of a file (or run folder) checked by :func:`require_agent_cfg`."""
+    return require_agent_cfg(load_checkpoint(path))
 
 
 def read_checkpoint_file(path: str, map_location: str | torch.device = "cpu") -> dict[str, Any]:

@@ -19,7 +19,7 @@ from typing import Any
 
 import torch
 
-from rl.checkpoint import build_actor, load_checkpoint
+from rl.checkpoint import build_actor, load_checkpoint, require_agent_cfg
 from tasks import LandingEnvCfg, make_env
 from tasks.evaluation import Controller, TrialObserver, per_trial_rows, run_trials, trial_metrics
 from tasks.evaluation.observers import PlotObserver, UsdObserver, VideoObserver
@@ -37,10 +37,7 @@ class PolicyController:
     """A trained rsl_rl actor (deterministic mean action) from :func:`rl.checkpoint.load_checkpoint`'s dict."""
 
     def __init__(self, checkpoint: dict, env, device: str | torch.device) -> None:
-        if checkpoint["agent_cfg"] is None:
-            raise ValueError(f"{checkpoint['path']}: full checkpoint without params/agent.json next to it; "
-                             "cannot rebuild the actor (use the run's policy_small.pt)")
-        self.checkpoint = checkpoint
+        self.checkpoint = require_agent_cfg(checkpoint)
         self.actor = build_actor(checkpoint["agent_cfg"], env.get_observations().to(device), env.num_actions, device,
                                  checkpoint["actor_state_dict"])
         self.device = device

@@ -25,7 +25,7 @@ from typing import Any
 
 import torch
 
-from rl.checkpoint import build_actor, load_checkpoint
+from rl.checkpoint import build_actor, check_policy_checkpoint
 from rl.evaluate import stored_env_overrides
 from tasks import LandingEnvCfg
 from tasks.observations import policy_layout
@@ -141,10 +141,7 @@ def export_module(checkpoint: dict, overrides: dict[str, Any]) -> torch.nn.Modul
 
 def export_policy(checkpoint_path: str, out_dir: str) -> dict[str, str]:
     """Write ``policy.onnx``, ``policy.pt`` and ``contract.json`` for a checkpoint into ``out_dir``; returns paths."""
-    ckpt = load_checkpoint(checkpoint_path)
-    if ckpt["agent_cfg"] is None:
-        raise ValueError(f"{checkpoint_path}: full checkpoint without params/agent.json next to it (use the run's "
-                         "policy_small.pt)")
+    ckpt = check_policy_checkpoint(checkpoint_path)
     overrides = training_env_overrides(ckpt)
     cfg = apply_overrides(LandingEnvCfg(), overrides)
     module = export_module(ckpt, overrides)

@@ -23,7 +23,7 @@ from typing import Any
 import torch
 from tensordict import TensorDict
 
-from rl.checkpoint import build_actor, load_checkpoint
+from rl.checkpoint import build_actor, load_checkpoint, require_agent_cfg
 from rl.evaluate import stored_env_overrides
 
 
@@ -32,15 +32,11 @@ class Policy:
     training env (observation frame, scales, land detector, airframe, episode length; not the scenario)."""
 
     def __init__(self, checkpoint: dict[str, Any], device: str | torch.device = "cpu") -> None:
-        if checkpoint["agent_cfg"] is None:
-            raise ValueError(f"{checkpoint['path']}: full checkpoint without params/agent.json next to it; cannot "
-                             "rebuild the actor (use the run's policy_small.pt)")
-        self.checkpoint = checkpoint
+        self.checkpoint = require_agent_cfg(checkpoint)
         self.path = checkpoint["path"]
         self.device = torch.device(device)
         self.env_overrides = stored_env_overrides(checkpoint.get("env_cfg"), log=lambda msg: None)
         self._actor = None
-        self._groups: dict[str, int] | None = None
 
     def make_env(self, scenario: str = "mdp", num_envs: int = 1, seed: int = 0, **overrides: Any):
         """A ``LandingEnv`` of ``scenario`` configured as this policy was trained (``overrides`` on top)."""
@@ -48,10 +44,6 @@ class Policy:
 
         return make_env(scenario, num_envs=num_envs, device=str(self.device), seed=seed,
                         **{**self.env_overrides, **overrides})
-
-    def _build(self, obs: TensorDict) -> None:
-        agent_cfg = self.checkpoint["agent_cfg"]
-        self._actor = build_actor(agent_cfg, obs, 4, self.device, self.checkpoint["actor_state_dict"])
 
     def act(self, obs: TensorDict | torch.Tensor) -> torch.Tensor:
         """Rotor commands ``(N, 4)`` in [-1, 1] for observations ``obs`` (the env's ``TensorDict``, or its ``policy``
@@ -63,8 +55,9 @@ class Policy:
             obs = TensorDict({"policy": obs, "critic": torch.zeros(obs.shape[0], 1, device=obs.device)},
                              [obs.shape[0]])
         obs = obs.to(self.device)
-        if self._actor is None:
-            self._build(obs)
+        if self._actor is None:  # built from the first observations (their group widths)
+            self._actor = build_actor(self.checkpoint["agent_cfg"], obs, 4, self.device,
+                                      self.checkpoint["actor_state_dict"])
         with torch.no_grad():
             return self._actor(obs)
 

@@ -9,6 +9,7 @@ import torch
 from rl import training
 from rl.cli import train
 from helpers import PAPER_RUN
+from rl.checkpoint import read_checkpoint_file
 
 STAGE = ["--curriculum", "2:soft_landing.safe_landing_bonus=800", "--curriculum_warmup", "1"]
 
@@ -23,7 +24,7 @@ def _train(tmp, name, iters, extra=(), resume=None):
 
 
 def _ckpt(tmp, name, it):
-    return torch.load(tmp / name / f"model_{it}.pt", weights_only=False)
+    return read_checkpoint_file(tmp / name / f"model_{it}.pt")
 
 
 def _same(a: dict, b: dict, normalizers: bool = True) -> bool:
@@ -50,7 +51,7 @@ def test_a_stage_switches_the_reward_after_its_previous_update_and_the_warmup_fr
                                      "critic_warmup": 1}
     saved = json.loads((tmp_path / "run" / "params" / "curriculum.json").read_text())
     assert saved == summary["curriculum"]
-    small = torch.load(tmp_path / "run" / "policy_small.pt", weights_only=False)
+    small = read_checkpoint_file(tmp_path / "run" / "policy_small.pt")
     assert small["env_cfg"]["soft_landing"]["safe_landing_bonus"] == 800.0
 
 

@@ -12,6 +12,7 @@ import torch
 from helpers import PAPER_RUN
 from rl.imitation import ImitationCfg, clone_teacher, freeze_actor_during_warmup, sequence_means
 from rl.training import TrainOptions, make_runner, seed_everything
+from rl.checkpoint import read_checkpoint_file
 
 
 def _runner(algo="rpo_full", num_envs=8, scenario="mdp"):
@@ -93,7 +94,7 @@ def test_train_with_a_teacher_records_the_cloning(tmp_path):
     assert im["teacher"] == "lee_ekf:gated" and im["iterations"] == 2 and im["env_steps"] == 2 * 16 * 8
     assert summary["env_steps"] == 2 * 16 * 8  # RL's own steps: 2 iterations x 16 steps x 8 envs
     assert json.loads((log / "params" / "imitation.json").read_text())["critic_warmup"] == 1
-    ck = torch.load(log / "model_0.pt", weights_only=False)  # after the warm-up iteration: the cloned actor's std
+    ck = read_checkpoint_file(log / "model_0.pt")  # after the warm-up iteration: the cloned actor's std
     std = ck["actor_state_dict"]["distribution.log_std_param"].exp()
     assert torch.allclose(std, torch.full_like(std, 0.25)) and math.isclose(float(std[0]), 0.25, rel_tol=1e-5)
 

@@ -11,7 +11,7 @@ import torch
 
 from rl import evaluate as rl_evaluate
 from rl import training
-from rl.checkpoint import load_checkpoint
+from rl.checkpoint import load_checkpoint, read_checkpoint_file
 from rl.cli import train
 from rl.periodic_eval import EvalCfg, PeriodicEvaluator
 from helpers import PAPER_RUN
@@ -75,8 +75,8 @@ def test_each_evaluation_is_what_play_reports_for_that_iteration(evaluated_run):
 def test_evaluations_change_nothing_in_the_training(evaluated_run):
     """The run with evaluations ends with bit-identical weights and the same training statistics."""
     with_eval, without = evaluated_run
-    a = torch.load(with_eval["small_checkpoint"], weights_only=False)
-    b = torch.load(without["small_checkpoint"], weights_only=False)
+    a = read_checkpoint_file(with_eval["small_checkpoint"])
+    b = read_checkpoint_file(without["small_checkpoint"])
     for key in ("actor_state_dict", "critic_state_dict"):
         assert all(torch.equal(a[key][k], b[key][k]) for k in a[key])
     assert with_eval["mean_step_reward_last"] == without["mean_step_reward_last"]

@@ -12,6 +12,7 @@ import torch
 
 from helpers import PAPER_RUN
 from tasks import make_env
+from rl.checkpoint import read_checkpoint_file
 
 
 def _run(n, steps, fault=None, solver="xpbd", seed=0, actions_fn=None):
@@ -130,8 +131,8 @@ def test_a_resumed_run_ends_bit_identical_to_an_uninterrupted_one(tmp_path, algo
     part, _ = _train(tmp_path, "part", 2, algo)
     resumed, r_res = _train(tmp_path, "resumed", 1, algo, resume=tmp_path / "part" / "model_1.pt")
     assert r_res.resumed_exactly and resumed["last_iteration"] == full["last_iteration"] == 2
-    a = torch.load(tmp_path / "full" / "model_2.pt", weights_only=False)
-    b = torch.load(tmp_path / "resumed" / "model_2.pt", weights_only=False)
+    a = read_checkpoint_file(tmp_path / "full" / "model_2.pt")
+    b = read_checkpoint_file(tmp_path / "resumed" / "model_2.pt")
     for key in ("actor_state_dict", "critic_state_dict"):
         assert a[key].keys() == b[key].keys()
         for k in a[key]:
@@ -145,7 +146,7 @@ def test_a_resume_without_the_env_state_continues_the_iteration_counter(tmp_path
     """A checkpoint without the exact-resume entry (rsl_rl's own format) resumes weights and optimizer only, and
     still continues with the iteration after the saved one (no iteration index is run twice)."""
     part, _ = _train(tmp_path, "part", 2, "rpo")
-    ck = torch.load(tmp_path / "part" / "model_1.pt", weights_only=False)
+    ck = read_checkpoint_file(tmp_path / "part" / "model_1.pt")
     del ck["resume"]
     torch.save(ck, tmp_path / "rsl_rl_format.pt")
     resumed, runner = _train(tmp_path, "resumed", 2, "rpo", resume=tmp_path / "rsl_rl_format.pt")

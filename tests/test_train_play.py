@@ -27,7 +27,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 from rsl_rl.env import VecEnv
 
 import tasks
-from rl.checkpoint import SMALL_FORMAT, build_actor, load_checkpoint
+from rl.checkpoint import SMALL_FORMAT, build_actor, load_checkpoint, read_checkpoint_file
 from rl.episode_stats import LandingStatsEnv
 from rl import evaluate as rl_evaluate
 from rl import selection, training
@@ -254,7 +254,7 @@ def test_checkpoints_reload_to_identical_actions(trained):
         actor = build_actor(ckpt["agent_cfg"], env.get_observations(), env.num_actions, "cpu",
                             ckpt["actor_state_dict"])
         torch.testing.assert_close(_rollout_actions(actor), reference, rtol=0, atol=0)
-    small = torch.load(summary["small_checkpoint"], weights_only=False)
+    small = read_checkpoint_file(summary["small_checkpoint"])
     assert small["format"] == SMALL_FORMAT and "optimizer_state_dict" not in small
     assert small["env_cfg"]["episode_length_s"] == float(EPISODE_S)
 

@@ -114,9 +114,9 @@ part_determinism() {
   done
   python - "$O/determinism" > "$O/determinism_training.txt" 2>&1 <<'PY'
 import sys
-import torch
+from rl.checkpoint import read_checkpoint_file
 d = sys.argv[1]
-a, b = (torch.load(f"{d}/train_{r}/model_2.pt", weights_only=False) for r in (1, 2))
+a, b = (read_checkpoint_file(f"{d}/train_{r}/model_2.pt") for r in (1, 2))
 for k in ("actor_state_dict", "critic_state_dict"):
     print(k, "largest |difference|", max((a[k][n].float() - b[k][n].float()).abs().max().item() for n in a[k]))
 PY

@@ -8,7 +8,6 @@ action-to-thrust map, recurrent state); see :mod:`rl.export`.
 
 from __future__ import annotations
 
-from rl.checkpoint import CheckpointError, load_checkpoint
 from rl.cli.common import CliParser, run
 from rl.export import export_policy
 
@@ -26,12 +25,8 @@ def main(argv=None) -> dict:
     p = build_parser()
     a = p.parse_args(argv)
     try:
-        load_checkpoint(a.checkpoint)
-    except CheckpointError as e:
-        p.error(f"--checkpoint: {e}")
-    try:
-        paths = export_policy(a.checkpoint, a.out)
-    except ValueError as e:
+        paths = export_policy(a.checkpoint, a.out)  # reads the checkpoint first: a bad one fails before any work
+    except ValueError as e:  # CheckpointError included
         p.error(f"--checkpoint: {e}")
     for kind, path in paths.items():
         print(f"{kind}: {path}")
