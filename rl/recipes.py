@@ -27,9 +27,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from rl.configs import DEFAULT_ALGO, make_agent_cfg
-from rl.curriculum import CurriculumCfg, CurriculumStage
-from rl.imitation import ImitationCfg
-from rl.periodic_eval import EvalCfg
+from rl.curriculum_cfg import CurriculumCfg, CurriculumStage
+from rl.imitation_cfg import ImitationCfg
+from rl.periodic_eval_cfg import EvalCfg
 
 
 def merge(base: dict, top: dict) -> dict:

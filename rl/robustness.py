@@ -1,7 +1,7 @@
 """Robustness sweeps: success and safe-landing rates of several controllers versus mean wind speed, mass error and
 observation latency (what ``uav-warp-robustness`` runs and plots).
 
-Every point is :func:`rl.evaluate.evaluate` on one scenario of :data:`tasks.scenarios.ROBUSTNESS_SCENARIOS`
+Every point is :func:`rl.evaluate.evaluate` on one scenario of :data:`tasks.names.ROBUSTNESS_SCENARIOS`
 (``wind_<v>``, ``mass_<m>``, ``latency_<ms>ms``; clean sensors otherwise): ``trials`` held-out trials of trial seed
 ``seed``, the same trials for every controller.
 """
@@ -12,9 +12,7 @@ import re
 from collections.abc import Callable
 from typing import Any
 
-from tasks.scenarios import LATENCY_SWEEP, MASS_SWEEP, WIND_SWEEP
-
-from .evaluate import evaluate
+from tasks.names import LATENCY_SWEEP, MASS_SWEEP, WIND_SWEEP
 
 SWEEPS: dict[str, tuple[tuple[str, ...], str]] = {
     "wind": (WIND_SWEEP, "mean wind speed [m/s]"),
@@ -55,6 +53,8 @@ def run_robustness(controllers: dict[str, tuple[str, str | None]], sweeps: list[
     for s in sweeps:
         if s not in SWEEPS:
             raise ValueError(f"unknown sweep {s!r}; valid: {', '.join(SWEEPS)}")
+    from rl.evaluate import evaluate
+
     result: dict[str, Any] = {"trials": trials, "seed": seed, "device": device, "env_overrides": env_overrides or {},
                               "controllers": {}, "sweeps": {}}
     for label, (controller, ckpt) in controllers.items():

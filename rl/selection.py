@@ -19,11 +19,10 @@ from typing import Any
 
 from rl.checkpoint import load_checkpoint, small_copy
 from rl.evaluate import evaluate
+from rl.names import METRICS
 from uav_warp.atomic import write_json
 
 _MODEL = re.compile(r"^model_(\d+)\.pt$")
-METRICS = ("successes", "safe_landings")
-"""Counts a checkpoint can be picked by (keys of a scenario's metrics in :func:`rl.evaluate.evaluate`)."""
 
 
 def candidates(log_dir: Path, every: int, min_iteration: int) -> list[tuple[int, Path]]:

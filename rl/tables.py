@@ -15,9 +15,8 @@ import json
 import os
 
 from rl.configs import ALGOS
-from tasks.scenarios import ABLATION_SCENARIOS as ABLATION_ROWS
-from tasks.evaluation.report import csv_text
-from tasks.scenarios import SCENARIOS as TABLE2_ROWS
+from tasks.names import ABLATION_SCENARIOS as ABLATION_ROWS
+from tasks.names import SCENARIOS as TABLE2_ROWS
 from uav_warp.atomic import write_text
 
 TABLE2_COLUMNS = ("ppo", "rpo_full", "lee_ekf", "lee_ekf_gated")
@@ -176,6 +175,8 @@ def to_markdown(table: dict) -> str:
 
 def write_table(table: dict, stem: str) -> None:
     """``<stem>.md`` and ``<stem>.csv``, each written atomically."""
+    from tasks.evaluation.report import csv_text
+
     write_text(stem + ".md", to_markdown(table) + "\n")
     cols = table["columns"]
     write_text(stem + ".csv", csv_text(cols, [[row.get(c, "") for c in cols] for row in table["rows"]]))

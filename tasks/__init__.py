@@ -1,10 +1,36 @@
-"""The vectorised landing task (rsl_rl ``VecEnv``), its observation layouts and its named scenarios."""
+"""The vectorised landing task (rsl_rl ``VecEnv``), its observation layouts and its named scenarios.
 
-from .landing import TASKS, LandingEnv, LandingEnvCfg
-from .observations import CRITIC_DIM, OBS_DIM, critic_layout, policy_layout
-from .scenarios import (ABLATION_SCENARIOS, ROBUSTNESS_SCENARIOS, SCENARIO_GROUPS, SCENARIOS, expand_scenarios,
-                        make_env, make_env_cfg, scenario_cfg, scenario_sensor_cfg)
+The names below load their module on first use (PEP 562), so that ``import tasks.names`` and the command-line
+parsers stay free of torch and warp.
+"""
 
-__all__ = ["ABLATION_SCENARIOS", "CRITIC_DIM", "LandingEnv", "LandingEnvCfg", "OBS_DIM", "ROBUSTNESS_SCENARIOS",
-           "SCENARIOS", "SCENARIO_GROUPS", "TASKS", "critic_layout", "expand_scenarios", "make_env", "make_env_cfg",
-           "policy_layout", "scenario_cfg", "scenario_sensor_cfg"]
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_EXPORTS = {
+    "TASKS": ".landing", "LandingEnv": ".landing", "LandingEnvCfg": ".landing",
+    "CRITIC_DIM": ".observations", "OBS_DIM": ".observations", "critic_layout": ".observations",
+    "policy_layout": ".observations",
+    "ABLATION_SCENARIOS": ".names", "ROBUSTNESS_SCENARIOS": ".names", "SCENARIOS": ".names",
+    "SCENARIO_GROUPS": ".names",
+    "expand_scenarios": ".scenarios", "make_env": ".scenarios", "make_env_cfg": ".scenarios",
+    "scenario_cfg": ".scenarios", "scenario_sensor_cfg": ".scenarios",
+}
+"""Public name -> the submodule that defines it."""
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(module, __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))

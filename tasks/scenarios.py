@@ -42,27 +42,8 @@ from uav_warp.sensors import SensorCfg
 from uav_warp.wind import WindCfg
 
 from .landing import LandingEnv, LandingEnvCfg
-
-SCENARIOS = (
-    "mdp",
-    "flicker_0.3",
-    "flicker_0.4",
-    "flicker_0.5",
-    "noise_0.15",
-    "noise_0.2",
-    "noise_0.25",
-    "flicker_0.1_noise_0.15",
-    "flicker_0.1_noise_0.2",
-    "flicker_0.1_noise_0.25",
-)
-ABLATION_SCENARIOS = ("flicker_0.3", "noise_0.25", "flicker_0.1_noise_0.25")
-WIND_SWEEP = ("wind_0", "wind_2", "wind_4", "wind_6", "wind_8")
-MASS_SWEEP = ("mass_0.7", "mass_0.8", "mass_0.9", "mass_1.0", "mass_1.1", "mass_1.2", "mass_1.3")
-LATENCY_SWEEP = ("latency_0ms", "latency_20ms", "latency_40ms", "latency_60ms", "latency_80ms")
-ROBUSTNESS_SCENARIOS = WIND_SWEEP + MASS_SWEEP + LATENCY_SWEEP
-SCENARIO_GROUPS = {"table2": SCENARIOS, "ablation": ABLATION_SCENARIOS, "robustness": ROBUSTNESS_SCENARIOS,
-                   "robustness_wind": WIND_SWEEP, "robustness_mass": MASS_SWEEP, "robustness_latency": LATENCY_SWEEP}
-"""Names that expand to several scenarios (``--scenarios table2``)."""
+from .names import (ABLATION_SCENARIOS, LATENCY_SWEEP, MASS_SWEEP, ROBUSTNESS_SCENARIOS, SCENARIO_GROUPS,  # noqa: F401
+                    SCENARIOS, WIND_SWEEP)
 
 ROBUST_SENSORS = SensorCfg(flicker_p_range=(0.0, 0.5), noise_s_range=(0.0, 0.25), sensor_rates=True,
                            rate_range=(10.0, 100.0))

@@ -41,10 +41,11 @@ import torch
 
 from uav_warp.world import SimCfg
 
+from .names import SOAK_SCENARIOS
 from .scenarios import make_env
 
-DEFAULT_SCENARIOS = ("mdp", "flicker_0.3_rates", "noise_0.25_sync", "flicker_0.1_noise_0.2_ramp500",
-                     "flicker_0.5_noise_0.15_rates", "robust_dr_wind_0-8_latency_0-80ms")
+DEFAULT_SCENARIOS = SOAK_SCENARIOS
+"""The scenarios :func:`soak` runs by default (:data:`tasks.names.SOAK_SCENARIOS`)."""
 
 
 @dataclass

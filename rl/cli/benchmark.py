@@ -15,11 +15,7 @@ from __future__ import annotations
 import json
 import sys
 
-import torch
-
 from rl.cli.common import CliParser, int_list, resolve_device, run
-from tasks.benchmark import markdown, run_benchmark
-from tasks.scenarios import expand_scenarios
 from uav_warp.atomic import write_text
 
 
@@ -55,6 +51,10 @@ def build_parser() -> CliParser:
 def main(argv=None) -> dict:
     ap = build_parser()
     args = ap.parse_args(argv)
+    import torch
+
+    from tasks.scenarios import expand_scenarios
+
     try:
         counts = int_list(args.num_envs or ("4096,16384" if args.train else "1024,4096,16384,65536"), "--num_envs")
         device = torch.device(resolve_device(args.device))
@@ -76,6 +76,8 @@ def main(argv=None) -> dict:
     for name, low in (("steps", 1), ("warmup", 0), ("repeats", 1)):
         if getattr(args, name) < low:
             ap.error(f"--{name} must be >= {low} (got {getattr(args, name)})")
+    from tasks.benchmark import markdown, run_benchmark
+
     result = run_benchmark(counts, device, args.steps, args.warmup, args.repeats, log=lambda m: print(m, flush=True),
                            scenarios=tuple(scenarios), compare=compare)
     result["command"] = "uav-warp-benchmark " + " ".join(argv if argv is not None else sys.argv[1:])
@@ -97,6 +99,8 @@ def _compare(ap, items: list[str], scenario: str) -> tuple[str, dict] | None:
 
 
 def _train_profile(ap, args, counts, device, argv) -> dict:
+    import torch
+
     from rl.configs import ALGOS
     from rl.profile import markdown as profile_markdown
     from rl.profile import profile_training

@@ -11,14 +11,27 @@ import sys
 import tempfile
 from typing import Any, NoReturn
 
-import torch
+
+class ShowDefaults:
+    """Help-formatter mixin: an option whose help text does not state its default gets ``(default: VALUE)`` appended
+    (not for options without a default: None, False, an empty string or list, or a required option)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        unset = action.default in (None, False, "", [], argparse.SUPPRESS) or action.required
+        if not text or unset or "default" in text:
+            return action.help
+        return f"{text} (default: %(default)s)"
 
 
 class CliParser(argparse.ArgumentParser):
-    """``argparse`` with a one-line error (``prog: error: message``, exit status 2) instead of usage + error, and
-    ``--verbose`` on every tool: without it Warp's banner and module-load lines are off (:mod:`rl.console`)."""
+    """``argparse`` with a one-line error (``prog: error: message``, exit status 2) instead of usage + error,
+    every option's default in ``--help`` (:class:`ShowDefaults`), and ``--verbose`` on every tool: without it Warp's
+    banner and module-load lines are off (:mod:`rl.console`)."""
 
     def __init__(self, *args, **kwargs) -> None:
+        fmt = kwargs.get("formatter_class", argparse.HelpFormatter)
+        kwargs["formatter_class"] = type(f"ShowDefaults{fmt.__name__}", (ShowDefaults, fmt), {})
         super().__init__(*args, **kwargs)
         self._outputs: list[tuple[str, str, str]] = []
         self.add_argument("--verbose", action="store_true",
@@ -142,6 +155,8 @@ def check_env_overrides(overrides: dict[str, Any], option: str, parser: argparse
 def resolve_device(device: str, option: str = "--device") -> str:
     """``auto`` -> ``cuda:0`` if CUDA is available else ``cpu``; an explicit device is checked (``ValueError``
     naming ``option`` and the visible devices)."""
+    import torch
+
     if device == "auto":
         return "cuda:0" if torch.cuda.is_available() else "cpu"
     try:

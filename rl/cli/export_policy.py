@@ -9,7 +9,6 @@ action-to-thrust map, recurrent state); see :mod:`rl.export`.
 from __future__ import annotations
 
 from rl.cli.common import CliParser, run
-from rl.export import export_policy
 
 
 def build_parser() -> CliParser:
@@ -24,6 +23,8 @@ def build_parser() -> CliParser:
 def main(argv=None) -> dict:
     p = build_parser()
     a = p.parse_args(argv)
+    from rl.export import export_policy
+
     try:
         paths = export_policy(a.checkpoint, a.out)  # reads the checkpoint first: a bad one fails before any work
     except ValueError as e:  # CheckpointError included

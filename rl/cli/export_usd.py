@@ -14,16 +14,21 @@ import os
 
 from rl.cli.common import CliParser, run
 from uav_warp.params import HuskyParams, QuadrotorParams, default_husky, default_quadrotor
-from uav_warp.usd import export_assets
 
 
-def main(argv=None) -> dict:
+def build_parser() -> CliParser:
     ap = CliParser(prog="uav-warp-export-usd", description=__doc__,
                    formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_output("--out", required=True, help="output directory")
     ap.add_argument("--quadrotor", default=None,
                     help="airframe TOML (default: the built-in X500, as in assets/x500.toml)")
-    ap.add_argument("--husky", default=None, help="platform TOML (default: the built-in Husky, as in assets/husky.toml)")
+    ap.add_argument("--husky", default=None,
+                    help="platform TOML (default: the built-in Husky, as in assets/husky.toml)")
+    return ap
+
+
+def main(argv=None) -> dict:
+    ap = build_parser()
     args = ap.parse_args(argv)
     for opt in ("quadrotor", "husky"):
         path = getattr(args, opt)
@@ -34,6 +39,8 @@ def main(argv=None) -> dict:
         husky = HuskyParams.from_file(args.husky) if args.husky else default_husky()
     except (ValueError, TypeError, OSError) as e:
         ap.error(f"--quadrotor / --husky: {' '.join(str(e).split())}")
+    from uav_warp.usd import export_assets
+
     paths = export_assets(args.out, quad, husky)
     for name, p in paths.items():
         print(f"{name}: {p}")

@@ -12,10 +12,8 @@ from __future__ import annotations
 
 import os
 
-from rl.checkpoint import CheckpointError, load_checkpoint
 from rl.cli.common import CliParser, resolve_device, run
-from rl.selection import METRICS, pick_checkpoint
-from tasks import scenario_sensor_cfg
+from rl.names import METRICS
 
 
 def build_parser() -> CliParser:
@@ -41,6 +39,10 @@ def build_parser() -> CliParser:
 def main(argv: list[str] | None = None) -> dict:
     p = build_parser()
     args = p.parse_args(argv)
+    from rl.checkpoint import CheckpointError, load_checkpoint
+    from rl.selection import pick_checkpoint
+    from tasks.scenarios import scenario_sensor_cfg
+
     for name in ("trials", "every"):
         if getattr(args, name) < 1:
             p.error(f"--{name} must be >= 1 (got {getattr(args, name)})")

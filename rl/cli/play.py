@@ -20,11 +20,9 @@ import sys
 import time
 from typing import Any
 
-from rl.checkpoint import CheckpointError, check_policy_checkpoint
 from rl.cli.common import CliParser, parse_eval_overrides, resolve_device, run
-from rl.evaluate import CONTROLLERS, check_usd, check_video, evaluate
-from tasks import SCENARIO_GROUPS, expand_scenarios
-from tasks.evaluation import failure_table, markdown_table, write_outputs
+from rl.names import CONTROLLER_NAMES
+from tasks.names import SCENARIO_GROUPS
 
 
 def build_parser() -> CliParser:
@@ -32,7 +30,7 @@ def build_parser() -> CliParser:
     p.add_argument("--checkpoint", default=None,
                    help="full (model_<it>.pt) or small (policy_small.pt) checkpoint, or a training run's folder "
                         "(its validation pick policy_best.pt, else policy_small.pt)")
-    p.add_argument("--controller", default="policy", help=f"one of {', '.join(CONTROLLERS)} (default policy)")
+    p.add_argument("--controller", default="policy", help=f"one of {', '.join(CONTROLLER_NAMES)} (default policy)")
     p.add_argument("--scenarios", default="mdp",
                    help=f"comma-separated scenario names, or {' / '.join(SCENARIO_GROUPS)} (default mdp)")
     p.add_argument("--trials", type=int, default=100, help="trials (parallel envs) per scenario (default 100)")
@@ -57,8 +55,12 @@ def build_parser() -> CliParser:
 def parse_args(argv: list[str] | None = None):
     parser = build_parser()
     args = parser.parse_args(argv)
-    if args.controller not in CONTROLLERS:
-        parser.error(f"--controller {args.controller!r} is unknown; valid: {', '.join(CONTROLLERS)}")
+    from rl.checkpoint import CheckpointError, check_policy_checkpoint
+    from rl.evaluate import check_usd, check_video
+    from tasks.scenarios import expand_scenarios
+
+    if args.controller not in CONTROLLER_NAMES:
+        parser.error(f"--controller {args.controller!r} is unknown; valid: {', '.join(CONTROLLER_NAMES)}")
     if args.controller == "policy":
         if not args.checkpoint:
             parser.error("--checkpoint is required for --controller policy")
@@ -109,6 +111,9 @@ class Progress:
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     """Evaluate, print the Markdown table, write the outputs; returns play.json's dict."""
     args = parse_args(argv)
+    from rl.evaluate import evaluate
+    from tasks.evaluation import failure_table, markdown_table, write_outputs
+
     per_trial: dict = {}
     result = evaluate(args.checkpoint, args.scenarios, trials=args.trials, seed=args.seed, device=args.device,
                       controller=args.controller, env_overrides=args.env_overrides, usd=args.usd,

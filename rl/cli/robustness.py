@@ -15,7 +15,6 @@ import json
 import os
 import sys
 
-from rl.checkpoint import CheckpointError, check_policy_checkpoint
 from rl.cli.common import CliParser, parse_eval_overrides, resolve_device, run
 from rl.robustness import SWEEPS, markdown, merge, parse_controllers, plot, run_robustness
 from uav_warp.atomic import write_text
@@ -59,6 +58,8 @@ def main(argv=None) -> dict:
             device = resolve_device(a.device)
         except ValueError as e:
             p.error(str(e))
+        from rl.checkpoint import CheckpointError, check_policy_checkpoint
+
         for label, (_, ckpt) in controllers.items():
             if ckpt is None:
                 continue

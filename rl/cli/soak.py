@@ -12,8 +12,7 @@ import json
 import sys
 
 from rl.cli.common import CliParser, resolve_device, run
-from tasks.scenarios import expand_scenarios
-from tasks.soak import DEFAULT_SCENARIOS, soak
+from tasks.names import SOAK_SCENARIOS
 from uav_warp.atomic import write_text
 
 
@@ -21,7 +20,7 @@ def build_parser() -> CliParser:
     p = CliParser(prog="uav-warp-soak", description="Soak the landing env under hostile actions and injected faults.")
     p.add_argument("--num_envs", type=int, default=256, help="envs per env instance (default 256)")
     p.add_argument("--steps", type=int, default=800, help="control steps per scenario (default 800)")
-    p.add_argument("--scenarios", default=",".join(DEFAULT_SCENARIOS), help="comma-separated scenario names")
+    p.add_argument("--scenarios", default=",".join(SOAK_SCENARIOS), help="comma-separated scenario names")
     p.add_argument("--fault_fraction", type=float, default=0.05, help="fraction of envs with NaN/inf bursts")
     p.add_argument("--fault_rate", type=float, default=0.02, help="fraction of steps a faulty env gets a burst")
     p.add_argument("--time_limit_s", type=float, default=None,
@@ -30,7 +29,8 @@ def build_parser() -> CliParser:
     p.add_argument("--no_isolation_check", action="store_true",
                    help="step the faulty env alone, with the default sim settings (no clean twin, no deterministic "
                         "contact sort or solver): every check but the healthy envs' bit-identity; much faster on CUDA")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the envs, of which envs are faulty and of the hostile actions (default 0)")
     p.add_argument("--device", default="auto", help="cpu, cuda[:i] or auto (default)")
     p.add_output("--out", kind="file", default=None, help="write the report as JSON here")
     return p
@@ -47,6 +47,9 @@ def main(argv=None) -> int:
             p.error(f"--{name} must be in [0, 1] (got {getattr(a, name)})")
     if a.time_limit_s is not None and not a.time_limit_s > 0:
         p.error(f"--time_limit_s must be > 0 seconds (got {a.time_limit_s})")
+    from tasks.scenarios import expand_scenarios
+    from tasks.soak import soak
+
     try:
         scenarios = expand_scenarios(a.scenarios)
         device = resolve_device(a.device)

@@ -23,19 +23,18 @@ import dataclasses
 import importlib.util
 import json
 import os
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from rl.checkpoint import CheckpointError, latest_checkpoint, load_checkpoint
 from rl.cli.common import CliParser, check_env_overrides, parse_overrides, resolve_device, run, typed_values
 from rl.configs import ALGOS, DEFAULT_ALGO, make_agent_cfg
-from rl.curriculum import CurriculumCfg, CurriculumStage
-from rl.imitation import ImitationCfg, imitation_cfg
-from rl.periodic_eval import EvalCfg
+from rl.curriculum_cfg import CurriculumCfg, CurriculumStage
+from rl.imitation_cfg import ImitationCfg, imitation_cfg
+from rl.periodic_eval_cfg import EvalCfg
 from rl.recipes import DEFAULT_RECIPE, RECIPES, get_recipe, merge, resolved_config
-from rl.training import TrainError, TrainOptions, check_resumable, distributed_setup, train
-from tasks import scenario_sensor_cfg
-from tasks.landing import LIVE_FIELDS, TASKS
-from tasks.scenarios import expand_scenarios
+from tasks.names import TASK_NAMES
+
+if TYPE_CHECKING:
+    from rl.training import TrainOptions
 
 LOGGERS = ("tensorboard", "wandb")
 
@@ -57,8 +56,8 @@ def build_parser() -> CliParser:
     p.add_argument("--scenario", default=None,
                    help="observation scenario, e.g. mdp, flicker_0.3, robust (default: the recipe's)")
     p.add_argument("--task", default=None,
-                   help=f"task variant: {', '.join(TASKS)} (default: the recipe's; paper: the reference reward, no "
-                        "land detector); the recipe's and --env overrides apply on top")
+                   help=f"task variant: {', '.join(TASK_NAMES)} (default: the recipe's; paper: the reference reward, "
+                        "no land detector); the recipe's and --env overrides apply on top")
     p.add_argument("--max_iterations", type=int, default=None, help="learning iterations (default: the recipe's)")
     p.add_argument("--seed", type=int, default=0, help="seed of torch, numpy and the env (default 0)")
     p.add_argument("--device", default="auto", help="cpu, cuda[:i] or auto (default: cuda:0 if available)")
@@ -146,6 +145,8 @@ def parse_curriculum(items: list[str] | None, warmup: int | None, base: Curricul
     if base_env.get("reward", "paper") != "soft_landing":
         parser.error("--curriculum changes soft_landing.* reward weights, which only --task soft_landing (or --env "
                      "reward=soft_landing) uses; --curriculum none drops the recipe's")
+    from tasks.landing import LIVE_FIELDS
+
     env = dict(base_env)
     typed = []
     for stage in stages:
@@ -188,6 +189,8 @@ def parse_evaluation(a: argparse.Namespace, base: EvalCfg | None, parser: argpar
             parser.error(f"--eval_{next(iter(given))} needs --eval_every >= 1")
         return None
     if "scenarios" in given:
+        from tasks.scenarios import expand_scenarios
+
         try:
             given["scenarios"] = tuple(expand_scenarios(given["scenarios"]))
         except ValueError as e:
@@ -222,6 +225,11 @@ def parse_command(argv: list[str] | None = None) -> ParsedArgs:
     """:func:`parse_args` with the ``--print_config`` flag."""
     parser = build_parser()
     a = parser.parse_args(argv)
+    from rl.checkpoint import CheckpointError, latest_checkpoint, load_checkpoint
+    from rl.training import TrainError, check_resumable, distributed_setup
+    from tasks.landing import TASKS
+    from tasks.scenarios import scenario_sensor_cfg
+
     try:
         recipe = get_recipe(a.recipe)
     except ValueError as e:
@@ -298,6 +306,8 @@ def main(argv: list[str] | None = None) -> int:
     if parsed.print_config:
         print(json.dumps(resolved_config(parsed.options), indent=2))
         return 0
+    from rl.training import TrainError, train
+
     try:
         summary, _ = train(parsed.options)
     except TrainError as e:
