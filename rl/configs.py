@@ -304,11 +304,10 @@ RPO_DIST = "rl.rpo:RPOGaussianDistribution"
 PPO_DIST = "rl.distributions:BoundedGaussianDistribution"
 
 PPO_STD_RANGE = (0.3, 2.0)
-"""Action-std clamp of the ``ppo`` config. With the shared 1e-3 floor and ``entropy_coef = 0``, PPO's std
-collapses (mean std 0.50 -> 0.10 over 500 MDP iterations) and the deterministic policy hovers short of the
-deck: 44/100 landings (CPU 1024x500), 12/100 for the H100 4096x500 policy. A floor of 0.3 lands 88/100 and
-93/100 (held-out seeds 1 and 2, CPU 1024x500). The RPO configs keep the
-1e-3 floor: their shifted update holds the std at 0.5-1.1 on its own (it never comes near the floor)."""
+"""Action-std clamp ``(min, max)`` of the ``ppo`` config. ``ppo`` has no entropy bonus (``entropy_coef = 0``), so
+without a floor its std collapses during training and the deterministic policy stops exploring the touchdown; the
+floor keeps it at >= 0.3. The RPO configs keep the shared 1e-3 floor: RPO's mean shift holds the std well above
+it."""
 
 
 def agent_cfg(algo: str = DEFAULT_ALGO) -> AgentCfg:

@@ -1,6 +1,6 @@
 """Model selection on validation trials: the best of a run's saved checkpoints.
 
-A fine-tuning run's training success often peaks before its last iteration and then slides. This evaluates the
+A run's last checkpoint is not necessarily its best on held-out trials. This evaluates the
 rsl_rl checkpoints ``model_<it>.pt`` a run saved every ``save_interval`` iterations with :func:`rl.evaluate.evaluate`
 on held-out trials of a *validation* seed (the published tables use test seed 1; selection uses seed 11) and
 keeps the one with the highest score; ties go to the later iteration. The score is the count of ``metric``

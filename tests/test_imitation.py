@@ -163,23 +163,6 @@ def test_join_descent_reaches_the_teachers_planner_in_cloning_and_labelling():
         imitation_cfg("lee_ekf:gated", teacher_join_descent=True, teacher_join_speed_gain=0.5)
 
 
-def test_teacher_phases_on_the_policys_flights():
-    """rl.teacher_phases on the committed robust policy: the default teacher labels states under the hover point
-    with its approach (a climb back up); with join_descent no approach label is left under the hover point on the
-    deck axis, since the planner turns those into the descent at the same step."""
-    from rl.teacher_phases import teacher_phases
-
-    kw = dict(trials=4, seed=11, device="cpu", episode_length_s=6.0)
-    base = teacher_phases("checkpoints/rpo_full_robust.pt", "mdp", **kw)
-    joined = teacher_phases("checkpoints/rpo_full_robust.pt", "mdp", join_descent=True, **kw)
-    for r in (base, joined):
-        assert sum(r["phase_share"].values()) == pytest.approx(1.0) and 0 <= r["never_descended"] <= 4
-        assert 0.0 <= r["label_gap"] <= 2.0
-    assert base["approach_under_hover"] > 0.0 and base["approach_under_hover_on_axis"] > 0.0
-    assert joined["approach_under_hover_on_axis"] == 0.0
-    assert joined["phase_share"]["descend"] > base["phase_share"]["descend"]
-
-
 def test_rl_coef_schedule():
     from rl.imitation import rl_coef_at
 

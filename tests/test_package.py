@@ -86,3 +86,23 @@ def test_the_installed_wheel_works_outside_the_checkout(wheel, tmp_path):
     out = subprocess.run([sys.executable, "-c", SCRIPT, str(site), "policy.pt"], cwd=work, env=env,
                          capture_output=True, text=True, timeout=900)
     assert out.returncode == 0 and "OUTSIDE-OK" in out.stdout, out.stdout[-3000:] + out.stderr[-3000:]
+
+
+def _declared_version() -> str:
+    tomllib = pytest.importorskip("tomllib")
+    return tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["project"]["version"]
+
+
+def test_one_version_string(monkeypatch):
+    import importlib.metadata
+
+    import uav_warp
+
+    installed, declared = importlib.metadata.version("uav-warp"), _declared_version()
+    assert uav_warp.__version__ == installed == declared, "pyproject.toml changed since the install: pip install -e ."
+
+    def not_installed(name):
+        raise importlib.metadata.PackageNotFoundError(name)
+
+    monkeypatch.setattr(importlib.metadata, "version", not_installed)  # a checkout that was never installed
+    assert uav_warp._version() == _declared_version()
