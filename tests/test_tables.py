@@ -210,19 +210,3 @@ def test_safe_landings_follow_the_paper_metric_columns(tmp_path):
     assert cols.index("rpo_full") < cols.index("rpo_full safe") < cols.index("ref PPO")
     row = out["table2"]["rows"][0]
     assert row["rpo_full"] == "99/100" and row["rpo_full safe"] == "71/100" and row["ppo safe"] == "-"
-
-
-def test_seed_spread_table(tmp_path):
-    from rl.spread import main, spread
-
-    files = []
-    for i, (ok, safe) in enumerate(((98, 90), (100, 96), (95, 97))):
-        f = tmp_path / f"p{i}.json"
-        f.write_text(json.dumps({"trials": 100, "scenarios": {"mdp": {"successes": ok, "safe_landings": safe},
-                                                              "noise_0.2": {"successes": 90 + i, "safe_landings": i}}}))
-        files.append(str(f))
-    t = spread([json.loads(open(f).read()) for f in files])
-    assert t["mdp"] == {"successes": [98, 100, 95], "safe_landings": [90, 96, 97]}
-    md = main(files + ["--out", str(tmp_path / "s.md")])
-    assert "| mdp | 95 / 98 / 100 | 90 / 96 / 97 |" in md and "| noise_0.2 | 90 / 91 / 92 | 0 / 1 / 2 |" in md
-    assert (tmp_path / "s.md").read_text() == md

@@ -14,7 +14,7 @@
 # ROBUST (default 1): also the one-policy recipe — rpo_full and ppo trained from scratch on the `robust` scenario
 # with `--task soft_landing` (ROBUST_ITERS iterations, default 500), rpo_full with each of ROBUST_SEEDS (default
 # "0 1 2"), ppo with the first; every one evaluated on all Table-2 rows with EVAL_SEED and EVAL_SEED2 (default 2)
-# and the rpo_full seeds' spread tabulated (python -m rl.spread). ROBUST_ONLY=1 runs only that part.
+# and the rpo_full seeds' spread tabulated (tools/research/spread.py). ROBUST_ONLY=1 runs only that part.
 # ROBUST_TEACHER (default 1): also rpo_full with each of ROBUST_SEEDS (and ppo with the first) cloned from the gated
 # Lee-EKF and with its imitation term kept in the RL loss (TEACHER_ARGS), one command per seed: TEACHER_ITERS
 # iterations (default 500) with the default safe-landing bonus, then BONUS_ITERS more (default 500; 0: none) with
@@ -105,7 +105,7 @@ if [ "$ROBUST" = 1 ] || [ "$ROBUST_ONLY" = 1 ]; then
   first=""
   for s in $ROBUST_SEEDS; do robust rpo_full "$s"; first=${first:-$s}; done
   robust ppo "$first"
-  python -m rl.spread --out "$OUT/robust_spread.md" "$OUT"/play/rpo_full_robust_s*_seed"$EVAL_SEED"/play.json
+  python tools/research/spread.py --out "$OUT/robust_spread.md" "$OUT"/play/rpo_full_robust_s*_seed"$EVAL_SEED"/play.json
   if [ "$ROBUST_TEACHER" = 1 ]; then
     # shellcheck disable=SC2086  # VALIDATION_ARGS, CURRICULUM and TEACHER_ARGS are lists of arguments
     for s in $ROBUST_SEEDS; do
@@ -116,7 +116,7 @@ if [ "$ROBUST" = 1 ] || [ "$ROBUST_ONLY" = 1 ]; then
     robust ppo "$first" "ppo_robust_teacher_s$first" "$((TEACHER_ITERS + BONUS_ITERS))" $VALIDATION_ARGS \
       $CURRICULUM $TEACHER_ARGS "${PPO_TEACHER_AGENT[@]}"
     for e in "$EVAL_SEED" "$EVAL_SEED2"; do
-      python -m rl.spread --out "$OUT/robust_teacher_spread_seed$e.md" \
+      python tools/research/spread.py --out "$OUT/robust_teacher_spread_seed$e.md" \
         "$OUT"/play/rpo_full_robust_teacher_s[0-9]*_seed"$e"/play.json
     done
   fi

@@ -1,10 +1,17 @@
-"""Learning-curve comparison of two groups of runs (:mod:`rl.curve_compare`) on event files written here."""
+"""The research harnesses of tools/research/ (not installed): the seed-spread table (``spread.py``) and the
+learning-curve comparison of two groups of runs (``curve_compare.py``) on event files written here."""
 
 from __future__ import annotations
 
+import json
+import os
+import sys
+
 import pytest
 
-from rl import curve_compare
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "tools", "research"))
+import curve_compare  # noqa: E402
+import spread  # noqa: E402
 
 
 def _run(tmp_path, name: str, offset: float, n: int = 100):
@@ -55,3 +62,17 @@ def test_bad_inputs_name_the_option(tmp_path, capsys):
     with pytest.raises(SystemExit):
         curve_compare.main(["--a", a, "--b", a, "--tags", "Train/nope"])
     assert "Train/nope" in capsys.readouterr().err
+
+
+def test_seed_spread_table(tmp_path):
+    files = []
+    for i, (ok, safe) in enumerate(((98, 90), (100, 96), (95, 97))):
+        f = tmp_path / f"p{i}.json"
+        f.write_text(json.dumps({"trials": 100, "scenarios": {"mdp": {"successes": ok, "safe_landings": safe},
+                                                              "noise_0.2": {"successes": 90 + i, "safe_landings": i}}}))
+        files.append(str(f))
+    t = spread.spread([json.loads(open(f).read()) for f in files])
+    assert t["mdp"] == {"successes": [98, 100, 95], "safe_landings": [90, 96, 97]}
+    md = spread.main(files + ["--out", str(tmp_path / "s.md")])
+    assert "| mdp | 95 / 98 / 100 | 90 / 96 / 97 |" in md and "| noise_0.2 | 90 / 91 / 92 | 0 / 1 / 2 |" in md
+    assert (tmp_path / "s.md").read_text() == md

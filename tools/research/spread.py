@@ -1,12 +1,15 @@
 """Seed spread: min / median / max per scenario of several policies' ``play.json`` (training seeds of one recipe).
 
-    python -m rl.spread --out spread.md logs/robust/play/rpo_full_s0/play.json logs/robust/play/rpo_full_s1/play.json
+    python tools/research/spread.py --out spread.md logs/robust/play/rpo_full_s0/play.json logs/robust/play/rpo_full_s1/play.json
 
 Each file is one policy's evaluation on the same scenarios and trials; the table gives, per scenario, the spread
 of successful landings (paper metric) and of safe landings over the files.
 """
 
 from __future__ import annotations
+
+import os, sys  # noqa: E401 - run from a checkout: the repository root on the path, so that the packages import
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
 
 import argparse
 import json
@@ -35,7 +38,7 @@ def markdown(table: dict[str, dict[str, list[int]]], trials: int) -> str:
 
 
 def main(argv=None) -> str:
-    ap = argparse.ArgumentParser(prog="python -m rl.spread", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="spread.py", description=__doc__.splitlines()[0])
     ap.add_argument("play_json", nargs="+")
     ap.add_argument("--out", default=None, help="write the Markdown table here")
     a = ap.parse_args(argv)

@@ -1,6 +1,6 @@
 """Learning curves of two groups of training runs (e.g. a speed option against the default, three seeds each).
 
-    python -m rl.curve_compare --a logs/base_s0 logs/base_s1 logs/base_s2 --b logs/bf16_s0 logs/bf16_s1 logs/bf16_s2 \
+    python tools/research/curve_compare.py --a logs/base_s0 logs/base_s1 logs/base_s2 --b logs/bf16_s0 logs/bf16_s1 logs/bf16_s2 \
         --every 50 --window 10 --out compare.md
 
 Each run is a log dir of ``uav-warp-train`` (its ``events.out.tfevents.*`` file) or an event file. For every tag
@@ -14,9 +14,11 @@ one whose means lie below it at many points learns worse.
 
 from __future__ import annotations
 
+import os, sys  # noqa: E401 - run from a checkout: the repository root on the path, so that the packages import
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
+
 import argparse
 import glob
-import os
 import statistics
 from typing import Any
 
@@ -83,7 +85,7 @@ def markdown(result: dict[str, Any], name_a: str = "A", name_b: str = "B") -> st
 
 
 def main(argv=None) -> str:
-    ap = argparse.ArgumentParser(prog="python -m rl.curve_compare", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="curve_compare.py", description=__doc__.splitlines()[0])
     ap.add_argument("--a", nargs="+", required=True, help="the reference runs (log dirs or event files)")
     ap.add_argument("--b", nargs="+", required=True, help="the runs compared with them")
     ap.add_argument("--names", nargs=2, default=("A", "B"), metavar=("NAME_A", "NAME_B"), help="column names")
