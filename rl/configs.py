@@ -149,7 +149,8 @@ class AlgorithmCfg:
     """PPO / RPO hyper-parameters (keyword arguments of ``rsl_rl.algorithms.PPO`` and :class:`rl.rpo.RPO`)."""
 
     class_name: str = "rl.rpo:RPO"
-    """``PPO`` (rsl_rl) or ``rl.rpo:RPO``."""
+    """``rl.algorithm:LandingPPO`` (rsl_rl's PPO with the project's update callbacks and loss terms) or
+    ``rl.rpo:RPO``."""
 
     rpo_alpha: float = 0.5
     """(RPO only) Half-width of the uniform mean shift, in action units; the RPO paper's and the reference
@@ -210,7 +211,7 @@ class AlgorithmCfg:
 
     def to_dict(self) -> dict[str, Any]:
         d = _as_dict(self)
-        if self.class_name == "PPO":
+        if self.class_name != RPO_ALGORITHM:
             d.pop("rpo_alpha")
         if self.optimizer == "adam":
             d.pop("optimizer")
@@ -268,6 +269,12 @@ class AgentCfg:
     mantissa in the products, accumulation in float32). cuDNN's LSTM already uses TF32 by torch's default. A
     speed option (:mod:`rl.speed`); it changes the arithmetic."""
 
+    graph_update: bool = False
+    """Run each policy update on fixed-shape mini-batch steps with the learning rate and the loss sums on the
+    device, each step one CUDA-graph replay on a CUDA device (:mod:`rl.graph_update`; eager on the CPU). The same
+    update as rsl_rl's within float tolerance. Emitted only when on, so that configs stored before it read the
+    same."""
+
     recurrent_batches_once: bool = True
     """Build a recurrent update's mini-batches once per update rather than once per epoch
     (:mod:`rl.recurrent_batches`): the same tensors in the same order as rsl_rl's generator, without its
@@ -292,6 +299,7 @@ class AgentCfg:
             "fused_optimizer": self.fused_optimizer,
             "matmul_tf32": self.matmul_tf32,
             "recurrent_batches_once": self.recurrent_batches_once,
+            **({"graph_update": True} if self.graph_update else {}),
         }
 
 
@@ -300,6 +308,8 @@ def _as_dict(obj) -> dict[str, Any]:
     return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
 
 
+RPO_ALGORITHM = "rl.rpo:RPO"
+PPO_ALGORITHM = "rl.algorithm:LandingPPO"
 RPO_DIST = "rl.rpo:RPOGaussianDistribution"
 PPO_DIST = "rl.distributions:BoundedGaussianDistribution"
 
@@ -322,7 +332,7 @@ def agent_cfg(algo: str = DEFAULT_ALGO) -> AgentCfg:
             algo=algo,
             obs_groups=symmetric,
             actor=ModelCfg(distribution_cfg=DistributionCfg(class_name=PPO_DIST, std_range=PPO_STD_RANGE)),
-            algorithm=AlgorithmCfg(class_name="PPO"),
+            algorithm=AlgorithmCfg(class_name=PPO_ALGORITHM),
         )
     if algo == "rpo":
         return AgentCfg(algo=algo, obs_groups=symmetric, actor=mlp_actor)
@@ -350,8 +360,9 @@ def make_agent_cfg(algo: str = DEFAULT_ALGO, **overrides: Any) -> dict[str, Any]
         if given and model.class_name != "RNNModel":
             raise ValueError(f"{name}.{given[0]}: only an RNNModel {name} has it ({name}.class_name is "
                              f"{model.class_name!r})")
-    if "rpo_alpha" in overrides.get("algorithm", {}) and cfg.algorithm.class_name == "PPO":
-        raise ValueError("algorithm.rpo_alpha: only RPO has it (algorithm.class_name is 'PPO')")
+    if "rpo_alpha" in overrides.get("algorithm", {}) and cfg.algorithm.class_name != RPO_ALGORITHM:
+        raise ValueError(f"algorithm.rpo_alpha: only RPO has it (algorithm.class_name is "
+                         f"{cfg.algorithm.class_name!r})")
     if cfg.torch_compile_mode not in COMPILE_MODES:
         raise ValueError(f"torch_compile_mode: expected one of {COMPILE_MODES}, got {cfg.torch_compile_mode!r}")
     if cfg.algorithm.optimizer not in OPTIMIZERS:

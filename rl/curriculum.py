@@ -3,11 +3,12 @@
 
 A :class:`CurriculumStage` sets ``env`` overrides (fields of :data:`tasks.landing.LIVE_FIELDS`, the soft-landing
 reward's weights) from learning iteration ``iteration`` on (0-based, as rsl_rl counts them: the rollout of that
-iteration is the first to see them). :func:`attach_curriculum` wraps the algorithm's update so that the stage is
-applied right after the update of iteration ``iteration - 1``, before that iteration's checkpoint is written; a run
+iteration is the first to see them). :class:`Curriculum`, an update callback of the algorithm
+(:class:`rl.algorithm.UpdateCallback`), applies the stage right after the update of iteration ``iteration - 1``,
+before that iteration's checkpoint is written; a run
 resumed from any checkpoint therefore rebuilds the same env configuration (:func:`apply_stages_until`) and resumes
 exactly. After each switch :attr:`CurriculumCfg.critic_warmup` updates train only the critic
-(:func:`rl.imitation.critic_only_update`): the value scale changes with the reward, and the actor should not follow
+(:attr:`rl.algorithm.LandingPPO.critic_only`): the value scale changes with the reward, and the actor should not follow
 the advantages of a critic that has not caught up yet.
 
 Each update's dict gains ``curriculum_stage`` (how many stages the iteration's rollout ran with; rsl_rl logs it
@@ -18,8 +19,8 @@ from __future__ import annotations
 
 from typing import Callable
 
+from rl.algorithm import UpdateCallback, require_extension_points
 from rl.curriculum_cfg import CurriculumCfg, CurriculumStage  # noqa: F401 - re-exported
-from rl.imitation import critic_only_update
 
 
 def apply_stages_until(env, cfg: CurriculumCfg, iteration: int) -> int:
@@ -31,31 +32,38 @@ def apply_stages_until(env, cfg: CurriculumCfg, iteration: int) -> int:
     return len(done)
 
 
-def attach_curriculum(alg, env, cfg: CurriculumCfg, first_update: int, log: Callable[[str], None] = print) -> None:
-    """Wrap ``alg.update`` to run ``cfg`` on ``env`` (the raw landing env) in a run whose first update is
-    ``first_update`` (0, or the iteration a resumed run continues at; call :func:`apply_stages_until` with it
-    first)."""
-    if not cfg.stages:
-        return
-    update = alg.update
-    state = {"n": int(first_update), "applied": sum(s.iteration <= first_update for s in cfg.stages)}
-    by_iteration = {s.iteration: s for s in cfg.stages}
+class Curriculum(UpdateCallback):
+    """Runs ``cfg`` on ``env`` (the raw landing env) in a run whose first update is ``first_update`` (0, or the
+    iteration a resumed run continues at; :func:`apply_stages_until` with it first)."""
 
-    def curriculum_update():
-        n = state["n"]
-        warm = any(s.iteration <= n < s.iteration + cfg.critic_warmup for s in cfg.stages)
-        losses = critic_only_update(alg, update) if warm else update()
-        losses["curriculum_stage"] = float(state["applied"])  # the stages this iteration's rollout ran with
-        state["n"] = n + 1
-        stage = by_iteration.get(n + 1)
+    def __init__(self, env, cfg: CurriculumCfg, first_update: int, log: Callable[[str], None] = print) -> None:
+        self.env, self.cfg, self.log = env, cfg, log
+        self.updates = int(first_update)
+        self.applied = sum(s.iteration <= first_update for s in cfg.stages)
+        self.by_iteration = {s.iteration: s for s in cfg.stages}
+
+    def on_update_start(self, alg) -> None:
+        n, warm = self.updates, self.cfg.critic_warmup
+        if any(s.iteration <= n < s.iteration + warm for s in self.cfg.stages):
+            alg.critic_only = True
+
+    def on_update_end(self, alg, losses: dict[str, float]) -> None:
+        losses["curriculum_stage"] = float(self.applied)  # the stages this iteration's rollout ran with
+        self.updates += 1
+        stage = self.by_iteration.get(self.updates)
         if stage is not None:
-            env.update_cfg(stage.env)
-            state["applied"] += 1
-            log(f"[curriculum] from iteration {n + 1}: {stage.env}"
-                + (f"; the next {cfg.critic_warmup} updates train the critic only" if cfg.critic_warmup else ""))
-        return losses
-
-    alg.update = curriculum_update
+            self.env.update_cfg(stage.env)
+            self.applied += 1
+            warm = self.cfg.critic_warmup
+            self.log(f"[curriculum] from iteration {self.updates}: {stage.env}"
+                     + (f"; the next {warm} updates train the critic only" if warm else ""))
 
 
-__all__ = ["CurriculumCfg", "CurriculumStage", "apply_stages_until", "attach_curriculum"]
+def add_curriculum(alg, env, cfg: CurriculumCfg, first_update: int, log: Callable[[str], None] = print) -> None:
+    """Add :class:`Curriculum` to ``alg``'s update callbacks (nothing if ``cfg`` has no stage)."""
+    require_extension_points(alg, "--curriculum")
+    if cfg.stages:
+        alg.callbacks.append(Curriculum(env, cfg, first_update, log))
+
+
+__all__ = ["Curriculum", "CurriculumCfg", "CurriculumStage", "add_curriculum", "apply_stages_until"]

@@ -15,19 +15,19 @@ flies the training env on the same corrupted ``policy`` observation the actor ge
    rsl_rl does in its rollouts).
 
 Why the mixture: plain behaviour cloning (``teacher_share_final = 1``) fits the teacher's own state distribution
-only, and the actor drifts off it (such a clone landed 2-4 of 100 validation trials on the landing task); with
-``teacher_share_final = 0`` the actor is fitted to its own failures alone and forgets the nominal landings (in one
-run the landings of the flown episodes fell from 80-92 % to about 1 % within twenty iterations). Keeping the
-teacher on a share of the episodes keeps whole nominal landings in every chunk.
+only, and the actor drifts off it; with ``teacher_share_final = 0`` the actor is fitted to its own failures alone
+and forgets the nominal landings. Keeping the teacher on a share of the episodes keeps whole nominal landings in
+every chunk (docs/recipes/robust.md).
 
 RL then starts from the cloned actor: :attr:`ImitationCfg.action_std` sets the std its rollouts explore with, and
-:attr:`ImitationCfg.critic_warmup` trains only the (fresh) critic for the first RL iterations, so that the first
-policy updates use a value function of the cloned policy instead of a random one.
+:attr:`ImitationCfg.critic_warmup` trains only the (fresh) critic for the first RL iterations (:class:`CriticWarmup`),
+so that the first policy updates use a value function of the cloned policy instead of a random one.
 
 With :attr:`ImitationCfg.rl_coef` > 0 the teacher also stays in the RL loss: :class:`TeacherLabelEnv` runs it
 beside the policy on every rollout step (it flies nothing; it is told the applied action) and stores its action as
-the observation group :data:`TEACHER_GROUP`, and :class:`RLImitationLoss` adds ``rl_coef * MSE(actor mean, teacher
-action)`` to every PPO mini-batch (DAgger on the RL policy's own states, weighed against the policy gradient).
+the observation group :data:`TEACHER_GROUP`, and the loss term :class:`ImitationTerm` adds ``rl_coef * MSE(actor
+mean, teacher action)`` to every PPO mini-batch (DAgger on the RL policy's own states, weighed against the policy
+gradient).
 ``rl_coef_decay_iterations`` fades it out after the warm-up. ``iterations = 0`` skips the cloning, e.g. to run RL
 with the term from an ``--init_from`` clone.
 """
@@ -40,8 +40,8 @@ from typing import Any, Callable
 
 import torch
 from rsl_rl.models import MLPModel
-from rsl_rl.utils import unpad_trajectories
 
+from rl.algorithm import LossTerm, UpdateCallback, require_extension_points
 from rl.env_wrapper import VecEnvWrapper
 from rl.imitation_cfg import ImitationCfg, imitation_cfg  # noqa: F401 - re-exported
 from rl.runner import detached_copy
@@ -188,38 +188,17 @@ def _rates(counts, i0: int) -> str:
     return f"{int(e)} episodes, landed {lnd / max(e, 1):.3f}, safe {sf / max(e, 1):.3f}"
 
 
-def critic_only_update(alg, update: Callable[[], dict]) -> dict:
-    """Run ``update`` (``alg``'s PPO update, or a wrapper of it) training only the critic: the actor's parameters
-    take no gradient and the learning rate is held at its value before the call (``schedule`` is ``"fixed"`` for the
-    call: with a frozen actor the adaptive schedule would read a zero KL and raise the rate to its cap)."""
-    actor = alg._raw_actor
-    lr, schedule = alg.learning_rate, alg.schedule
-    actor.requires_grad_(False)
-    alg.schedule = "fixed"
-    try:
-        return update()
-    finally:
-        actor.requires_grad_(True)
-        alg.schedule = schedule
-        alg.learning_rate = lr
-        for group in alg.optimizer.param_groups:
-            group["lr"] = lr
+class CriticWarmup(UpdateCallback):
+    """The next ``updates`` policy updates train only the critic (:attr:`rl.algorithm.LandingPPO.critic_only`): RL
+    from a cloned actor first fits a value function of the cloned policy."""
 
+    def __init__(self, updates: int) -> None:
+        self.left = max(0, int(updates))
 
-def freeze_actor_during_warmup(alg, iterations: int) -> None:
-    """Wrap ``alg.update`` so that its next ``iterations`` calls train only the critic (:func:`critic_only_update`)."""
-    if iterations <= 0:
-        return
-    update = alg.update
-    left = {"n": int(iterations)}
-
-    def warmup_update():
-        if left["n"] <= 0:
-            return update()
-        left["n"] -= 1
-        return critic_only_update(alg, update)
-
-    alg.update = warmup_update
+    def on_update_start(self, alg) -> None:
+        if self.left > 0:
+            self.left -= 1
+            alg.critic_only = True
 
 
 class TeacherLabelEnv(VecEnvWrapper):
@@ -275,34 +254,6 @@ class TeacherLabelEnv(VecEnvWrapper):
         return self._labelled(obs), rewards, dones, extras
 
 
-class RLImitationLoss:
-    """The imitation term of the RL loss, through the auxiliary-loss hook of rsl_rl's ``PPO.update``.
-
-    ``PPO.update`` (rsl_rl 5.5.1) adds ``symmetry.mirror_loss_coeff * symmetry.compute_loss(actor, batch, n)`` to
-    every mini-batch's loss when ``symmetry.use_mirror_loss`` is set, after ``symmetry.augment_batch(batch, n)``;
-    this object fills that slot (``alg.symmetry``) without any augmentation. :meth:`compute_loss` reads the mean the
-    update's own forward pass has just computed (``actor.output_mean``, tanh-bounded, unshifted under RPO) and the
-    teacher's actions stored with the observations (group :data:`TEACHER_GROUP`), un-padded like the actions for a
-    recurrent actor, and returns their mean squared error. ``mirror_loss_coeff`` is the current weight
-    (:func:`keep_imitation_in_rl` sets it before each update).
-    """
-
-    use_data_augmentation = False
-    use_mirror_loss = True
-
-    def __init__(self, coef: float) -> None:
-        self.mirror_loss_coeff = float(coef)
-
-    def augment_batch(self, batch, original_batch_size: int) -> None:
-        """No augmentation."""
-
-    def compute_loss(self, actor, batch, original_batch_size: int) -> torch.Tensor:
-        labels = batch.observations[TEACHER_GROUP]
-        if batch.masks is not None and getattr(actor, "is_recurrent", False):
-            labels = unpad_trajectories(labels, batch.masks)
-        return torch.nn.functional.mse_loss(actor.output_mean, labels.to(actor.output_mean.dtype))
-
-
 def rl_coef_at(cfg: ImitationCfg, update: int) -> float:
     """Weight of the imitation term at RL update ``update`` (0-based, counted from the run's first iteration):
     ``rl_coef`` through the critic warm-up, then falling linearly to 0 over ``rl_coef_decay_iterations``."""
@@ -312,33 +263,47 @@ def rl_coef_at(cfg: ImitationCfg, update: int) -> float:
     return float(cfg.rl_coef) * max(0.0, 1.0 - k / cfg.rl_coef_decay_iterations)
 
 
-def keep_imitation_in_rl(alg, cfg: ImitationCfg, first_update: int = 0) -> None:
-    """Add the imitation term (:class:`RLImitationLoss`, weight :func:`rl_coef_at`) to ``alg``'s PPO loss; the
-    rollouts must come from a :class:`TeacherLabelEnv`. Each update's dict gains ``imitation`` (the mean MSE over
-    its mini-batches; rsl_rl logs it as ``Loss/imitation``) and ``imitation_coef``. ``first_update``: the iteration
-    the run starts at (a resumed run continues the schedule)."""
-    if cfg.rl_coef <= 0.0:
-        return
-    if alg.symmetry is not None:
-        raise ValueError("rl_coef: the imitation term uses rsl_rl's auxiliary-loss slot, which symmetry_cfg already "
-                         "takes")
-    term = RLImitationLoss(rl_coef_at(cfg, first_update))
-    alg.symmetry = term
-    update = alg.update
-    count = {"n": int(first_update)}
+class ImitationTerm(LossTerm, UpdateCallback):
+    """The imitation term of the RL loss, ``imitation``: the mean squared error between the actor's mean (the
+    update's own forward pass; tanh-bounded, unshifted under RPO) and the teacher's actions stored with the
+    observations (group :data:`TEACHER_GROUP`), weighted by :func:`rl_coef_at` of the update (set at each update's
+    start; each update's losses gain ``imitation_coef``). ``first_update``: the iteration the run starts at (a
+    resumed run continues the schedule)."""
 
-    def imitating_update():
-        coef = rl_coef_at(cfg, count["n"])
-        term.mirror_loss_coeff = coef
-        count["n"] += 1
-        losses = update()
-        losses["imitation"] = losses.pop("symmetry")
-        losses["imitation_coef"] = coef
-        return losses
+    name = "imitation"
+    obs_groups = (TEACHER_GROUP,)
 
-    alg.update = imitating_update
+    def __init__(self, cfg: ImitationCfg, first_update: int = 0) -> None:
+        self.cfg = cfg
+        self.updates = int(first_update)
+        self.coef = rl_coef_at(cfg, self.updates)
+
+    def __call__(self, alg, batch) -> torch.Tensor:
+        labels = self.samples(alg, batch, batch.observations[TEACHER_GROUP])
+        mean = alg.actor.output_mean
+        return torch.nn.functional.mse_loss(mean, labels.to(mean.dtype))
+
+    def on_update_start(self, alg) -> None:
+        self.coef = rl_coef_at(self.cfg, self.updates)
+        self.updates += 1
+
+    def on_update_end(self, alg, losses: dict[str, float]) -> None:
+        losses["imitation_coef"] = self.coef
 
 
-__all__ = ["ImitationCfg", "RLImitationLoss", "TEACHER_GROUP", "TeacherLabelEnv", "clone_teacher",
-           "critic_only_update", "freeze_actor_during_warmup", "imitation_cfg", "keep_imitation_in_rl", "rl_coef_at",
-           "sequence_means", "set_action_std"]
+def add_imitation(alg, cfg: ImitationCfg, first_update: int = 0) -> None:
+    """Give ``alg`` (a :class:`rl.algorithm.LandingPPO`) the teacher's parts of RL in a run whose first update is
+    ``first_update``: the critic warm-up (:class:`CriticWarmup`, what is left of ``cfg.critic_warmup``) and, with
+    ``cfg.rl_coef`` > 0, the imitation term (:class:`ImitationTerm`; the rollouts must come from a
+    :class:`TeacherLabelEnv`)."""
+    require_extension_points(alg, "the teacher's critic warm-up and imitation term")
+    if cfg.critic_warmup - first_update > 0:
+        alg.callbacks.append(CriticWarmup(cfg.critic_warmup - first_update))
+    if cfg.rl_coef > 0.0:
+        term = ImitationTerm(cfg, first_update)
+        alg.loss_terms.append(term)
+        alg.callbacks.append(term)
+
+
+__all__ = ["CriticWarmup", "ImitationCfg", "ImitationTerm", "TEACHER_GROUP", "TeacherLabelEnv", "add_imitation",
+           "clone_teacher", "imitation_cfg", "rl_coef_at", "sequence_means", "set_action_std"]

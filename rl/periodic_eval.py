@@ -34,6 +34,7 @@ from typing import Any
 
 import torch
 
+from rl.algorithm import UpdateCallback, require_extension_points
 from rl.periodic_eval_cfg import EvalCfg  # noqa: F401 - re-exported
 from rl.selection import pick
 from uav_warp.atomic import write_json
@@ -41,7 +42,7 @@ from uav_warp.atomic import write_json
 EVALUATIONS_FILE = "evaluations.json"
 
 
-class PeriodicEvaluator:
+class PeriodicEvaluator(UpdateCallback):
     """Evaluates ``runner``'s actor after the updates of the iterations :meth:`due` selects (see the module).
 
     ``start_iteration``: the iteration the coming first update belongs to (0, or the one after a resumed
@@ -64,21 +65,17 @@ class PeriodicEvaluator:
     # -- hooking into the run --------------------------------------------------------------------
 
     def attach(self) -> None:
-        """Wrap ``runner.alg.update`` so that the due evaluations follow their iteration's update; starts the
-        clock of ``train_time_s``."""
-        alg = self.runner.alg
-        update = alg.update
-
-        def update_then_evaluate():
-            out = update()
-            it = self.next_iteration
-            self.next_iteration += 1
-            if self.due(it):
-                self.evaluate(it)
-            return out
-
-        alg.update = update_then_evaluate  # type: ignore[method-assign]
+        """Add this evaluator to the algorithm's update callbacks (the due evaluations follow their iteration's
+        update); starts the clock of ``train_time_s``."""
+        require_extension_points(self.runner.alg, "--eval_every")
+        self.runner.alg.callbacks.append(self)
         self.t_start = time.perf_counter()
+
+    def on_update_end(self, alg, losses: dict[str, float]) -> None:
+        it = self.next_iteration
+        self.next_iteration += 1
+        if self.due(it):
+            self.evaluate(it)
 
     def due(self, iteration: int) -> bool:
         if iteration == self.last_iteration:

@@ -19,7 +19,6 @@ gives the same tensors with one scatter per observation group.
 
 from __future__ import annotations
 
-import types
 from collections.abc import Generator
 
 import torch
@@ -108,9 +107,4 @@ def recurrent_batches_once(storage: RolloutStorage, num_mini_batches: int,
             yield RolloutStorage.Batch(**fields)
 
 
-def install(storage: RolloutStorage) -> None:
-    """Make ``storage.recurrent_mini_batch_generator`` :func:`recurrent_batches_once` (for this storage only)."""
-    storage.recurrent_mini_batch_generator = types.MethodType(recurrent_batches_once, storage)
-
-
-__all__ = ["install", "pad_trajectories", "recurrent_batches_once"]
+__all__ = ["pad_trajectories", "recurrent_batches_once"]

@@ -6,7 +6,8 @@ recomputes the log-probability of every stored action under a Gaussian whose mea
 Rollouts sample from the unshifted Gaussian. The shift keeps the policy's effective entropy high without an
 entropy bonus.
 
-How it hooks into rsl_rl 5.5.1 (``rsl_rl/algorithms/ppo.py``, ``PPO.update``), per mini-batch::
+How it hooks into the PPO update (rsl_rl 5.5.1's ``PPO.update``, as :class:`rl.algorithm.LandingPPO` runs it), per
+mini-batch::
 
     self.actor(obs, ..., stochastic_output=True)      # -> distribution.update(head output); sample discarded
     actions_log_prob = actor.get_output_log_prob(a)   # -> distribution.log_prob(a)      <- shifted here
@@ -15,7 +16,7 @@ How it hooks into rsl_rl 5.5.1 (``rsl_rl/algorithms/ppo.py``, ``PPO.update``), p
     kl = actor.get_kl_divergence(old_params, distribution_params)  # adaptive lr: sees no shift
 
 So the shift lives only in :meth:`RPOGaussianDistribution.log_prob`, and only while the distribution's
-perturbation flag is on; :class:`RPO` turns the flag on for the duration of :meth:`PPO.update` and nowhere else.
+perturbation flag is on; :class:`RPO` turns the flag on for the duration of its update and nowhere else.
 ``params`` (stored at rollout time and used by the adaptive-lr KL) and ``mean`` stay those of the unshifted
 Gaussian: feeding the shifted mean to the KL would add about ``alpha^2 / (6 sigma^2)`` per dimension and
 drive the adaptive learning rate to its floor. The entropy of a Gaussian does not depend on its mean.
@@ -37,8 +38,7 @@ from collections.abc import Iterator
 import torch
 from torch.distributions import Normal
 
-from rsl_rl.algorithms import PPO
-
+from rl.algorithm import LandingPPO
 from rl.distributions import BoundedGaussianDistribution
 
 
@@ -89,10 +89,10 @@ class RPOGaussianDistribution(BoundedGaussianDistribution):
             self._perturbed = None
 
 
-class RPO(PPO):
-    """PPO with RPO's mean perturbation during the policy update.
+class RPO(LandingPPO):
+    """PPO (:class:`rl.algorithm.LandingPPO`) with RPO's mean perturbation during the policy update.
 
-    Takes every :class:`rsl_rl.algorithms.PPO` argument plus:
+    Takes every :class:`rl.algorithm.LandingPPO` argument plus:
 
     Args:
         rpo_alpha: Half-width ``alpha`` of the uniform mean shift, in action units (actions live in [-1, 1]).
@@ -121,7 +121,8 @@ class RPO(PPO):
         """The actor's distribution module."""
         return self._raw_actor.distribution  # type: ignore[return-value]
 
-    def update(self) -> dict[str, float]:
-        """Run PPO's update with the mean perturbation enabled for its log-probabilities."""
+    def _update(self) -> dict[str, float]:
+        """The PPO update with the mean perturbation enabled for its log-probabilities (the callbacks around it run
+        without)."""
         with self.rpo_distribution.perturbation():
-            return super().update()
+            return super()._update()

@@ -5,6 +5,8 @@
   state is lost; a resumed run loads its saved state into the fused optimizer as usual.
 * ``matmul_tf32``: float32 matrix products on CUDA may use TF32 (``torch.set_float32_matmul_precision("high")``).
   Process-wide, like every torch precision switch.
+* ``graph_update``: the update on fixed-shape mini-batch steps, each one CUDA-graph replay on CUDA
+  (:mod:`rl.graph_update`).
 * ``recurrent_batches_once`` (on by default): the recurrent update's mini-batches built once per update
   (:mod:`rl.recurrent_batches`); the same mini-batches as rsl_rl's generator.
 
@@ -48,12 +50,15 @@ def apply_speed_options(alg, cfg: dict[str, Any]) -> None:
             and not cpu_runs_lstm_in_bf16():
         raise ValueError("algorithm.use_mixed_precision=true: this CPU cannot run the LSTM in bf16 (oneDNN needs "
                          "AVX512-BF16 or AMX); leave it false on this machine")
-    if cfg.get("recurrent_batches_once", True):
-        from rl.recurrent_batches import install
-
-        install(alg.storage)
+    if cfg.get("recurrent_batches_once", True) and hasattr(alg, "recurrent_batches_once"):
+        alg.recurrent_batches_once = True  # rsl_rl's own PPO class keeps its generator
     if cfg.get("matmul_tf32"):
         torch.set_float32_matmul_precision("high")
+    if cfg.get("graph_update"):
+        if not hasattr(alg, "enable_graph_update"):
+            raise ValueError(f"graph_update: needs the algorithm rl.algorithm:LandingPPO or rl.rpo:RPO, got "
+                             f"{type(alg).__name__}")
+        alg.enable_graph_update()
     if cfg.get("fused_optimizer"):
         old = alg.optimizer
         if not isinstance(old, torch.optim.Adam) or isinstance(old, torch.optim.AdamW):

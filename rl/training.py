@@ -38,12 +38,12 @@ import torch
 
 from rl.checkpoint import SMALL_FORMAT, CheckpointError, load_checkpoint, read_checkpoint_file, save_small_checkpoint
 from rl.configs import DEFAULT_ALGO
-from rl.curriculum import CurriculumCfg, apply_stages_until, attach_curriculum
+from rl.algorithm import UpdateCallback, require_extension_points
+from rl.curriculum import CurriculumCfg, add_curriculum, apply_stages_until
 from rl.episode_stats import LandingStatsEnv
 from rl.periodic_eval import EvalCfg, PeriodicEvaluator
 from rl.recipes import resolved_config
-from rl.imitation import (ImitationCfg, TeacherLabelEnv, clone_teacher, freeze_actor_during_warmup,
-                          keep_imitation_in_rl, set_action_std)
+from rl.imitation import ImitationCfg, TeacherLabelEnv, add_imitation, clone_teacher, set_action_std
 from uav_warp import atomic
 
 WANDB_PROJECT = "uav-warp"
@@ -197,6 +197,16 @@ def _init_from(runner, path: str) -> None:
         print(f"[train] --init_from: loaded actor from {path}; critic left fresh ({' '.join(str(e).split())[:200]})")
 
 
+class UpdateCounter(UpdateCallback):
+    """Counts the policy updates that completed."""
+
+    def __init__(self) -> None:
+        self.n = 0
+
+    def on_update_end(self, alg, losses: dict[str, float]) -> None:
+        self.n += 1
+
+
 def make_runner(args: TrainOptions, log_dir: str | None, logger_cfg: Any = "tensorboard"):
     """The env, agent config and :class:`rl.runner.LandingRunner` of a run (``log_dir=None``: no log writer);
     returns ``(runner, env, agent_cfg)``. The actor's initial mean is the env's hover command unless overridden."""
@@ -273,13 +283,12 @@ def train(args: TrainOptions):
             imitation = {**cfg.to_dict(), "env_steps": 0, "wall_time_s": 0.0}
         if hasattr(runner.env, "restart_teacher"):  # a TeacherLabelEnv under the stats wrapper
             runner.env.restart_teacher()
-        freeze_actor_during_warmup(runner.alg, cfg.critic_warmup - runner.current_learning_iteration)
-        keep_imitation_in_rl(runner.alg, cfg, runner.current_learning_iteration)
+        add_imitation(runner.alg, cfg, runner.current_learning_iteration)
 
     if args.curriculum is not None:
         if dist["is_main"]:
             write_json(os.path.join(log_dir, "params", "curriculum.json"), args.curriculum.to_dict())
-        attach_curriculum(runner.alg, env, args.curriculum, runner.current_learning_iteration)
+        add_curriculum(runner.alg, env, args.curriculum, runner.current_learning_iteration)
 
     evaluator = None
     if args.evaluation is not None and dist["is_main"]:
@@ -287,16 +296,9 @@ def train(args: TrainOptions):
                                       runner.current_learning_iteration + args.max_iterations - 1, log_dir)
         write_json(os.path.join(log_dir, "params", "evaluation.json"), args.evaluation.to_dict())
 
-    # Count completed policy updates (exact even when interrupted mid-iteration).
-    updates = {"n": 0}
-    alg_update = runner.alg.update
-
-    def counting_update():
-        out = alg_update()
-        updates["n"] += 1
-        return out
-
-    runner.alg.update = counting_update  # type: ignore[method-assign]
+    updates = UpdateCounter()  # completed policy updates (exact even when interrupted mid-iteration)
+    require_extension_points(runner.alg, "uav-warp-train")
+    runner.alg.callbacks.append(updates)
     if evaluator is not None:
         evaluator.attach()  # after the counter: an evaluation follows a counted update
 
@@ -346,7 +348,7 @@ def train(args: TrainOptions):
         "imitation": imitation,
         "curriculum": args.curriculum.to_dict() if args.curriculum is not None else None,
         "obs_frame": env_cfg.get("obs_frame"),
-        "iterations": updates["n"],
+        "iterations": updates.n,
         "last_iteration": runner.current_learning_iteration,
         "env_steps": env_steps,
         "wall_time_s": wall,

@@ -7,19 +7,19 @@ import json
 import pytest
 import torch
 
-from rsl_rl.algorithms import PPO
 from rsl_rl.models import MLPModel, RNNModel
 from rsl_rl.runners import OnPolicyRunner
 
 from rl.configs import ALGOS, DEFAULT_ALGO, agent_cfg, make_agent_cfg
 from rl.distributions import BoundedGaussianDistribution
+from rl.algorithm import LandingPPO
 from rl.rpo import RPO, RPOGaussianDistribution
 
 
 pytestmark = pytest.mark.usefixtures("single_torch_thread")
 
 EXPECTED = {  # algo: (algorithm class, actor class, critic obs group)
-    "ppo": (PPO, MLPModel, "policy"),
+    "ppo": (LandingPPO, MLPModel, "policy"),
     "rpo": (RPO, MLPModel, "policy"),
     "rpo_critic": (RPO, MLPModel, "critic"),
     "rpo_lstm": (RPO, RNNModel, "policy"),
@@ -46,7 +46,7 @@ def test_reference_recipe_and_json():
         assert cfg["obs_groups"]["actor"] == ["policy"]
         assert json.loads(json.dumps(cfg)) == cfg  # plain JSON types only
         if algo == "ppo":
-            assert cfg["algorithm"]["class_name"] == "PPO" and "rpo_alpha" not in cfg["algorithm"]
+            assert cfg["algorithm"]["class_name"] == "rl.algorithm:LandingPPO" and "rpo_alpha" not in cfg["algorithm"]
         else:
             assert cfg["algorithm"]["class_name"] == "rl.rpo:RPO" and cfg["algorithm"]["rpo_alpha"] == 0.5
 

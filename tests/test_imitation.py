@@ -9,23 +9,17 @@ import math
 import pytest
 import torch
 
-from helpers import PAPER_RUN
-from rl.imitation import ImitationCfg, clone_teacher, freeze_actor_during_warmup, sequence_means
-from rl.training import TrainOptions, make_runner, seed_everything
+from helpers import PAPER_RUN, tiny_runner
+from rl.imitation import CriticWarmup, ImitationCfg, clone_teacher, sequence_means
+from rl.training import seed_everything
 from rl.checkpoint import read_checkpoint_file
-
-
-def _runner(algo="rpo_full", num_envs=8, scenario="mdp"):
-    opts = TrainOptions(num_envs=num_envs, algo=algo, scenario=scenario, device="cpu", seed=0)
-    runner, env, _ = make_runner(opts, log_dir=None, logger_cfg="tensorboard")
-    return runner, env
 
 
 @pytest.mark.parametrize("algo", ["rpo_full", "ppo"])
 def test_sequence_means_match_the_rollout_inference(algo):
     """The differentiable unroll gives the actor's own step-by-step means, including the state reset after an
     episode end (rsl_rl zeroes the recurrent state of a done env before its next step)."""
-    runner, env = _runner(algo)
+    runner, env, _ = tiny_runner(algo)
     actor = runner.alg._raw_actor
     g = torch.Generator().manual_seed(0)
     obs, seq = env.reset(), []
@@ -51,7 +45,7 @@ def test_sequence_means_match_the_rollout_inference(algo):
 
 
 def test_cloning_fits_the_teacher_and_sets_the_std():
-    runner, env = _runner(num_envs=16)
+    runner, env, _ = tiny_runner(num_envs=16)
     actor = runner.alg._raw_actor
     cfg = ImitationCfg(iterations=8, steps_per_iteration=32, epochs=4, action_std=0.15, critic_warmup=0)
     logs = []
@@ -65,12 +59,12 @@ def test_cloning_fits_the_teacher_and_sets_the_std():
 
 
 def test_critic_warmup_freezes_the_actor_and_holds_the_learning_rate():
-    runner, env = _runner()
+    runner, env, _ = tiny_runner()
     alg = runner.alg
     actor0 = {k: v.clone() for k, v in alg._raw_actor.state_dict().items() if "normalizer" not in k}
     critic0 = {k: v.clone() for k, v in alg._raw_critic.state_dict().items() if "normalizer" not in k}
     lr0 = alg.learning_rate
-    freeze_actor_during_warmup(alg, 1)
+    alg.callbacks.append(CriticWarmup(1))
     runner.learn(num_learning_iterations=1)
     actor1 = alg._raw_actor.state_dict()
     assert all(torch.equal(actor1[k], v) for k, v in actor0.items())
@@ -174,41 +168,39 @@ def test_rl_coef_schedule():
 def _rl_with_imitation(algo, coef, iterations=6):
     """Train ``iterations`` with the imitation term of weight ``coef``; returns (first-mini-batch checks, the
     rollouts' own MSE to the labels per iteration, the update loss dicts)."""
-    from rl.imitation import TEACHER_GROUP, keep_imitation_in_rl
+    from rl.algorithm import UpdateCallback
+    from rl.imitation import TEACHER_GROUP, ImitationTerm
 
     seed_everything(0)
     cfg = ImitationCfg(iterations=0, rl_coef=coef, critic_warmup=0)
-    opts = TrainOptions(num_envs=16, algo=algo, scenario="mdp", device="cpu", seed=0, imitation=cfg)
-    runner, env, _ = make_runner(opts, log_dir=None, logger_cfg="tensorboard")
+    runner, env, _ = tiny_runner(algo, 16, imitation=cfg)
     alg = runner.alg
-    keep_imitation_in_rl(alg, cfg)
-    term = alg.symmetry
     first_calls, rollout_mse, losses = [], [], []
-    compute = term.compute_loss
 
-    def checked_compute(actor, batch, n):
-        loss = compute(actor, batch, n)
-        if len(first_calls) < len(rollout_mse):  # the first mini-batch of this update
-            old_mean = batch.old_distribution_params[0]
-            if actor.is_recurrent:
-                labels = alg.storage.observations[TEACHER_GROUP][:, : old_mean.shape[1]]
-            else:
-                labels = batch.observations[TEACHER_GROUP]
-            first_calls.append((loss.item(), torch.nn.functional.mse_loss(old_mean, labels).item()))
-        return loss
+    class CheckedTerm(ImitationTerm):
+        def __call__(self, alg, batch):
+            loss = super().__call__(alg, batch)
+            if len(first_calls) < len(rollout_mse):  # the first mini-batch of this update
+                old_mean = batch.old_distribution_params[0]
+                if alg.actor.is_recurrent:
+                    labels = alg.storage.observations[TEACHER_GROUP][:, : old_mean.shape[1]]
+                else:
+                    labels = batch.observations[TEACHER_GROUP]
+                first_calls.append((loss.item(), torch.nn.functional.mse_loss(old_mean, labels).item()))
+            return loss
 
-    term.compute_loss = checked_compute
-    update = alg.update
+    class Recorder(UpdateCallback):
+        def on_update_start(self, alg):
+            st = alg.storage
+            mse = torch.nn.functional.mse_loss(st.distribution_params[0], st.observations[TEACHER_GROUP])
+            rollout_mse.append(mse.item())
 
-    def recording_update():
-        st = alg.storage
-        mse = torch.nn.functional.mse_loss(st.distribution_params[0], st.observations[TEACHER_GROUP])
-        rollout_mse.append(mse.item())
-        out = update()
-        losses.append(out)
-        return out
+        def on_update_end(self, alg, out):
+            losses.append(out)
 
-    alg.update = recording_update
+    term = CheckedTerm(cfg)
+    alg.loss_terms.append(term)
+    alg.callbacks += [Recorder(), term]
     runner.learn(num_learning_iterations=iterations)
     return first_calls, rollout_mse, losses
 

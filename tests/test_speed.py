@@ -5,16 +5,16 @@ from __future__ import annotations
 import pytest
 import torch
 
-from helpers import PAPER_RUN, collect_rollout
+from helpers import collect_rollout, tiny_runner, tiny_train
 from rl.configs import make_agent_cfg
-from rl.training import TrainOptions, make_runner
 
 pytestmark = pytest.mark.usefixtures("single_torch_thread")
 
 
 def _runner(**agent):
-    opts = TrainOptions(num_envs=8, algo="rpo_full", max_iterations=1, device="cpu", agent_overrides=agent)
-    runner, _, cfg = make_runner(opts, log_dir=None)
+    """The 1-iteration ``rpo_full`` runner of :func:`helpers.tiny_runner` with these agent overrides:
+    ``(runner, agent_cfg)``."""
+    runner, _, cfg = tiny_runner(max_iterations=1, agent_overrides=agent)
     return runner, cfg
 
 
@@ -138,14 +138,14 @@ def test_recurrent_batches_once_yields_rsl_rls_mini_batches_value_for_value(num_
     tensor (padded observations, masks, LSTM states at the trajectory starts, actions, returns, ...) equal."""
     from rsl_rl.storage import RolloutStorage
 
-    opts = TrainOptions(num_envs=16, algo="rpo_full", max_iterations=1, device="cpu",
-                        env_overrides={"episode_length_s": 0.05})
-    runner, _, cfg = make_runner(opts, log_dir=None)
-    assert cfg["recurrent_batches_once"] is True
+    from rl.recurrent_batches import recurrent_batches_once
+
+    runner, _, cfg = tiny_runner(num_envs=16, max_iterations=1, env_overrides={"episode_length_s": 0.05})
+    assert cfg["recurrent_batches_once"] is True and runner.alg.recurrent_batches_once
     collect_rollout(runner)
     storage = runner.alg.storage
     assert 0 < int(storage.dones.sum()) < storage.dones.numel()  # trajectories of several lengths
-    ours = list(storage.recurrent_mini_batch_generator(num_mini_batches, 3))
+    ours = list(recurrent_batches_once(storage, num_mini_batches, 3))
     theirs = list(RolloutStorage.recurrent_mini_batch_generator(storage, num_mini_batches, 3))
     assert len(ours) == len(theirs) == 3 * num_mini_batches
     for a, b in zip(ours, theirs):
@@ -157,20 +157,11 @@ def test_recurrent_batches_once_yields_rsl_rls_mini_batches_value_for_value(num_
 def test_recurrent_batches_once_trains_the_same_weights_as_rsl_rls_generator(tmp_path):
     """Two iterations of ``rpo_full`` (``uav-warp-train``'s path, seeded) with the once-per-update mini-batches and
     with rsl_rl's generator (``--agent recurrent_batches_once=false``): identical weights."""
-    from rl import training
-    from rl.cli import train
-    from rl.recurrent_batches import recurrent_batches_once
-
     weights = []
     for once in ("true", "false"):
-        argv = [*PAPER_RUN, "--num_envs", "16", "--algo", "rpo_full", "--max_iterations", "2", "--seed", "3",
-                "--device", "cpu",
-                "--episode_length_s", "0.5", "--log_dir", str(tmp_path / once), "--agent",
-                f"recurrent_batches_once={once}"]
-        _, runner = training.train(train.parse_args(argv))
+        _, runner = tiny_train(tmp_path / once, 2, "rpo_full", agent=[f"recurrent_batches_once={once}"])
         alg = runner.alg
-        gen = alg.storage.recurrent_mini_batch_generator
-        assert (getattr(gen, "__func__", None) is recurrent_batches_once) == (once == "true")
+        assert alg.recurrent_batches_once == (once == "true")
         weights.append({**alg.actor.state_dict(), **{f"critic.{k}": v for k, v in alg.critic.state_dict().items()}})
     assert weights[0].keys() == weights[1].keys()
     assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])
