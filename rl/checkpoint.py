@@ -13,6 +13,7 @@ Two formats are accepted everywhere (``train --init_from``, ``play --checkpoint`
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import pickle
@@ -36,6 +37,18 @@ EXPECTED = "a uav-warp small checkpoint (policy_small.pt) or an rsl_rl checkpoin
 
 SMALL_FORMAT = "uav-warp/policy-small/1"
 """Value of the ``format`` key of small checkpoints."""
+
+
+def env_cfg_dict(env) -> dict[str, Any]:
+    """The env config as a JSON-able dict (``cfg.to_dict()`` of ``LandingEnvCfg``)."""
+    cfg = env.cfg
+    if hasattr(cfg, "to_dict"):
+        d = cfg.to_dict()
+    elif dataclasses.is_dataclass(cfg):
+        d = dataclasses.asdict(cfg)
+    else:
+        d = dict(cfg)
+    return json.loads(json.dumps(d, default=str))
 
 
 def _cpu_state(state_dict: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:

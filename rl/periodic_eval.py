@@ -87,7 +87,7 @@ class PeriodicEvaluator(UpdateCallback):
     def evaluate(self, iteration: int) -> dict[str, Any]:
         """Evaluate the current actor as iteration ``iteration``'s policy; record, log and keep the best."""
         from rl.evaluate import evaluate
-        from rl.training import env_cfg_dict
+        from rl.checkpoint import env_cfg_dict
 
         t0 = time.perf_counter()
         train_time = t0 - self.t_start - self.eval_time_s

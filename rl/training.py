@@ -23,9 +23,7 @@ Ctrl-C stops training after saving a checkpoint, the small checkpoint and the su
 
 from __future__ import annotations
 
-import dataclasses
 import datetime
-import json
 import os
 import random
 import statistics
@@ -36,7 +34,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from rl.checkpoint import SMALL_FORMAT, CheckpointError, load_checkpoint, read_checkpoint_file, save_small_checkpoint
+from rl.checkpoint import (SMALL_FORMAT, CheckpointError, env_cfg_dict, load_checkpoint, read_checkpoint_file,
+                           save_small_checkpoint)
 from rl.configs import DEFAULT_ALGO
 from rl.algorithm import UpdateCallback, require_extension_points
 from rl.curriculum import CurriculumCfg, add_curriculum, apply_stages_until
@@ -130,18 +129,6 @@ def default_log_dir(algo: str, scenario: str, run_name: str = "") -> str:
     """``logs/<algo>/<scenario>/<timestamp>[_<run_name>]`` under the working directory."""
     stamp = datetime.datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
     return os.path.join(os.getcwd(), "logs", algo, scenario, stamp + (f"_{run_name}" if run_name else ""))
-
-
-def env_cfg_dict(env) -> dict[str, Any]:
-    """The env config as a JSON-able dict (``cfg.to_dict()`` of ``LandingEnvCfg``)."""
-    cfg = env.cfg
-    if hasattr(cfg, "to_dict"):
-        d = cfg.to_dict()
-    elif dataclasses.is_dataclass(cfg):
-        d = dataclasses.asdict(cfg)
-    else:
-        d = dict(cfg)
-    return json.loads(json.dumps(d, default=str))
 
 
 def write_json(path: str, data: Any) -> None:
