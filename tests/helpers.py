@@ -104,3 +104,34 @@ def two_touchdowns(episode_length_s: float, offset_x: float = 0.0, **kw):
     env.world.set_drone_state([0, 1], [tgt[0] + (offset_x, 0, 0.002), tgt[1] + (offset_x, 0, 0.06)], husky[:, 3:7], vel)
     env.world.thrust.zero_()
     return env
+
+
+def tiny_runner(algo: str = "rpo_full", num_envs: int = 8, **options):
+    """The rsl_rl runner of a training run on ``num_envs`` CPU envs of the landing task, without a log dir
+    (:func:`rl.training.make_runner`): ``(runner, env, agent_cfg)``. ``options``: other
+    :class:`rl.training.TrainOptions` fields (``scenario``, ``seed``, ``max_iterations``, ``agent_overrides``,
+    ``env_overrides``, ``imitation``, ...)."""
+    from rl.training import TrainOptions, make_runner
+
+    return make_runner(TrainOptions(num_envs=num_envs, algo=algo, device="cpu", **options), log_dir=None)
+
+
+def tiny_train(log_dir, iterations: int, algo: str = "rpo", options=(), agent=(), resume=None, save_interval=None,
+               num_envs: int = 16, seed: int = 3, episode_length_s: float = 0.5):
+    """A tiny training run through ``uav-warp-train``'s path (its parser, then :func:`rl.training.train`): the
+    paper recipe without validation (:data:`PAPER_RUN`), ``iterations`` learning iterations of ``algo`` on
+    ``num_envs`` CPU envs, episodes of ``episode_length_s`` [s], written to ``log_dir``. ``options``: more
+    ``uav-warp-train`` options; ``agent``: ``--agent KEY=VALUE`` items; ``save_interval``: save a ``model_<it>.pt``
+    every that many iterations; ``resume``: a checkpoint or run folder to resume. Returns ``(summary, runner)``."""
+    from rl import training
+    from rl.cli import train
+
+    argv = [*PAPER_RUN, "--num_envs", str(num_envs), "--algo", algo, "--max_iterations", str(iterations),
+            "--seed", str(seed), "--device", "cpu", "--episode_length_s", str(episode_length_s),
+            "--log_dir", str(log_dir), *options]
+    agent = [*agent, *([] if save_interval is None else [f"save_interval={save_interval}"])]
+    if agent:
+        argv += ["--agent", *agent]
+    if resume is not None:
+        argv += ["--resume", str(resume)]
+    return training.train(train.parse_args(argv))

@@ -8,19 +8,12 @@ import torch
 
 from rl import training
 from rl.cli import train
-from helpers import PAPER_RUN
+from helpers import PAPER_RUN, tiny_train
 from rl.checkpoint import read_checkpoint_file
 
-STAGE = ["--curriculum", "2:soft_landing.safe_landing_bonus=800", "--curriculum_warmup", "1"]
-
-
-def _train(tmp, name, iters, extra=(), resume=None):
-    argv = [*PAPER_RUN, "--num_envs", "16", "--algo", "rpo_full", "--task", "soft_landing",
-            "--max_iterations", str(iters), "--seed", "3", "--device", "cpu", "--episode_length_s", "0.5",
-            "--log_dir", str(tmp / name), *extra, "--agent", "save_interval=1"]
-    if resume:
-        argv += ["--resume", str(resume)]
-    return training.train(train.parse_args(argv))
+STAGED = ["--task", "soft_landing", "--curriculum", "2:soft_landing.safe_landing_bonus=800", "--curriculum_warmup",
+          "1"]
+"""A soft-landing run whose bonus rises at iteration 2, with one critic-only update after the switch."""
 
 
 def _ckpt(tmp, name, it):
@@ -40,7 +33,7 @@ def test_a_stage_switches_the_reward_after_its_previous_update_and_the_warmup_fr
     through iteration 1's rollout and with 800 from iteration 2 on (the checkpoint of iteration 1, written after the
     switch, already holds it, so a resume from it rebuilds the same env); update 2 leaves the actor as it was and
     trains the critic; update 3 trains both. The run's files record the curriculum."""
-    summary, runner = _train(tmp_path, "run", 4, STAGE)
+    summary, runner = tiny_train(tmp_path / "run", 4, "rpo_full", STAGED, save_interval=1)
     bonus = [_ckpt(tmp_path, "run", i)["resume"]["env"]["cfg"]["soft_landing"]["safe_landing_bonus"] for i in range(4)]
     assert bonus == [200.0, 800.0, 800.0, 800.0]
     actors = [_ckpt(tmp_path, "run", i)["actor_state_dict"] for i in range(4)]
@@ -59,9 +52,10 @@ def test_a_stage_switches_the_reward_after_its_previous_update_and_the_warmup_fr
 def test_a_run_resumed_across_a_stage_ends_bit_identical_to_an_uninterrupted_one(tmp_path):
     """2 iterations, then --resume for 2 more, against 4 in one go, with the stage at iteration 2 (the resumed run
     applies it before loading the env state, then runs the critic-only update): weights and env state match."""
-    _train(tmp_path, "full", 4, STAGE)
-    _train(tmp_path, "part", 2, STAGE)
-    _, runner = _train(tmp_path, "resumed", 2, STAGE, resume=tmp_path / "part" / "model_1.pt")
+    tiny_train(tmp_path / "full", 4, "rpo_full", STAGED, save_interval=1)
+    tiny_train(tmp_path / "part", 2, "rpo_full", STAGED, save_interval=1)
+    _, runner = tiny_train(tmp_path / "resumed", 2, "rpo_full", STAGED, save_interval=1,
+                           resume=tmp_path / "part" / "model_1.pt")
     assert runner.resumed_exactly
     a, b = _ckpt(tmp_path, "full", 3), _ckpt(tmp_path, "resumed", 3)
     for key in ("actor_state_dict", "critic_state_dict"):

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from helpers import PAPER_RUN
+from helpers import PAPER_RUN, tiny_train
 from tasks import make_env
 from rl.checkpoint import read_checkpoint_file
 
@@ -108,28 +108,14 @@ def test_a_blown_up_body_state_is_isolated_and_reset(solver, kind):
 
 
 # ------------------------------------------------------------------------------------- resume and crash safety
-def _train(tmp, name, iters, algo, resume=None):
-    from rl.cli import train
-
-    from rl import training
-
-    argv = [*PAPER_RUN, "--num_envs", "16", "--algo", algo, "--max_iterations", str(iters), "--seed", "3",
-            "--device", "cpu",
-            "--episode_length_s", "0.5", "--log_dir", str(tmp / name), "--agent", "save_interval=1"]
-    if resume:
-        argv += ["--resume", str(resume)]
-    summary, runner = training.train(train.parse_args(argv))
-    return summary, runner
-
-
 @pytest.mark.usefixtures("single_torch_thread")
 @pytest.mark.parametrize("algo", ["rpo", "rpo_full"])
 def test_a_resumed_run_ends_bit_identical_to_an_uninterrupted_one(tmp_path, algo):
     """N = 2 iterations, then --resume for M = 1 more, against N + M = 3 in one go (CPU, XPBD): weights, optimizer
     state (incl. the adaptive learning rate), observation normalisers and the env's state match exactly."""
-    full, r_full = _train(tmp_path, "full", 3, algo)
-    part, _ = _train(tmp_path, "part", 2, algo)
-    resumed, r_res = _train(tmp_path, "resumed", 1, algo, resume=tmp_path / "part" / "model_1.pt")
+    full, r_full = tiny_train(tmp_path / "full", 3, algo, save_interval=1)
+    part, _ = tiny_train(tmp_path / "part", 2, algo, save_interval=1)
+    resumed, r_res = tiny_train(tmp_path / "resumed", 1, algo, save_interval=1, resume=tmp_path / "part" / "model_1.pt")
     assert r_res.resumed_exactly and resumed["last_iteration"] == full["last_iteration"] == 2
     a = read_checkpoint_file(tmp_path / "full" / "model_2.pt")
     b = read_checkpoint_file(tmp_path / "resumed" / "model_2.pt")
@@ -145,11 +131,11 @@ def test_a_resumed_run_ends_bit_identical_to_an_uninterrupted_one(tmp_path, algo
 def test_a_resume_without_the_env_state_continues_the_iteration_counter(tmp_path):
     """A checkpoint without the exact-resume entry (rsl_rl's own format) resumes weights and optimizer only, and
     still continues with the iteration after the saved one (no iteration index is run twice)."""
-    part, _ = _train(tmp_path, "part", 2, "rpo")
+    part, _ = tiny_train(tmp_path / "part", 2, "rpo", save_interval=1)
     ck = read_checkpoint_file(tmp_path / "part" / "model_1.pt")
     del ck["resume"]
     torch.save(ck, tmp_path / "rsl_rl_format.pt")
-    resumed, runner = _train(tmp_path, "resumed", 2, "rpo", resume=tmp_path / "rsl_rl_format.pt")
+    resumed, runner = tiny_train(tmp_path / "resumed", 2, "rpo", save_interval=1, resume=tmp_path / "rsl_rl_format.pt")
     assert not runner.resumed_exactly
     assert part["last_iteration"] == 1 and resumed["last_iteration"] == 3
     assert sorted(p.name for p in (tmp_path / "resumed").glob("model_*.pt")) == ["model_2.pt", "model_3.pt"]
@@ -209,7 +195,7 @@ def test_a_training_killed_while_writing_checkpoints_resumes_from_the_last_compl
     for p in saved:  # no partial file under a checkpoint's name
         assert load_checkpoint(str(p))["iter"] == int(p.stem.split("_")[1])
     last = latest_checkpoint(str(log))
-    summary, runner = _train(tmp_path, "resumed", 2, "rpo", resume=log)
+    summary, runner = tiny_train(tmp_path / "resumed", 2, "rpo", save_interval=1, resume=log)
     assert runner.resumed_exactly and summary["resume"] == last
     assert summary["last_iteration"] == load_checkpoint(last)["iter"] + 2
 
@@ -293,7 +279,7 @@ def test_the_same_evaluation_twice_writes_byte_identical_files(tmp_path):
 def test_the_same_training_twice_gives_identical_losses_and_weights(tmp_path):
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-    runs = [_train(tmp_path, name, 3, "rpo_full") for name in ("a", "b")]
+    runs = [tiny_train(tmp_path / name, 3, "rpo_full", save_interval=1) for name in ("a", "b")]
     losses = []
     for name in ("a", "b"):
         ev = EventAccumulator(str(tmp_path / name))
