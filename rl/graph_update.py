@@ -131,6 +131,10 @@ class GraphUpdate:
             g["lr"] = self.lr
             if self.cuda:
                 g.update(capturable=True, fused=True, foreach=False)
+        if self.cuda:  # a loaded plain Adam's step counts are host tensors; a capturable one keeps them on the device
+            for s in opt.state.values():
+                if "step" in s:
+                    s["step"] = s["step"].to(device=self.device, dtype=torch.float32)
         self._optimizer_bound = opt
         self._graphs.clear()
         self._warm.clear()

@@ -6,6 +6,7 @@ where a training iteration's time goes.
     uav-warp-benchmark --num_envs 1024 --compare_env sim.deterministic_contacts=true              # an option's cost
     uav-warp-benchmark --train --algos ppo,rpo_full --num_envs 4096,16384 --out docs/benchmarks/train_profile.json
     uav-warp-benchmark --train --algos rpo_full --num_envs 4096 --agent fused_optimizer=true   # a speed option
+    uav-warp-benchmark --train --algos ppo,rpo_full --num_envs 4096 --graph_update   # eager vs CUDA-graph update
 
 See :mod:`tasks.benchmark` (simulator) and :mod:`rl.profile` (``--train``) for what is timed.
 """
@@ -31,6 +32,9 @@ def build_parser() -> CliParser:
     ap.add_argument("--agent", nargs="+", default=[], metavar="KEY=VALUE",
                     help="with --train: agent config overrides (dotted keys, as uav-warp-train --agent), e.g. the "
                          "speed options --agent fused_optimizer=true torch_compile_mode=default")
+    ap.add_argument("--graph_update", action="store_true",
+                    help="with --train: profile every row twice, without and with --agent graph_update=true, and "
+                         "compare one update of both engines from the same state (rl.profile.compare_update_engines)")
     ap.add_argument("--iterations", type=int, default=3,
                     help="with --train: timed iterations after one warm-up iteration; the median is reported "
                          "(default 3)")
@@ -121,19 +125,30 @@ def _train_profile(ap, args, counts, device, argv) -> dict:
             make_agent_cfg(algo, **overrides)
         except ValueError as e:
             ap.error(f"--agent {e}")
-    label = " ".join(args.agent)
-    rows = []
+    variants = [(overrides, " ".join(args.agent))]
+    if args.graph_update:
+        variants.append(({**overrides, "graph_update": True}, " ".join([*args.agent, "graph_update=true"])))
+    rows, checks = [], []
     for algo in algos:
         for n in counts:
-            try:
-                rows.append(profile_training(algo, n, str(device), iterations=args.iterations,
-                                             agent_overrides=overrides, label=label))
-            except TrainError as e:
-                ap.error(str(e))
-            print(f"{algo} {n} envs: {rows[-1]['total_ms']:.0f} ms per iteration", flush=True)
+            for over, label in variants:
+                try:
+                    rows.append(profile_training(algo, n, str(device), iterations=args.iterations,
+                                                 agent_overrides=over, label=label))
+                except TrainError as e:
+                    ap.error(str(e))
+                print(f"{algo} {n} envs{f' ({label})' if label else ''}: {rows[-1]['total_ms']:.0f} ms per "
+                      "iteration", flush=True)
+            if args.graph_update:
+                from rl.profile import compare_update_engines
+
+                checks.append(compare_update_engines(algo, n, str(device), agent_overrides=overrides))
+                print(f"{algo} {n} envs: graph_update vs eager, largest parameter difference "
+                      f"{checks[-1]['relative_diff']:.2e} of the largest step", flush=True)
     from tasks.benchmark import device_name
 
     result = {"device": device_name(device), "torch": torch.__version__, "iterations": args.iterations, "rows": rows,
+              **({"graph_update_vs_eager": checks} if checks else {}),
               "command": "uav-warp-benchmark " + " ".join(argv if argv is not None else sys.argv[1:])}
     print(f"\ndevice: {result['device']}")
     print(profile_markdown(rows))
