@@ -30,6 +30,7 @@ from rl.configs import DEFAULT_ALGO, make_agent_cfg
 from rl.curriculum_cfg import CurriculumCfg, CurriculumStage
 from rl.imitation_cfg import ImitationCfg
 from rl.periodic_eval_cfg import EvalCfg
+from rl.train_options import TrainOptions
 
 
 def merge(base: dict, top: dict) -> dict:
@@ -70,7 +71,6 @@ class Recipe:
     def train_options(self, seed: int = 0, device: str = "cpu", **run: Any):
         """The :class:`rl.training.TrainOptions` of one run of this recipe (``run``: the other ``TrainOptions``
         fields, e.g. ``log_dir``, ``init_from``, ``resume``)."""
-        from rl.training import TrainOptions
         from tasks.landing import TASKS
 
         if self.task not in TASKS:

@@ -28,7 +28,6 @@ import os
 import random
 import statistics
 import time
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -36,56 +35,16 @@ import torch
 
 from rl.checkpoint import (SMALL_FORMAT, CheckpointError, env_cfg_dict, load_checkpoint, read_checkpoint_file,
                            save_small_checkpoint)
-from rl.configs import DEFAULT_ALGO
 from rl.algorithm import UpdateCallback, require_extension_points
-from rl.curriculum import CurriculumCfg, add_curriculum, apply_stages_until
+from rl.curriculum import add_curriculum, apply_stages_until
 from rl.episode_stats import LandingStatsEnv
-from rl.periodic_eval import EvalCfg, PeriodicEvaluator
+from rl.periodic_eval import PeriodicEvaluator
 from rl.recipes import resolved_config
-from rl.imitation import ImitationCfg, TeacherLabelEnv, add_imitation, clone_teacher, set_action_std
+from rl.train_options import TrainOptions  # noqa: F401 - re-exported (rl.training.TrainOptions)
+from rl.imitation import TeacherLabelEnv, add_imitation, clone_teacher, set_action_std
 from uav_warp import atomic
 
 WANDB_PROJECT = "uav-warp"
-
-
-@dataclass
-class TrainOptions:
-    """One training run (what ``uav-warp-train`` / ``tools/train.py`` parse their options into)."""
-
-    num_envs: int = 4096
-    algo: str = DEFAULT_ALGO
-    scenario: str = "mdp"
-    max_iterations: int = 500
-    recipe: str | None = None
-    """Name of the :mod:`rl.recipes` recipe these options came from (None: assembled by hand); recorded only."""
-    task: str = "paper"
-    """Task variant of ``tasks.landing.TASKS`` whose overrides ``env_overrides`` start from; recorded only."""
-    seed: int = 0
-    device: str = "cpu"
-    run_name: str = ""
-    log_dir: str | None = None
-    init_from: str | None = None
-    """Initialise actor (and critic if compatible) from a checkpoint; fresh optimizer and iteration counter."""
-    resume: str | None = None
-    """Resume an rsl_rl checkpoint (weights, optimizer, iteration)."""
-    logger: str = "tensorboard"
-    verbose: bool = False
-    """rsl_rl's full console output (models, the per-iteration block) instead of one line per iteration."""
-    env_overrides: dict[str, Any] = field(default_factory=dict)
-    """``make_env`` overrides (``LandingEnvCfg`` fields; nested ones as dicts)."""
-    agent_overrides: dict[str, Any] = field(default_factory=dict)
-    """``make_agent_cfg`` overrides (nested dicts)."""
-    imitation: ImitationCfg | None = None
-    """Clone a teacher controller into the actor before RL (None: RL from the initial actor). Not repeated on
-    ``resume``."""
-    curriculum: CurriculumCfg | None = None
-    """Env options that change at given iterations (:mod:`rl.curriculum`); None: none."""
-    evaluation: EvalCfg | None = None
-    """Held-out validation trials every N iterations, the best kept as ``policy_best.pt``
-    (:mod:`rl.periodic_eval`); None: none."""
-    dist: dict[str, Any] = field(default_factory=lambda: {"rank": 0, "local_rank": 0, "world_size": 1,
-                                                          "is_main": True})
-    """Multi-GPU rank settings (:func:`distributed_setup`)."""
 
 
 class TrainError(ValueError):
