@@ -81,13 +81,13 @@ class PlannerParams:
     the baseline, which flies its own hover-and-settle. On for labelling another controller's flight (DAgger):
     a policy that descends without hovering first never meets the settle condition, and the default planner
     would label every state under the hover point with a climb back to it. Joined mid-way the profile is still
-    falling fast (0.5-0.7 m/s above 0.1 m): docs/robust/README.md has what that taught a policy."""
+    falling fast (0.5-0.7 m/s above 0.1 m). Its use in the robust recipe: docs/recipes/robust.md."""
     join_speed: float = 0.0
     """With ``join_descent``: 0 joins the full profile at the clock where its height is the UAV's own; > 0 starts a
     quintic of its own from the UAV's height (at rest) to ``touchdown_depth`` below the target, timed so that it
     passes the target height (the deck) at this descent speed [m/s]. Joined mid-way, the full profile reaches the
-    deck at 0.37 m/s, from whatever height it was joined (falling at up to 0.7 m/s on the way). What a policy learnt
-    from labels with 0.3 m/s: docs/robust/README.md."""
+    deck at 0.37 m/s, from whatever height it was joined (falling at up to 0.7 m/s on the way). The descent labels
+    of the robust recipe: docs/recipes/robust.md."""
 
     join_speed_gain: float = 0.0
     """With ``join_descent`` and ``join_speed`` > 0: > 0 replaces the descent profile by a descent speed set by the
