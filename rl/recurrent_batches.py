@@ -9,8 +9,7 @@ that work once per update: one gather of the trajectory-start states, one host s
 then ``num_epochs`` passes over the same slices. Each pass yields new ``Batch`` objects (the update reassigns
 ``batch.advantages`` when it normalises per mini-batch) holding the same tensors rsl_rl's generator would yield,
 value for value; ``tests/test_speed.py`` checks every tensor of every mini-batch and a training run's weights
-against rsl_rl's generator. On an NVIDIA H200, rsl_rl's generator takes 29 % of an ``rpo_full`` iteration at 4096
-envs and 51 % at 16384 (docs/benchmarks.md).
+against rsl_rl's generator (what it saves per iteration: docs/benchmarks.md).
 
 The padding itself (rsl_rl's ``split_and_pad_trajectories``: one tensor per trajectory from ``torch.split``, then
 ``pad_sequence``) costs a Python-side op per trajectory, several thousand per update; :func:`pad_trajectories`
