@@ -5,6 +5,8 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 from rl.cli import train
 from rl.console import progress_line
 
@@ -20,6 +22,7 @@ def test_progress_line_formats_every_field():
     assert "reward -" in progress_line(0, 2, None, None, None, 0.5, 10.0, float("nan"))
 
 
+@pytest.mark.slow
 def test_training_prints_one_line_per_iteration_unless_verbose(tmp_path, capsys):
     assert train.main([*TINY, "--log_dir", str(tmp_path / "quiet")]) == 0
     out = capsys.readouterr().out
@@ -32,6 +35,7 @@ def test_training_prints_one_line_per_iteration_unless_verbose(tmp_path, capsys)
     assert "Learning iteration" in out and "Actor Model" in out
 
 
+@pytest.mark.slow
 def test_a_default_two_trial_play_prints_at_most_15_lines(tmp_path):
     cmd = [sys.executable, os.path.join(ROOT, "tools", "play.py"), "--checkpoint",
            os.path.join(ROOT, "checkpoints", "rpo_full_robust.pt"), "--trials", "2", "--device", "cpu",

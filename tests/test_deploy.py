@@ -34,6 +34,7 @@ def test_the_contract_states_every_shape_and_the_training_env(deploy):
     assert env["obs_frame"] == "heading" and env["episode_length_s"] == 20.0
 
 
+@pytest.mark.slow
 def test_the_docs_example_flies_the_env_from_the_contract_alone(deploy):
     text = open(os.path.join(ROOT, "docs", "deploy.md")).read()
     start = text.index("```python\n") + len("```python\n")
@@ -45,6 +46,7 @@ def test_the_docs_example_flies_the_env_from_the_contract_alone(deploy):
     assert landed >= 14, done.stdout[-500:]  # the committed robust policy lands 100 of 100 test MDP trials
 
 
+@pytest.mark.slow
 def test_load_policy_acts_as_the_evaluator_step_by_step():
     policy = load_policy(ROBUST)
     env = policy.make_env("flicker_0.3", num_envs=4, seed=1)

@@ -98,6 +98,7 @@ def test_the_contract_states_the_land_detector_a_policy_was_trained_with(tmp_pat
     assert ld["settle_time_s"] == 1.5 and ld["settle_speed_mps"] == 0.25 and ld["episode_ends_at_disarm"] is True
 
 
+@pytest.mark.slow
 def test_an_onnx_policy_flies_the_env_batched(exported):
     """A batch of 8 envs driven by the ONNX model alone (numpy in, numpy out) lands like the torch policy does."""
     sess = ort.InferenceSession(str(exported / "policy.onnx"))

@@ -44,6 +44,7 @@ def test_sequence_means_match_the_rollout_inference(algo):
     assert torch.allclose(got, torch.stack(expected), atol=1e-6)
 
 
+@pytest.mark.slow
 def test_cloning_fits_the_teacher_and_sets_the_std():
     runner, env, _ = tiny_runner(num_envs=16)
     actor = runner.alg._raw_actor
@@ -205,6 +206,7 @@ def _rl_with_imitation(algo, coef, iterations=6):
     return first_calls, rollout_mse, losses
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algo", ["rpo_full", "ppo"])
 def test_imitation_term_in_the_rl_loss(algo):
     """The term is the MSE between the actor's mean and the teacher's label of the same sample: at the first

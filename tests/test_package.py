@@ -74,6 +74,7 @@ print("OUTSIDE-OK")
 """
 
 
+@pytest.mark.slow
 def test_the_installed_wheel_works_outside_the_checkout(wheel, tmp_path):
     site = tmp_path / "site"
     subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-compile", "--target", str(site),

@@ -59,6 +59,7 @@ def test_benchmark_tool_runs_on_cpu(tmp_path):
     assert row["scenario_vs_first"]["mdp + sim.deterministic_contacts=true"] > 0
 
 
+@pytest.mark.slow
 def test_training_profile_splits_an_iteration(tmp_path):
     from rl.cli.benchmark import main
 

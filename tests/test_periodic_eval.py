@@ -48,6 +48,7 @@ def _replay(path: str) -> dict:
     return rl_evaluate.evaluate(path, SCENARIOS, trials=8, seed=11, device="cpu", log=lambda m: None)["scenarios"]
 
 
+@pytest.mark.slow
 def test_each_evaluation_is_what_play_reports_for_that_iteration(evaluated_run):
     """The last evaluation is play's result for the run's final policy, metric for metric; policy_best.pt is the
     record with the most safe landings (later on ties) and replays to exactly that record."""
@@ -72,6 +73,7 @@ def test_each_evaluation_is_what_play_reports_for_that_iteration(evaluated_run):
     assert ev["first_reached_iteration"] == (None if first is None else first["iteration"])
 
 
+@pytest.mark.slow
 def test_evaluations_change_nothing_in_the_training(evaluated_run):
     """The run with evaluations ends with bit-identical weights and the same training statistics."""
     with_eval, without = evaluated_run
@@ -83,6 +85,7 @@ def test_evaluations_change_nothing_in_the_training(evaluated_run):
     assert without["evaluation"] is None
 
 
+@pytest.mark.slow
 def test_a_resumed_run_keeps_its_earlier_evaluations(evaluated_run, tmp_path):
     first, _ = evaluated_run
     log_dir = tmp_path / "run"

@@ -164,6 +164,7 @@ def test_checkpoints_are_written_atomically(tmp_path, monkeypatch):
     assert [p.name for p in tmp_path.iterdir()] == ["policy_small.pt"]
 
 
+@pytest.mark.slow
 def test_a_training_killed_while_writing_checkpoints_resumes_from_the_last_complete_one(tmp_path):
     """SIGKILL a training process that saves every iteration; every model_<it>.pt left is complete, and
     ``--resume <log dir>`` continues from the latest one."""
@@ -200,6 +201,7 @@ def test_a_training_killed_while_writing_checkpoints_resumes_from_the_last_compl
     assert summary["last_iteration"] == load_checkpoint(last)["iter"] + 2
 
 
+@pytest.mark.slow
 def test_short_soak_loses_and_leaks_nothing():
     """The CI soak: 200 k env steps of hostile actions with NaN / inf bursts over five scenario families."""
     from tasks.soak import DEFAULT_SCENARIOS, soak
@@ -224,6 +226,7 @@ def test_a_soak_without_the_isolation_check_runs_the_faulty_env_alone_with_the_d
     assert rep.healthy_mismatches is None and rep.ok and rep.to_dict()["healthy_mismatches"] is None
 
 
+@pytest.mark.slow
 def test_a_time_limited_soak_shares_the_time_among_its_scenarios_and_counts_only_the_steps_it_ran():
     import time
 

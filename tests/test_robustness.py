@@ -16,6 +16,7 @@ def test_sweep_scenarios_and_values():
     assert [sweep_value("latency", s) for s in SWEEPS["latency"][0]] == [0, 20, 40, 60, 80]
 
 
+@pytest.mark.slow
 def test_cli_writes_tables_and_curves_and_merges(tmp_path, capsys):
     short = ["--trials", "3", "--device", "cpu", "--sweeps", "mass", "--env", "episode_length_s=0.3"]
     a = cli.main(["--lee_ekf", "gated", "--out", str(tmp_path / "a")] + short)

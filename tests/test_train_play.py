@@ -285,6 +285,7 @@ def test_init_from_small_and_full_checkpoints(trained, tmp_path):
         assert out["init_from"] == ckpt and out["resume"] is None  # the summary says where it started
 
 
+@pytest.mark.slow
 def test_fine_tuning_on_the_real_env_learns(tmp_path):
     """Learning on the real landing env (CPU): the committed MDP policy, run with 30 % of its observation
     frames zeroed, is fine-tuned for two dozen iterations on 256 envs (the fine-tuning recipe, scaled down). The
@@ -328,6 +329,7 @@ def test_ctrl_c_saves_checkpoint(tmp_path, monkeypatch):
     assert resumed["last_iteration"] >= 1 and not resumed["interrupted"]
 
 
+@pytest.mark.slow
 def test_play_writes_valid_json(trained, tmp_path, capsys):
     summary, runner, log_dir = trained
     out = tmp_path / "play"
@@ -361,6 +363,7 @@ def test_play_writes_valid_json(trained, tmp_path, capsys):
     assert full["scenarios"]["mdp"] == result["scenarios"]["mdp"]
 
 
+@pytest.mark.slow
 def test_pick_checkpoint_keeps_the_best_validated_iteration(trained, tmp_path):
     """pick_checkpoint evaluates iterations 5, 10 and the last (11), keeps the most successful (later on ties)
     as a small checkpoint holding exactly that iteration's actor, and its recorded count reproduces."""
