@@ -24,8 +24,9 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
+from .bodies import BodyInertials, FreeBodies
 from .params import GRAVITY, QuadrotorParams
-from .rotors import make_rotor_model
+from .rotors import Airframe, make_rotor_model
 
 DYN_COLUMNS = ("mass_scale", "inertia_scale", "thrust_scale_1", "thrust_scale_2", "thrust_scale_3", "thrust_scale_4",
                "motor_tau_scale", "drag_scale")
@@ -154,21 +155,12 @@ def draw_dynamics_kernel(
     p: DynamicsParams,
     mask: wp.array[wp.bool],
     rng: wp.array[wp.uint32],
-    drone_body: wp.array[wp.int32],
-    thrust_max: wp.array2d[float],
-    motor_lag: wp.array2d[float],
-    drag: wp.array[wp.vec3],
-    com: wp.array[wp.vec3],
-    hover_thrust: wp.array[float],
-    dyn_scale: wp.array2d[float],
-    body_mass: wp.array[float],
-    body_inv_mass: wp.array[float],
-    body_inertia: wp.array[wp.mat33],
-    body_inv_inertia: wp.array[wp.mat33],
-    body_com: wp.array[wp.vec3],
+    drone: FreeBodies,
+    airframe: Airframe,
+    model: BodyInertials,
 ):
-    """Draw a new airframe for the envs flagged in ``mask`` and write it into the per-env rotor arrays and the
-    Newton model's body arrays of their drones (see the module docstring)."""
+    """Draw a new airframe for the envs flagged in ``mask`` and write it into the per-env ``airframe`` arrays and
+    the Newton ``model``'s body arrays of their drones (see the module docstring)."""
     e = wp.tid()
     if not mask[e]:
         return
@@ -178,33 +170,34 @@ def draw_dynamics_kernel(
     weakest = float(1.0e9)
     for i in range(4):
         st = wp.randf(s, p.thrust_lo, p.thrust_hi)
-        dyn_scale[e, 2 + i] = st
-        thrust_max[e, i] = p.thrust_max * st
+        airframe.dyn_scale[e, 2 + i] = st
+        airframe.thrust_max[e, i] = p.thrust_max * st
         weakest = wp.min(weakest, p.thrust_max * st)
     stau = wp.randf(s, p.tau_lo, p.tau_hi)
     sd = wp.randf(s, p.drag_lo, p.drag_hi)
     c = wp.vec3(wp.randf(s, -p.com[0], p.com[0]), wp.randf(s, -p.com[1], p.com[1]), wp.randf(s, -p.com[2], p.com[2]))
     rng[e] = s
 
-    dyn_scale[e, 0] = sm
-    dyn_scale[e, 1] = si
-    dyn_scale[e, 6] = stau
-    dyn_scale[e, 7] = sd
+    airframe.dyn_scale[e, 0] = sm
+    airframe.dyn_scale[e, 1] = si
+    airframe.dyn_scale[e, 6] = stau
+    airframe.dyn_scale[e, 7] = sd
     # a scale of exactly 1 keeps the host's nominal constants bit for bit (mass_1.0 flies as the nominal airframe)
-    motor_lag[e, 0] = wp.where(stau == 1.0, p.lag_up, 1.0 - wp.exp(-p.substep_dt / (p.tau_up * stau)))
-    motor_lag[e, 1] = wp.where(stau == 1.0, p.lag_down, 1.0 - wp.exp(-p.substep_dt / (p.tau_down * stau)))
-    drag[e] = p.drag * sd
-    com[e] = c
+    airframe.motor_lag[e, 0] = wp.where(stau == 1.0, p.lag_up, 1.0 - wp.exp(-p.substep_dt / (p.tau_up * stau)))
+    airframe.motor_lag[e, 1] = wp.where(stau == 1.0, p.lag_down, 1.0 - wp.exp(-p.substep_dt / (p.tau_down * stau)))
+    airframe.drag[e] = p.drag * sd
+    airframe.com[e] = c
     m = p.mass * sm
-    hover_thrust[e] = wp.min(wp.where(sm == 1.0, p.hover_thrust, 0.25 * m * p.gravity), weakest)
+    airframe.hover_thrust[e] = wp.min(wp.where(sm == 1.0, p.hover_thrust, 0.25 * m * p.gravity), weakest)
 
-    b = drone_body[e]
-    body_mass[b] = m
-    body_inv_mass[b] = 1.0 / m
+    b = drone.body[e]
+    model.mass[b] = m
+    model.inv_mass[b] = 1.0 / m
     inertia = p.inertia * si
-    body_inertia[b] = wp.mat33(inertia[0], 0.0, 0.0, 0.0, inertia[1], 0.0, 0.0, 0.0, inertia[2])
-    body_inv_inertia[b] = wp.mat33(1.0 / inertia[0], 0.0, 0.0, 0.0, 1.0 / inertia[1], 0.0, 0.0, 0.0, 1.0 / inertia[2])
-    body_com[b] = c
+    model.inertia[b] = wp.mat33(inertia[0], 0.0, 0.0, 0.0, inertia[1], 0.0, 0.0, 0.0, inertia[2])
+    model.inv_inertia[b] = wp.mat33(1.0 / inertia[0], 0.0, 0.0, 0.0, 1.0 / inertia[1], 0.0, 0.0, 0.0,
+                                    1.0 / inertia[2])
+    model.com[b] = c
 
 
 __all__ = ["DYN_COLUMNS", "DynamicsCfg", "DynamicsParams", "draw_dynamics_kernel", "make_dynamics_params",

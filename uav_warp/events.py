@@ -15,8 +15,9 @@ from __future__ import annotations
 
 import warp as wp
 
+from .bodies import BodyStates, FreeBodies, body_pose, body_twist
 from .params import HuskyParams, QuadrotorParams
-from .trajectories import TrajectoryArrays, platform_state
+from .trajectories import PlatformTrack, TrajectoryArrays, platform_now
 
 DECK_COLUMNS = ("x", "y", "vx", "vy", "heading", "yaw_rate")
 """Columns of the per-env platform row ``deck[e]`` (world frame; m, m/s, rad, rad/s), written by
@@ -165,21 +166,17 @@ def compute_events(geo: EventGeometry, x: wp.transform, v: wp.spatial_vector, de
 def events_kernel(
     geo: EventGeometry,
     tr: TrajectoryArrays,
-    traj_id: wp.array[wp.int32],
-    t0: wp.array[float],
-    theta: wp.array[float],
-    env_time: wp.array[float],
-    body_q: wp.array[wp.transform],
-    body_qd: wp.array[wp.spatial_vector],
-    drone_body: wp.array[wp.int32],
+    track: PlatformTrack,
+    drone: FreeBodies,
+    state: BodyStates,
     flags: wp.array[wp.int32],
     deck: wp.array2d[float],
 ):
     """Per env: event flags and the platform row ``deck[e]`` (:data:`DECK_COLUMNS`)."""
     e = wp.tid()
-    pos, vel, heading, yaw_rate = platform_state(tr, traj_id[e], t0[e], theta[e], env_time[e])
-    b = drone_body[e]
-    flags[e] = compute_events(geo, body_q[b], body_qd[b], wp.vec3(pos[0], pos[1], 0.0), heading)
+    pos, vel, heading, yaw_rate = platform_now(tr, track, e)
+    flags[e] = compute_events(geo, body_pose(state, drone, e), body_twist(state, drone, e),
+                              wp.vec3(pos[0], pos[1], 0.0), heading)
     deck[e, 0] = pos[0]
     deck[e, 1] = pos[1]
     deck[e, 2] = vel[0]

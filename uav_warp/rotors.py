@@ -11,8 +11,8 @@ Per rotor i (body FLU frame, see :class:`uav_warp.params.QuadrotorParams` for nu
 * linear drag ``F_b = -diag(c) (v_b - w_b)`` on the air-relative velocity (``w``: wind, :mod:`uav_warp.wind`) and
   angular drag ``tau_b = -c_w omega_b`` (body frame).
 
-``T_max``, the motor lags, ``c`` and the centre of mass are per-env arrays (:mod:`uav_warp.dynamics` draws them
-when dynamics randomisation is on); torques are about the env's centre of mass.
+``T_max``, the motor lags, ``c`` and the centre of mass are per-env arrays, bundled as :class:`Airframe`
+(:mod:`uav_warp.dynamics` draws them when dynamics randomisation is on); torques are about the env's centre of mass.
 
 The kernel writes one world-frame wrench per drone into ``state.body_f`` as Newton's
 ``spatial_vector(force, torque)`` (linear first; torque about the COM, the body origin unless offset).
@@ -24,6 +24,7 @@ import math
 
 import warp as wp
 
+from .bodies import BodyStates, FreeBodies
 from .params import QuadrotorParams
 
 
@@ -42,6 +43,19 @@ class RotorModel:
     r3: wp.vec3
     r4: wp.vec3
     spin: wp.vec4  # +1 CCW seen from above, -1 CW
+
+
+@wp.struct
+class Airframe:
+    """The airframe each env flies, (N, ...) arrays: the nominal one, or drawn at every reset by
+    :mod:`uav_warp.dynamics` (``World`` holds them under the same names)."""
+
+    thrust_max: wp.array2d[float]  # (N, 4) per-rotor maximum thrust [N]
+    motor_lag: wp.array2d[float]  # (N, 2) per-substep rise / fall factors 1 - exp(-dt / tau)
+    drag: wp.array[wp.vec3]  # linear drag per body axis [N s/m]
+    com: wp.array[wp.vec3]  # centre of mass, body frame [m]
+    hover_thrust: wp.array[float]  # per-rotor hover thrust of the env's mass [N]
+    dyn_scale: wp.array2d[float]  # (N, 8) the drawn scales (uav_warp.dynamics.DYN_COLUMNS)
 
 
 def make_rotor_model(p: QuadrotorParams, substep_dt: float) -> RotorModel:
@@ -104,35 +118,31 @@ def rotor_wrench_body(m: RotorModel, t: wp.vec4, com: wp.vec3):
 @wp.kernel
 def rotor_kernel(
     model: RotorModel,
+    airframe: Airframe,
     actions: wp.array2d[float],
-    thrust: wp.array2d[float],
-    thrust_max: wp.array2d[float],
-    motor_lags: wp.array2d[float],
-    drag: wp.array[wp.vec3],
-    com: wp.array[wp.vec3],
     air_vel: wp.array[wp.vec3],
-    body_q: wp.array[wp.transform],
-    body_qd: wp.array[wp.spatial_vector],
-    drone_body: wp.array[wp.int32],
-    body_f: wp.array[wp.spatial_vector],
+    drone: FreeBodies,
+    state: BodyStates,
+    thrust: wp.array2d[float],
 ):
     """One substep of the rotor model for every env: update ``thrust`` (N, 4) [N] in place and write the
-    drone's world-frame wrench into ``body_f``.
+    drone's world-frame wrench into ``state.body_f``.
 
-    Per env: ``thrust_max`` (N, 4) [N], ``motor_lags`` (N, 2) per-substep rise / fall factors, linear ``drag``
-    (N,) [N s/m] per body axis, centre of mass ``com`` (N,) (body frame) [m] and the air velocity ``air_vel``
-    (N,) (world frame) [m/s] — the nominal airframe in still air unless dynamics randomisation or wind is on."""
+    Per env: the ``airframe`` (maximum thrusts, motor lags, linear drag per body axis, centre of mass) and the air
+    velocity ``air_vel`` (N,) (world frame) [m/s] — the nominal airframe in still air unless dynamics randomisation
+    or wind is on."""
     e = wp.tid()
-    b = drone_body[e]
-    tm = wp.vec4(thrust_max[e, 0], thrust_max[e, 1], thrust_max[e, 2], thrust_max[e, 3])
-    f_b, tau_b = rotor_wrench_body(model, step_motors(actions, thrust, e, tm, motor_lags[e, 0], motor_lags[e, 1]),
-                                   com[e])
+    b = drone.body[e]
+    tm = wp.vec4(airframe.thrust_max[e, 0], airframe.thrust_max[e, 1], airframe.thrust_max[e, 2],
+                 airframe.thrust_max[e, 3])
+    f_b, tau_b = rotor_wrench_body(model, step_motors(actions, thrust, e, tm, airframe.motor_lag[e, 0],
+                                                      airframe.motor_lag[e, 1]), airframe.com[e])
 
-    q = wp.transform_get_rotation(body_q[b])
-    v_w = wp.spatial_top(body_qd[b]) - air_vel[e]
-    w_w = wp.spatial_bottom(body_qd[b])
+    q = wp.transform_get_rotation(state.body_q[b])
+    v_w = wp.spatial_top(state.body_qd[b]) - air_vel[e]
+    w_w = wp.spatial_bottom(state.body_qd[b])
     v_b = wp.quat_rotate_inv(q, v_w)
     w_b = wp.quat_rotate_inv(q, w_w)
-    f_b = f_b - wp.cw_mul(drag[e], v_b)
+    f_b = f_b - wp.cw_mul(airframe.drag[e], v_b)
     tau_b = tau_b - model.drag_angular * w_b
-    body_f[b] = wp.spatial_vector(wp.quat_rotate(q, f_b), wp.quat_rotate(q, tau_b))
+    state.body_f[b] = wp.spatial_vector(wp.quat_rotate(q, f_b), wp.quat_rotate(q, tau_b))

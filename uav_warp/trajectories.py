@@ -101,6 +101,17 @@ class TrajectoryArrays:
     phase: wp.array[wp.vec2]
 
 
+@wp.struct
+class PlatformTrack:
+    """Per-env (N,) motion of the platform: its trajectory, start phase [s] and rotation [rad], drawn at each reset,
+    and the env time since the reset [s]. ``World`` holds the arrays under the same names."""
+
+    traj_id: wp.array[wp.int32]
+    t0: wp.array[float]
+    theta: wp.array[float]
+    env_time: wp.array[float]
+
+
 # ---------------------------------------------------------------------------------------------------
 # Building trajectories
 
@@ -324,6 +335,14 @@ def platform_state(tr: TrajectoryArrays, idx: int, t0: float, theta: float, t: f
     vel = wp.vec2(c * v[0] - s * v[1], s * v[0] + c * v[1])
     heading = wp.atan2(v[1], v[0]) + theta
     yaw_rate = (v[0] * a[1] - v[1] * a[0]) / wp.max(wp.dot(v, v), 1.0e-6)
+    return pos, vel, heading, yaw_rate
+
+
+@wp.func
+def platform_now(tr: TrajectoryArrays, track: PlatformTrack, e: int):
+    """:func:`platform_state` of env ``e`` at its env time."""
+    pos, vel, heading, yaw_rate = platform_state(tr, track.traj_id[e], track.t0[e], track.theta[e],
+                                                 track.env_time[e])
     return pos, vel, heading, yaw_rate
 
 

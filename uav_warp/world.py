@@ -23,12 +23,13 @@ import newton
 import numpy as np
 import warp as wp
 
+from .bodies import BodyStates, FreeBodies, body_inertials, body_states, free_bodies, write_free_body
 from .dynamics import DynamicsCfg, draw_dynamics_kernel, make_dynamics_params, nominal_rows
 from .events import EventGeometry, events_kernel
 from .params import HuskyParams, QuadrotorParams
 from .rng import STREAM_DYNAMICS, STREAM_WIND, env_streams
-from .rotors import make_rotor_model, rotor_kernel
-from .trajectories import TrajectoryArrays, platform_state
+from .rotors import Airframe, make_rotor_model, rotor_kernel
+from .trajectories import PlatformTrack, TrajectoryArrays, platform_now
 from .wind import WindCfg, make_wind_params, wind_reset_kernel, wind_step_kernel
 
 SOLVERS = ("xpbd", "mujoco")
@@ -87,85 +88,57 @@ class SimCfg:
 # Kernels
 
 
-@wp.func
-def write_free_body(
-    body_q: wp.array[wp.transform],
-    body_qd: wp.array[wp.spatial_vector],
-    joint_q: wp.array[float],
-    joint_qd: wp.array[float],
-    b: int,
-    qs: int,
-    qds: int,
-    pose: wp.transform,
-    lin_vel: wp.vec3,
-    ang_vel: wp.vec3,
-):
-    """Write a free body's pose (origin = COM) and world-frame velocity into body and joint coordinates."""
-    body_q[b] = pose
-    body_qd[b] = wp.spatial_vector(lin_vel, ang_vel)
-    p = wp.transform_get_translation(pose)
-    r = wp.transform_get_rotation(pose)
-    for i in range(3):
-        joint_q[qs + i] = p[i]
-        joint_qd[qds + i] = lin_vel[i]
-        joint_qd[qds + 3 + i] = ang_vel[i]
-    for i in range(4):
-        joint_q[qs + 3 + i] = r[i]
+@wp.struct
+class EpisodeStart:
+    """The start of a new episode, per env (N,), read where a reset mask is set: the UAV ``pose`` (body origin
+    position, quaternion xyzw) and COM ``lin_vel`` / ``ang_vel`` (world frame), and the platform's trajectory
+    ``traj_id``, start phase ``t0`` [s] and rotation ``theta`` [rad]."""
+
+    pose: wp.array[wp.transform]
+    lin_vel: wp.array[wp.vec3]
+    ang_vel: wp.array[wp.vec3]
+    traj_id: wp.array[wp.int32]
+    t0: wp.array[float]
+    theta: wp.array[float]
+
+
+def episode_start(pose, lin_vel, ang_vel, traj_id, t0, theta) -> EpisodeStart:
+    s = EpisodeStart()
+    s.pose, s.lin_vel, s.ang_vel, s.traj_id, s.t0, s.theta = pose, lin_vel, ang_vel, traj_id, t0, theta
+    return s
 
 
 @wp.kernel
 def platform_kernel(
     tr: TrajectoryArrays,
-    traj_id: wp.array[wp.int32],
-    t0: wp.array[float],
-    theta: wp.array[float],
-    env_time: wp.array[float],
+    track: PlatformTrack,
     dt: float,
-    husky_body: wp.array[wp.int32],
-    husky_q: wp.array[wp.int32],
-    husky_qd: wp.array[wp.int32],
+    husky: FreeBodies,
     mask: wp.array[wp.bool],
-    body_q: wp.array[wp.transform],
-    body_qd: wp.array[wp.spatial_vector],
-    joint_q: wp.array[float],
-    joint_qd: wp.array[float],
+    state: BodyStates,
 ):
     """Write the pose and velocity of every Husky flagged in ``mask`` at its env time, then advance its env
     time by ``dt``."""
     e = wp.tid()
     if not mask[e]:
         return
-    t = env_time[e]
-    pos, vel, heading, yaw_rate = platform_state(tr, traj_id[e], t0[e], theta[e], t)
+    t = track.env_time[e]
+    pos, vel, heading, yaw_rate = platform_now(tr, track, e)
     pose = wp.transform(wp.vec3(pos[0], pos[1], 0.0), wp.quat_from_axis_angle(wp.vec3(0.0, 0.0, 1.0), heading))
-    write_free_body(body_q, body_qd, joint_q, joint_qd, husky_body[e], husky_q[e], husky_qd[e], pose,
-                    wp.vec3(vel[0], vel[1], 0.0), wp.vec3(0.0, 0.0, yaw_rate))
-    env_time[e] = t + dt
+    write_free_body(state, husky, e, pose, wp.vec3(vel[0], vel[1], 0.0), wp.vec3(0.0, 0.0, yaw_rate))
+    track.env_time[e] = t + dt
 
 
 @wp.kernel
 def reset_envs_kernel(
     mask: wp.array[wp.bool],
-    pose: wp.array[wp.transform],
-    lin_vel: wp.array[wp.vec3],
-    ang_vel: wp.array[wp.vec3],
-    new_traj_id: wp.array[wp.int32],
-    new_t0: wp.array[float],
-    new_theta: wp.array[float],
-    hover_thrust: wp.array[float],
-    drone_body: wp.array[wp.int32],
-    drone_q: wp.array[wp.int32],
-    drone_qd: wp.array[wp.int32],
-    traj_id: wp.array[wp.int32],
-    t0: wp.array[float],
-    theta: wp.array[float],
-    env_time: wp.array[float],
+    start: EpisodeStart,
+    drone: FreeBodies,
+    airframe: Airframe,
+    track: PlatformTrack,
     thrust: wp.array2d[float],
+    state: BodyStates,
     world_mask: wp.array[wp.bool],
-    body_q: wp.array[wp.transform],
-    body_qd: wp.array[wp.spatial_vector],
-    joint_q: wp.array[float],
-    joint_qd: wp.array[float],
 ):
     """Start a new episode in the envs flagged in ``mask``: UAV state, platform trajectory, env time 0, rotors at
     the env's hover thrust; flag their worlds for ``solver.reset``."""
@@ -173,14 +146,13 @@ def reset_envs_kernel(
     world_mask[e] = mask[e]
     if not mask[e]:
         return
-    write_free_body(body_q, body_qd, joint_q, joint_qd, drone_body[e], drone_q[e], drone_qd[e], pose[e], lin_vel[e],
-                    ang_vel[e])
-    traj_id[e] = new_traj_id[e]
-    t0[e] = new_t0[e]
-    theta[e] = new_theta[e]
-    env_time[e] = 0.0
+    write_free_body(state, drone, e, start.pose[e], start.lin_vel[e], start.ang_vel[e])
+    track.traj_id[e] = start.traj_id[e]
+    track.t0[e] = start.t0[e]
+    track.theta[e] = start.theta[e]
+    track.env_time[e] = 0.0
     for i in range(4):
-        thrust[e, i] = hover_thrust[e]
+        thrust[e, i] = airframe.hover_thrust[e]
 
 
 @wp.kernel
@@ -189,18 +161,11 @@ def set_drone_kernel(
     pose: wp.array[wp.transform],
     lin_vel: wp.array[wp.vec3],
     ang_vel: wp.array[wp.vec3],
-    drone_body: wp.array[wp.int32],
-    drone_q: wp.array[wp.int32],
-    drone_qd: wp.array[wp.int32],
-    body_q: wp.array[wp.transform],
-    body_qd: wp.array[wp.spatial_vector],
-    joint_q: wp.array[float],
-    joint_qd: wp.array[float],
+    drone: FreeBodies,
+    state: BodyStates,
 ):
     i = wp.tid()
-    e = env_ids[i]
-    write_free_body(body_q, body_qd, joint_q, joint_qd, drone_body[e], drone_q[e], drone_qd[e], pose[i],
-                    lin_vel[i], ang_vel[i])
+    write_free_body(state, drone, env_ids[i], pose[i], lin_vel[i], ang_vel[i])
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -256,6 +221,7 @@ class World:
             self.solver = newton.solvers.SolverMuJoCo(self.model, use_mujoco_contacts=False, deterministic=det)
         self.state_0 = self.model.state()
         self.state_1 = self.model.state()
+        self._state_views = {id(st): body_states(st) for st in (self.state_0, self.state_1)}
         self.control = self.model.control()
         self.pipeline = newton.CollisionPipeline(self.model, include_static_kinematic_pairs=False,
                                                  deterministic=self.cfg.deterministic_contacts)
@@ -272,6 +238,10 @@ class World:
         self.world_mask = wp.zeros(n + 1, dtype=wp.bool, device=dev)
         """Worlds reset this step (length N + 1, last entry = global world), for ``solver.reset``."""
         self._all_envs = wp.ones(n, dtype=wp.bool, device=dev)
+        self.track = PlatformTrack()
+        """The platform's per-env trajectory, phase, rotation and env time as one kernel argument."""
+        self.track.traj_id, self.track.t0, self.track.theta = self.traj_id, self.t0, self.theta
+        self.track.env_time = self.env_time
         self._alloc_airframe(seed)
         self.write_platform(advance=False)
 
@@ -284,6 +254,11 @@ class World:
         self.com = wp.array(rows["com"], dtype=wp.vec3, device=dev)
         self.hover_thrust = wp.array(rows["hover_thrust"], dtype=float, device=dev)
         self.dyn_scale = wp.array(rows["dyn_scale"], dtype=float, device=dev)
+        self.airframe = Airframe()
+        """The per-env airframe arrays above as one kernel argument."""
+        a = self.airframe
+        a.thrust_max, a.motor_lag, a.drag, a.com = self.rotor_thrust_max, self.motor_lag, self.drag, self.com
+        a.hover_thrust, a.dyn_scale = self.hover_thrust, self.dyn_scale
         self.wind_mean = wp.zeros(n, dtype=wp.vec3, device=dev)
         self.wind_gust = wp.zeros(n, dtype=wp.vec3, device=dev)
         self.air_vel = wp.zeros(n, dtype=wp.vec3, device=dev)
@@ -367,6 +342,13 @@ class World:
         self._husky_idx = wp.to_torch(self.husky_body).long()
         self.drone_q, self.drone_qd = arr(q_start[joint_of_body[drone]]), arr(qd_start[joint_of_body[drone]])
         self.husky_q, self.husky_qd = arr(q_start[joint_of_body[husky]]), arr(qd_start[joint_of_body[husky]])
+        self.drone_bodies = free_bodies(self.drone_body, self.drone_q, self.drone_qd)
+        """The UAV's per-env body and joint-coordinate indices as one kernel argument."""
+        self.husky_bodies = free_bodies(self.husky_body, self.husky_q, self.husky_qd)
+
+    def states(self, state: newton.State | None = None) -> BodyStates:
+        """The arrays of ``state`` (default ``state_0``, the current state) as one kernel argument."""
+        return self._state_views[id(state or self.state_0)]
 
     # -- stepping -----------------------------------------------------------------------------------
 
@@ -375,17 +357,9 @@ class World:
         """Write the platform pose/velocity at ``env_time`` into ``state`` (default ``state_0``) and, if
         ``advance``, move ``env_time`` forward by one substep; only the envs flagged in ``mask`` ((N,) bool;
         default all)."""
-        s = state or self.state_0
-        tr = self.traj
-        wp.launch(
-            platform_kernel,
-            dim=self.num_envs,
-            inputs=[tr, self.traj_id, self.t0, self.theta, self.env_time,
-                    self.cfg.substep_dt if advance else 0.0, self.husky_body, self.husky_q, self.husky_qd,
-                    self._all_envs if mask is None else mask],
-            outputs=[s.body_q, s.body_qd, s.joint_q, s.joint_qd],
-            device=self.device,
-        )
+        wp.launch(platform_kernel, dim=self.num_envs, device=self.device, inputs=[
+            self.traj, self.track, self.cfg.substep_dt if advance else 0.0, self.husky_bodies,
+            self._all_envs if mask is None else mask, self.states(state)])
 
     def simulate(self) -> None:
         """Enqueue one control period of physics (``substeps`` substeps); capture-safe."""
@@ -394,14 +368,9 @@ class World:
             if self.wind.enabled:
                 wp.launch(wind_step_kernel, dim=self.num_envs, device=self.device, inputs=[
                     self._wind_params, self.rng_wind, self.wind_mean, self.wind_gust, self.air_vel])
-            wp.launch(
-                rotor_kernel,
-                dim=self.num_envs,
-                inputs=[self.rotor_model, self.actions, self.thrust, self.rotor_thrust_max, self.motor_lag, self.drag,
-                        self.com, self.air_vel, self.state_0.body_q, self.state_0.body_qd, self.drone_body],
-                outputs=[self.state_0.body_f],
-                device=self.device,
-            )
+            wp.launch(rotor_kernel, dim=self.num_envs, device=self.device, inputs=[
+                self.rotor_model, self.airframe, self.actions, self.air_vel, self.drone_bodies, self.states(),
+                self.thrust])
             if k == 0 or self.cfg.collide_every_substep:
                 self.pipeline.collide(self.state_0, self.contacts)
             self.solver.step(self.state_0, self.state_1, self.control, self.contacts, self.cfg.substep_dt)
@@ -418,31 +387,28 @@ class World:
         wind on, these envs draw a new airframe / wind first. The env time restarts at 0, the rotors at the env's
         hover thrust, the platform is placed at its pose for time 0 and the solver re-reads these worlds.
         """
-        s = self.state_0
+        self.start_episodes(mask, episode_start(pose, lin_vel, ang_vel, traj_id, t0, theta))
+
+    def start_episodes(self, mask: wp.array, start: EpisodeStart) -> None:
+        """:meth:`reset_envs` with the new episodes' start as one :class:`EpisodeStart`."""
         if self.dynamics.enabled:
-            m = self.model
             wp.launch(draw_dynamics_kernel, dim=self.num_envs, device=self.device, inputs=[
-                self._dyn_params, mask, self.rng_dynamics, self.drone_body, self.rotor_thrust_max, self.motor_lag,
-                self.drag, self.com, self.hover_thrust, self.dyn_scale, m.body_mass, m.body_inv_mass, m.body_inertia,
-                m.body_inv_inertia, m.body_com])
+                self._dyn_params, mask, self.rng_dynamics, self.drone_bodies, self.airframe,
+                body_inertials(self.model)])
             self.solver.notify_model_changed(newton.ModelFlags.BODY_INERTIAL_PROPERTIES)
         if self.wind.enabled:
             wp.launch(wind_reset_kernel, dim=self.num_envs, device=self.device, inputs=[
                 self._wind_params, mask, self.rng_wind, self.wind_mean, self.wind_gust, self.air_vel])
         wp.launch(reset_envs_kernel, dim=self.num_envs, device=self.device, inputs=[
-            mask, pose, lin_vel, ang_vel, traj_id, t0, theta, self.hover_thrust,
-            self.drone_body, self.drone_q, self.drone_qd, self.traj_id, self.t0, self.theta, self.env_time,
-            self.thrust, self.world_mask, s.body_q, s.body_qd, s.joint_q, s.joint_qd])
+            mask, start, self.drone_bodies, self.airframe, self.track, self.thrust, self.states(), self.world_mask])
         self.write_platform(advance=False, mask=mask)  # the others are in place since simulate()
         self.reset_solver()
 
     def eval_events(self, geo: EventGeometry, flags: wp.array, deck: wp.array) -> None:
         """Per env: the ``EVENT_*`` flags of the current state into ``flags`` (N,) and the platform row into
         ``deck`` (N, 6) (:mod:`uav_warp.events`); capture-safe."""
-        s = self.state_0
         wp.launch(events_kernel, dim=self.num_envs, device=self.device, inputs=[
-            geo, self.traj, self.traj_id, self.t0, self.theta, self.env_time, s.body_q, s.body_qd, self.drone_body,
-            flags, deck])
+            geo, self.traj, self.track, self.drone_bodies, self.states(), flags, deck])
 
     def drone_state(self) -> tuple:
         """(pose (N, 7): position [m] + quaternion xyzw, twist (N, 6): COM linear [m/s] + angular [rad/s] velocity),
@@ -472,13 +438,12 @@ class World:
         lin = np.broadcast_to(np.asarray((0, 0, 0) if lin_vel is None else lin_vel, dtype=np.float32), (k, 3))
         ang = np.broadcast_to(np.asarray((0, 0, 0) if ang_vel is None else ang_vel, dtype=np.float32), (k, 3))
         dev = self.device
-        s = self.state_0
         wp.launch(set_drone_kernel, dim=k, device=dev, inputs=[
             wp.array(ids, dtype=wp.int32, device=dev),
             wp.array(np.concatenate([pos, quat], 1), dtype=wp.transform, device=dev),
             wp.array(np.ascontiguousarray(lin), dtype=wp.vec3, device=dev),
             wp.array(np.ascontiguousarray(ang), dtype=wp.vec3, device=dev),
-            self.drone_body, self.drone_q, self.drone_qd, s.body_q, s.body_qd, s.joint_q, s.joint_qd])
+            self.drone_bodies, self.states()])
         mask = np.zeros(self.num_envs + 1, dtype=bool)
         mask[ids] = True
         self.world_mask.assign(mask)
