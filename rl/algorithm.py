@@ -93,6 +93,28 @@ class LandingPPO(PPO):
 
         self.graph = GraphUpdate(self)
 
+    # -- the rollout ------------------------------------------------------------------------------------------
+
+    def process_env_step(self, obs, rewards: torch.Tensor, dones: torch.Tensor, extras: dict) -> None:
+        """rsl_rl's ``PPO.process_env_step`` whose recurrent states of the done envs are zeroed by a masked fill:
+        rsl_rl's boolean-index assignment reads the number of done envs on the host at every step."""
+        if self.rnd is not None:
+            super().process_env_step(obs, rewards, dones, extras)
+            return
+        self.transition.rewards = rewards.clone()
+        self.transition.dones = dones
+        if "time_outs" in extras:  # bootstrapping on time outs
+            self.transition.rewards += self.gamma * torch.squeeze(
+                self.transition.values * extras["time_outs"].unsqueeze(1).to(self.device), 1)
+        self.storage.add_transition(self.transition)
+        self.transition.clear()
+        done = (dones == 1).view(1, -1, 1)
+        for model in (self.actor, self.critic):
+            hidden = model.get_hidden_state()
+            for h in (hidden if isinstance(hidden, tuple) else (hidden,)):
+                if h is not None:
+                    h.masked_fill_(done, 0.0)
+
     # -- the update ---------------------------------------------------------------------------------------
 
     def update(self) -> dict[str, float]:

@@ -60,11 +60,45 @@ def progress_line(it: int, total_it: int, landed: float | None, safe: float | No
 
 class CompactLogger(Logger):
     """rsl_rl's ``Logger`` (the same TensorBoard / W&B scalars) printing :func:`progress_line` instead of its block,
-    and nothing while it stores the code state, unless ``verbose``."""
+    and nothing while it stores the code state, unless ``verbose``.
+
+    Its per-step bookkeeping keeps rsl_rl's buffers value for value without reading the device every step: rsl_rl
+    looks up the envs whose episode ended (``nonzero``) and copies their returns and lengths to the host at each
+    step; here the step's done mask, returns and lengths stay on the device until :meth:`log` moves the rollout's
+    in one transfer and fills ``rewbuffer`` / ``lenbuffer`` in the same order.
+    """
 
     def __init__(self, *args, verbose: bool = False, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         self.verbose = verbose
+        self._ended: list[torch.Tensor] = []  # per step: [3, envs] done mask, returns, lengths of ended episodes
+
+    def process_env_step(self, rewards: torch.Tensor, dones: torch.Tensor, extras: dict,
+                         intrinsic_rewards: torch.Tensor | None = None) -> None:
+        if self.writer is None or intrinsic_rewards is not None:
+            super().process_env_step(rewards, dones, extras, intrinsic_rewards)
+            return
+        if "episode" in extras:
+            self.ep_extras.append(extras["episode"])
+        elif "log" in extras:
+            self.ep_extras.append(extras["log"])
+        self.cur_reward_sum += rewards
+        self.cur_episode_length += 1
+        done = dones > 0
+        self._ended.append(torch.stack([done.float(), self.cur_reward_sum, self.cur_episode_length]))
+        self.cur_reward_sum.masked_fill_(done, 0.0)
+        self.cur_episode_length.masked_fill_(done, 0.0)
+
+    def _flush_episodes(self) -> None:
+        """Move the ended episodes' returns and lengths of the steps since the last call into rsl_rl's buffers."""
+        if not self._ended:
+            return
+        steps = torch.stack(self._ended).cpu()  # the rollout's one transfer
+        self._ended = []
+        for done, ret, length in steps:
+            ids = done.nonzero()[:, 0]
+            self.rewbuffer.extend(ret[ids].tolist())
+            self.lenbuffer.extend(length[ids].tolist())
 
     def _store_code_state(self) -> list[str]:
         with quiet(not self.verbose):
@@ -73,6 +107,7 @@ class CompactLogger(Logger):
     def log(self, it: int, start_it: int, total_it: int, collect_time: float, learn_time: float, loss_dict: dict,
             learning_rate: float, action_std: torch.Tensor, rnd_weight: float | None, print_minimal: bool = False,
             width: int = 80, pad: int = 40) -> None:
+        self._flush_episodes()
         if self.verbose or self.writer is None:
             super().log(it, start_it, total_it, collect_time, learn_time, loss_dict, learning_rate, action_std,
                         rnd_weight, print_minimal, width, pad)

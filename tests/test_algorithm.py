@@ -165,3 +165,45 @@ def test_graph_update_refuses_what_it_cannot_run(agent, text):
 
 def test_ppo_config_builds_landing_ppo():
     assert type(_runner("ppo").alg) is LandingPPO
+
+
+def test_rollout_bookkeeping_is_rsl_rls_without_host_reads():
+    """LandingPPO.process_env_step (masked fill of the done envs' LSTM states) and CompactLogger.process_env_step
+    (the ended episodes kept on the device until the iteration's log) against rsl_rl's, on a rollout in which
+    episodes end: the same storage, hidden states and episode buffers."""
+    from rsl_rl.utils.logger import Logger
+
+    runs = {}
+    for ours in (False, True):
+        torch.manual_seed(0)
+        opts = TrainOptions(num_envs=8, algo="rpo_full", max_iterations=1, device="cpu", seed=0,
+                            env_overrides={"episode_length_s": 0.05}, agent_overrides={"num_steps_per_env": 16})
+        runner, _, _ = make_runner(opts, log_dir=None)
+        alg, logger = runner.alg, runner.logger
+        if not ours:
+            logger = Logger.__new__(Logger)
+            logger.__dict__.update({k: v for k, v in runner.logger.__dict__.items() if k != "_ended"})
+        logger.writer = object()  # the bookkeeping runs only with a writer
+        obs = runner.env.get_observations()
+        dones_seen = 0
+        with torch.inference_mode():
+            for _ in range(16):
+                actions = alg.act(obs)
+                obs, rewards, dones, extras = runner.env.step(actions)
+                dones_seen += int(dones.sum())
+                (alg.process_env_step if ours else lambda *a: PPO.process_env_step(alg, *a))(obs, rewards, dones,
+                                                                                             extras)
+                (logger.process_env_step if ours else lambda *a: Logger.process_env_step(logger, *a))(
+                    rewards, dones, extras, None)
+        if ours:
+            logger._flush_episodes()
+        runs[ours] = (alg, logger, dones_seen)
+    (a, la, n), (b, lb, _) = runs[False], runs[True]
+    assert n > 0
+    for name in ("actions", "rewards", "dones", "values", "actions_log_prob"):
+        assert torch.equal(getattr(a.storage, name), getattr(b.storage, name)), name
+    assert all(torch.equal(x, y) for x, y in zip(a.storage.saved_hidden_state_a, b.storage.saved_hidden_state_a))
+    assert all(torch.equal(x, y) for x, y in zip(a.actor.get_hidden_state(), b.actor.get_hidden_state()))
+    assert list(la.rewbuffer) == list(lb.rewbuffer) and list(la.lenbuffer) == list(lb.lenbuffer)
+    assert len(lb.rewbuffer) > 0
+    assert torch.equal(la.cur_reward_sum, lb.cur_reward_sum)
