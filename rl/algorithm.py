@@ -15,7 +15,8 @@ opens it in three named places:
 
 With ``graph_update`` (the runner key of :mod:`rl.configs`) the update runs on the fixed-shape mini-batch steps of
 :class:`rl.graph_update.GraphUpdate`: the learning rate and the loss sums stay on the device and, on a CUDA device,
-each mini-batch step is one CUDA-graph replay.
+each mini-batch step is one CUDA-graph replay. With ``graph_act`` the rollout's policy step is one replay too
+(:class:`rl.graph_act.GraphAct`).
 
 :class:`rl.rpo.RPO` is this class plus RPO's mean perturbation; the ``ppo`` configuration uses it as it is.
 """
@@ -82,6 +83,7 @@ class LandingPPO(PPO):
         self.loss_terms: list[LossTerm] = []
         self.critic_only = False
         self.graph = None
+        self.graph_act = None
         self.recurrent_batches_once = False
         """Build a recurrent update's mini-batches once per update (:mod:`rl.recurrent_batches`; the runner key of the
         same name sets it): the same mini-batches as rsl_rl's generator."""
@@ -93,7 +95,20 @@ class LandingPPO(PPO):
 
         self.graph = GraphUpdate(self)
 
+    def enable_graph_act(self) -> None:
+        """Run the rollout's policy steps on :class:`rl.graph_act.GraphAct` (one CUDA-graph replay per step on
+        CUDA); ``ValueError`` naming what it cannot run (a recurrent critic, a GRU actor)."""
+        from rl.graph_act import GraphAct
+
+        self.graph_act = GraphAct(self)
+
     # -- the rollout ------------------------------------------------------------------------------------------
+
+    def act(self, obs) -> torch.Tensor:
+        """rsl_rl's ``PPO.act`` (sample actions, store the transition), or :class:`rl.graph_act.GraphAct`'s."""
+        if self.graph_act is not None:
+            return self.graph_act.act(obs)
+        return super().act(obs)
 
     def process_env_step(self, obs, rewards: torch.Tensor, dones: torch.Tensor, extras: dict) -> None:
         """rsl_rl's ``PPO.process_env_step`` whose recurrent states of the done envs are zeroed by a masked fill:

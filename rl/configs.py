@@ -275,6 +275,11 @@ class AgentCfg:
     update as rsl_rl's within float tolerance. Emitted only when on, so that configs stored before it read the
     same."""
 
+    graph_act: bool = False
+    """Run the rollout's policy step (actor, critic, sampled action) on static buffers, one CUDA-graph replay per
+    env step on a CUDA device (:mod:`rl.graph_act`; eager on the CPU). The same outputs as rsl_rl's ``act`` within
+    float tolerance. Emitted only when on."""
+
     recurrent_batches_once: bool = True
     """Build a recurrent update's mini-batches once per update rather than once per epoch
     (:mod:`rl.recurrent_batches`): the same tensors in the same order as rsl_rl's generator, without its
@@ -300,6 +305,7 @@ class AgentCfg:
             "matmul_tf32": self.matmul_tf32,
             "recurrent_batches_once": self.recurrent_batches_once,
             **({"graph_update": True} if self.graph_update else {}),
+            **({"graph_act": True} if self.graph_act else {}),
         }
 
 

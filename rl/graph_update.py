@@ -38,33 +38,97 @@ def _normalizers(*models: nn.Module) -> list[EmpiricalNormalization]:
     return [m for model in models for m in model.modules() if isinstance(m, EmpiricalNormalization)]
 
 
+def _check_lstm(lstm: nn.LSTM) -> None:
+    if lstm.bidirectional or lstm.proj_size or not lstm.bias or lstm.batch_first:
+        raise ValueError("graph_update: the LSTM must be unidirectional, without projection, with biases, "
+                         "time-major")
+
+
+def _cell(lstm: nn.LSTM, layer: int, pre: torch.Tensor, h: torch.Tensor, c: torch.Tensor):
+    """One step of ``lstm``'s layer ``layer`` from its input part ``pre`` = x W_ih^T + b_ih + b_hh."""
+    gates = pre + torch.matmul(h, getattr(lstm, f"weight_hh_l{layer}").t())
+    i, f, g, o = gates.chunk(4, dim=-1)
+    c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
+    return torch.sigmoid(o) * torch.tanh(c), c
+
+
+def _input_part(lstm: nn.LSTM, layer: int, x: torch.Tensor) -> torch.Tensor:
+    b = getattr(lstm, f"bias_ih_l{layer}") + getattr(lstm, f"bias_hh_l{layer}")
+    return torch.matmul(x, getattr(lstm, f"weight_ih_l{layer}").t()) + b
+
+
+def lstm_step(lstm: nn.LSTM, x: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor]):
+    """One step of ``lstm`` on ``x`` [B, D] from ``state`` ((h, c), each [layers, B, H]): ``(output [B, H],
+    (h, c))``, the cell written out in PyTorch's equations and gate order (i, f, g, o)."""
+    _check_lstm(lstm)
+    hs, cs = [], []
+    inp = x
+    for layer in range(lstm.num_layers):
+        h, c = _cell(lstm, layer, _input_part(lstm, layer, inp), state[0][layer], state[1][layer])
+        hs.append(h)
+        cs.append(c)
+        inp = h
+    return inp, (torch.stack(hs), torch.stack(cs))
+
+
 def lstm_unroll(lstm: nn.LSTM, x: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor],
                 keep: torch.Tensor) -> torch.Tensor:
     """Outputs [T, B, H] of ``lstm`` (an ``nn.LSTM``, any number of layers, unidirectional, no projection) over
     ``x`` [T, B, D] from ``state`` ((h, c), each [layers, B, H]), both multiplied by ``keep[t]`` [B] after step ``t``
     (0 where the step ended an episode). The cell written out in PyTorch's equations and gate order (i, f, g, o)."""
-    if lstm.bidirectional or lstm.proj_size or not lstm.bias or lstm.batch_first:
-        raise ValueError("graph_update: the LSTM must be unidirectional, without projection, with biases, "
-                         "time-major")
+    _check_lstm(lstm)
     h0, c0 = state
-    steps = x.shape[0]
     keep = keep.unsqueeze(-1)
     inp = x
     for layer in range(lstm.num_layers):
-        w_ih, w_hh = getattr(lstm, f"weight_ih_l{layer}"), getattr(lstm, f"weight_hh_l{layer}")
-        b = getattr(lstm, f"bias_ih_l{layer}") + getattr(lstm, f"bias_hh_l{layer}")
-        pre = torch.matmul(inp, w_ih.t()) + b  # [T, B, 4H]: the input part of every step at once
+        pre = _input_part(lstm, layer, inp)  # [T, B, 4H]: the input part of every step at once
         h, c = h0[layer], c0[layer]
         outs = []
-        for t in range(steps):
-            gates = pre[t] + torch.matmul(h, w_hh.t())
-            i, f, g, o = gates.chunk(4, dim=-1)
-            c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
-            h = torch.sigmoid(o) * torch.tanh(c)
+        for t in range(x.shape[0]):
+            h, c = _cell(lstm, layer, pre[t], h, c)
             outs.append(h)
             h, c = h * keep[t], c * keep[t]
         inp = torch.stack(outs)
     return inp
+
+
+class Graphs:
+    """Runs a step function eagerly (CPU), or on CUDA: ``WARMUP_STEPS`` eager calls on a side stream, then one
+    capture as a CUDA graph per ``key``, then replays. Capturing runs nothing: the call that captures replays once."""
+
+    def __init__(self, device: torch.device) -> None:
+        self.cuda = device.type == "cuda"
+        self.device = device
+        self.stream = torch.cuda.Stream(device) if self.cuda else None
+        self.graphs: dict[str, torch.cuda.CUDAGraph] = {}
+        self.warm: dict[str, int] = {}
+
+    def clear(self) -> None:
+        """Drop the graphs (their buffers or parameters were replaced)."""
+        self.graphs.clear()
+        self.warm.clear()
+
+    def run(self, key: str, step) -> None:
+        if not self.cuda:
+            step()
+            return
+        graph = self.graphs.get(key)
+        if graph is not None:
+            graph.replay()
+            return
+        current = torch.cuda.current_stream(self.device)
+        if self.warm.get(key, 0) < WARMUP_STEPS:
+            self.stream.wait_stream(current)
+            with torch.cuda.stream(self.stream):
+                step()
+            current.wait_stream(self.stream)
+            self.warm[key] = self.warm.get(key, 0) + 1
+            return
+        graph = torch.cuda.CUDAGraph()
+        with torch.cuda.graph(graph, stream=self.stream):
+            step()
+        self.graphs[key] = graph
+        graph.replay()
 
 
 class _View:
@@ -100,12 +164,10 @@ class GraphUpdate:
                                dtype=torch.float32 if self.cuda else torch.float64)
         self._optimizer_bound = None  # the optimizer whose groups read self.lr
         self._buffers: dict[str, torch.Tensor] | None = None
-        self._graphs: dict[str, torch.cuda.CUDAGraph] = {}
-        self._warm: dict[str, int] = {}
+        self._graphs = Graphs(self.device)
         self._sums: torch.Tensor | None = None
         self._coefs: torch.Tensor | None = None
         self._index = None
-        self._stream = torch.cuda.Stream(self.device) if self.cuda else None
 
     # -- the learning rate and the optimizer ----------------------------------------------------------------
 
@@ -137,7 +199,6 @@ class GraphUpdate:
                     s["step"] = s["step"].to(device=self.device, dtype=torch.float32)
         self._optimizer_bound = opt
         self._graphs.clear()
-        self._warm.clear()
 
     def portable_optimizer_state(self, state: dict) -> dict:
         """``state`` (the optimizer's ``state_dict()``) with the groups of a plain Adam: a float learning rate and
@@ -260,30 +321,14 @@ class GraphUpdate:
                                        *(v.detach() for v in terms)]).to(self._sums.dtype)
 
     def _run_step(self, key: str, adaptive: bool) -> None:
-        """One mini-batch step: eager (CPU, or CUDA warm-up on the side stream), captured, or replayed."""
-        alg = self.alg
-        if not self.cuda:
-            alg.optimizer.zero_grad(set_to_none=True)
+        """One mini-batch step: eager (CPU, or CUDA warm-up), captured, or replayed."""
+        opt = self.alg.optimizer
+
+        def step():
+            opt.zero_grad(set_to_none=True)  # no kernel: a captured backward allocates the gradients it writes
             self._step(self._index, adaptive)
-            return
-        graph = self._graphs.get(key)
-        if graph is not None:
-            graph.replay()
-            return
-        if self._warm.get(key, 0) < WARMUP_STEPS:
-            self._stream.wait_stream(torch.cuda.current_stream(self.device))
-            with torch.cuda.stream(self._stream):
-                alg.optimizer.zero_grad(set_to_none=True)
-                self._step(self._index, adaptive)
-            torch.cuda.current_stream(self.device).wait_stream(self._stream)
-            self._warm[key] = self._warm.get(key, 0) + 1
-            return
-        alg.optimizer.zero_grad(set_to_none=True)  # the graph allocates the gradients it writes
-        graph = torch.cuda.CUDAGraph()
-        with torch.cuda.graph(graph, stream=self._stream):
-            self._step(self._index, adaptive)
-        self._graphs[key] = graph
-        graph.replay()  # capturing ran nothing: this step is the first replay
+
+        self._graphs.run(key, step)
 
     # -- the update -----------------------------------------------------------------------------------------------
 
@@ -299,7 +344,6 @@ class GraphUpdate:
             self._sums = torch.zeros(3 + len(terms), device=self.device, dtype=self.lr.dtype)
             self._coefs = torch.zeros(len(terms), device=self.device)
             self._graphs.clear()
-            self._warm.clear()
         self._sums.zero_()
         if terms:
             self._coefs.copy_(torch.tensor([float(t.coef) for t in terms]))
@@ -309,7 +353,6 @@ class GraphUpdate:
         if self._index is None or self._index.numel() != batches[0].numel():
             self._index = torch.empty_like(batches[0])
             self._graphs.clear()
-            self._warm.clear()
         for _ in range(alg.num_learning_epochs):
             for idx in batches:
                 self._index.copy_(idx)

@@ -7,6 +7,7 @@
   Process-wide, like every torch precision switch.
 * ``graph_update``: the update on fixed-shape mini-batch steps, each one CUDA-graph replay on CUDA
   (:mod:`rl.graph_update`).
+* ``graph_act``: the rollout's policy step as one CUDA-graph replay per env step on CUDA (:mod:`rl.graph_act`).
 * ``recurrent_batches_once`` (on by default): the recurrent update's mini-batches built once per update
   (:mod:`rl.recurrent_batches`); the same mini-batches as rsl_rl's generator.
 
@@ -59,6 +60,11 @@ def apply_speed_options(alg, cfg: dict[str, Any]) -> None:
             raise ValueError(f"graph_update: needs the algorithm rl.algorithm:LandingPPO or rl.rpo:RPO, got "
                              f"{type(alg).__name__}")
         alg.enable_graph_update()
+    if cfg.get("graph_act"):
+        if not hasattr(alg, "enable_graph_act"):
+            raise ValueError(f"graph_act: needs the algorithm rl.algorithm:LandingPPO or rl.rpo:RPO, got "
+                             f"{type(alg).__name__}")
+        alg.enable_graph_act()
     if cfg.get("fused_optimizer"):
         old = alg.optimizer
         if not isinstance(old, torch.optim.Adam) or isinstance(old, torch.optim.AdamW):

@@ -207,3 +207,31 @@ def test_rollout_bookkeeping_is_rsl_rls_without_host_reads():
     assert list(la.rewbuffer) == list(lb.rewbuffer) and list(la.lenbuffer) == list(lb.lenbuffer)
     assert len(lb.rewbuffer) > 0
     assert torch.equal(la.cur_reward_sum, lb.cur_reward_sum)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "rpo_full"])
+def test_graph_act_is_rsl_rls_act_within_float_tolerance(algo):
+    """A rollout with episodes ending inside it through GraphAct (eager on the CPU, the code a CUDA graph captures)
+    and through rsl_rl's PPO.act from the same seeds: the same sampled actions, values, log-probabilities,
+    distribution parameters and saved LSTM states (the written-out cell against torch's LSTM: float tolerance)."""
+    runs = {}
+    for graph in (False, True):
+        torch.manual_seed(0)
+        opts = TrainOptions(num_envs=8, algo=algo, max_iterations=1, device="cpu", seed=0,
+                            env_overrides={"episode_length_s": 0.05},
+                            agent_overrides={"num_steps_per_env": 16, **({"graph_act": True} if graph else {})})
+        runner, _, _ = make_runner(opts, log_dir=None)
+        assert (runner.alg.graph_act is not None) == graph
+        torch.manual_seed(1)
+        collect_rollout(runner)
+        runs[graph] = runner.alg
+    a, b = runs[False], runs[True]
+    assert int(a.storage.dones.sum()) > 0
+    for name in ("actions", "values", "actions_log_prob", "rewards", "dones"):
+        torch.testing.assert_close(getattr(b.storage, name), getattr(a.storage, name), rtol=1e-5, atol=1e-5)
+    for x, y in zip(a.storage.distribution_params, b.storage.distribution_params):
+        torch.testing.assert_close(y, x, rtol=1e-5, atol=1e-5)
+    if algo == "rpo_full":
+        for x, y in zip(a.storage.saved_hidden_state_a, b.storage.saved_hidden_state_a):
+            torch.testing.assert_close(y, x, rtol=1e-5, atol=1e-5)
+        assert b.actor.rnn.hidden_state[0] is b.graph_act.state[0]
