@@ -16,6 +16,11 @@ Observation groups (TensorDict), laid out by :mod:`tasks.observations` and publi
   ``on_deck``, ``on_ground`` and ``time_since_valid`` [s].
 
 Actions (N, 4) in [-1, 1] (clipped): thrust command ``(a + 1) / 2 * T_max`` per rotor 1..4.
+
+Reward: a sum of named terms (:data:`tasks.landing_kernels.REWARD_TERMS`; ``env.reward_terms`` after a step), each
+logged as ``extras["log"]["Episode_Reward/<term>"]``: its sum over an episode, averaged over the episodes that ended
+on the step (Isaac Lab's convention; rsl_rl writes it to TensorBoard). The kernels' constants, ``TaskParams``, are
+generated from :class:`LandingEnvCfg` (:data:`tasks.landing_kernels.TASK_PARAMS`).
 """
 
 from __future__ import annotations
@@ -31,25 +36,27 @@ import warp as wp
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
+from uav_warp.cfg_struct import bundle
 from uav_warp.config import apply_overrides
 from uav_warp.dynamics import DynamicsCfg
 from uav_warp.events import make_event_geometry
 from uav_warp.params import HuskyParams, QuadrotorParams, default_husky, default_quadrotor
 from uav_warp.rng import STREAM_RESET, STREAM_SENSOR, check_seed, env_streams
-from uav_warp.sensors import SensorCfg, corrupt_kernel, delay_kernel, make_sensor_params, sensor_reset_kernel
+from uav_warp.sensors import (SensorCfg, SensorState, corrupt_kernel, delay_kernel, make_sensor_params,
+                              sensor_reset_kernel)
 from uav_warp.trajectories import make_trajectory_set
 from uav_warp.wind import WindCfg
-from uav_warp.world import SimCfg, World
+from uav_warp.world import SimCfg, World, episode_start
 
 from . import landing_kernels as K
+from .landing_kernels import OBS_FRAMES, REWARD_TERMS, REWARDS, TILT_TERMS, YAW_TERMS  # noqa: F401 (re-exported)
 from .observations import OBS_DIM, critic_layout, policy_layout, sensor_groups
 
-YAW_TERMS = ("yaw_rate", "yaw_angle")
-REWARDS = ("paper", "soft_landing")
 LIVE_FIELDS = ("soft_landing",)
 """Config fields :meth:`LandingEnv.update_cfg` can change while the env runs: the soft-landing reward's weights."""
-OBS_FRAMES = ("world", "heading")
-TILT_TERMS = ("tilt", "pitch")
+TERM_BUFFERS = ("env._reward_terms", "env._reward_sums", "env._latch_rise", "env._log_reward_step",
+                "env._log_reward_out")
+"""Snapshot buffers of the reward's named terms (:meth:`LandingEnv.load_state_dict` zeroes them when missing)."""
 
 
 @dataclass
@@ -305,6 +312,9 @@ class LandingEnvCfg:
         return dataclasses.asdict(self)
 
 
+K.check_task_params(LandingEnvCfg)  # every field reaches TaskParams or is declared to go elsewhere
+
+
 class LandingEnv(VecEnv):
     """Vectorised landing task; see the module docstring for observations and actions."""
 
@@ -314,7 +324,7 @@ class LandingEnv(VecEnv):
         self.num_envs = cfg.num_envs
         self.num_actions = 4
         self.device = torch.device(device)
-        self.max_episode_length = int(math.ceil(cfg.episode_length_s / cfg.sim.dt - 1e-9))
+        self.max_episode_length = K.episode_steps(cfg.episode_length_s, cfg.sim.dt)
         self.wp_device = wp.get_device(str(self.device) if self.device.type == "cuda" else "cpu")
         if self.device.type == "cuda":
             # One stream for Warp and torch: ordering without host syncs.
@@ -344,44 +354,7 @@ class LandingEnv(VecEnv):
     # -- setup --------------------------------------------------------------------------------------
 
     def _make_params(self) -> K.TaskParams:
-        c, q = self.cfg, self.cfg.quadrotor
-        p = K.TaskParams()
-        p.dt = c.sim.dt
-        p.max_episode_length = self.max_episode_length
-        p.out_of_range = c.out_of_range
-        p.yaw_term = YAW_TERMS.index(c.yaw_term)
-        p.tilt_term = TILT_TERMS.index(c.tilt_term)
-        p.thrust_max = q.thrust_max
-        p.hover_thrust = q.hover_thrust
-        p.spawn_radius = c.spawn_radius
-        p.spawn_z_min, p.spawn_z_max = c.spawn_height
-        p.spawn_tilt = c.spawn_tilt
-        p.spawn_lin_vel = c.spawn_lin_vel
-        p.spawn_ang_vel = c.spawn_ang_vel
-        p.scale_pos = c.obs_scale_pos
-        p.scale_vel = c.obs_scale_vel
-        p.scale_ang_vel = c.obs_scale_ang_vel
-        p.heading_frame = OBS_FRAMES.index(c.obs_frame)
-        p.safe_speed = c.safe_touchdown_speed
-        p.safe_tilt = c.safe_touchdown_tilt
-        p.reward_mode = REWARDS.index(c.reward)
-        p.touchdown_penalty = c.soft_landing.touchdown_penalty
-        p.reward_safe_speed = c.soft_landing.reward_touchdown_speed or c.safe_touchdown_speed
-        p.safe_landing_bonus = c.soft_landing.safe_landing_bonus
-        p.bonus_grade = c.soft_landing.safe_landing_bonus_grade
-        p.bonus_error_grade = c.soft_landing.safe_landing_bonus_error_grade / c.landing_radius
-        p.land_detect = int(c.land_detect.enabled)
-        p.land_end = int(c.land_detect.end_episode)
-        p.rest_bonus = c.soft_landing.rest_bonus
-        p.rest_safe_only = int(c.soft_landing.rest_bonus_safe_only)
-        p.approach_speed_penalty = c.soft_landing.approach_speed_penalty
-        p.envelope_gain = c.soft_landing.speed_envelope_gain
-        p.envelope_slope = c.soft_landing.speed_envelope_slope
-        p.centring_bonus = c.soft_landing.centring_bonus
-        p.centring_inv_r2 = 1.0 / c.soft_landing.centring_radius ** 2
-        p.settle_time = c.land_detect.settle_time
-        p.settle_speed = c.land_detect.settle_speed
-        return p
+        return K.make_task_params(self.cfg)
 
     def _alloc(self) -> None:
         n, dev = self.num_envs, self.wp_device
@@ -432,6 +405,13 @@ class LandingEnv(VecEnv):
         # independent per-env streams for resets and for sensor corruption
         self._rng_reset = env_streams(self.cfg.seed, STREAM_RESET, n, dev)
         self._rng_sensor = env_streams(self.cfg.seed, STREAM_SENSOR, n, dev)
+        # the reward's terms: this step's, each episode's sums, the sums over this step's ended episodes, their means
+        self._reward_terms = z(n, K.NUM_TERMS)
+        self._reward_sums = z(n, K.NUM_TERMS)
+        self._latch_rise = z(n, dtype=wp.int32)
+        self._log_reward_step = z(K.NUM_TERMS)
+        self._log_reward_out = z(K.NUM_TERMS)
+        self._bundle()
 
         t = wp.to_torch
         self._ep_len_t = t(self._ep_len)
@@ -442,66 +422,75 @@ class LandingEnv(VecEnv):
         self._policy_t = t(self._policy)
         self._critic_t = t(self._critic)
         self._log_out_t = t(self._log_out)
+        self._log_reward_out_t = t(self._log_reward_out)
+        self._reward_terms_t = t(self._reward_terms)
         self._record_t = t(self._record)
         self._actions_t = t(self.world.actions)
 
+    def _bundle(self) -> None:
+        """The kernels' struct arguments over the buffers above and the world's (built once: the arrays never move)."""
+        w = self.world
+        self._world_view = bundle(K.WorldView, drone=w.drone_bodies, state=w.states(), deck=self._deck,
+                                  flags=self._flags, env_time=w.env_time, thrust=w.thrust, airframe=w.airframe,
+                                  air_vel=w.air_vel)
+        self._episode = bundle(K.EpisodeState, length=self._ep_len, latch=self._latch, latch_rise=self._latch_rise,
+                               touchdown=self._latch_vals, rest_time=self._rest_time, frame_yaw=self._frame_yaw,
+                               reward_sums=self._reward_sums)
+        self._step_buffers = bundle(K.StepBuffers, action_fault=self._action_fault, reward=self._reward,
+                                    reward_terms=self._reward_terms, terminated=self._terminated,
+                                    time_out=self._time_out, done=self._done, reset_mask=self._reset_mask)
+        self._episode_log = bundle(K.EpisodeLog, record=self._record, step_sums=self._log_step,
+                                   reward_step_sums=self._log_reward_step, ema=self._log_ema,
+                                   nonfinite_total=self._nonfinite_total, out=self._log_out,
+                                   reward_out=self._log_reward_out)
+        self._sensor_state = bundle(SensorState, ("delay_ring",), rng=self._rng_sensor, rate=self._sensor_rate,
+                                    phase=self._sensor_phase, held=self._sensor_held,
+                                    time_since_valid=self._time_since_valid, flicker=self._sensor_flicker,
+                                    noise=self._sensor_noise, delay=self._obs_delay, delay_count=self._delay_count,
+                                    delay_head=self._delay_head,
+                                    **({} if self._delay_ring is None else {"delay_ring": self._delay_ring}))
+        self._start = episode_start(self._spawn_pose, self._spawn_lin_vel, self._spawn_ang_vel, self._spawn_traj,
+                                    self._spawn_t0, self._spawn_theta)
+
     # -- device program -----------------------------------------------------------------------------
 
+    def _launch(self, kernel, *inputs, dim: int | None = None) -> None:
+        wp.launch(kernel, dim=self.num_envs if dim is None else dim, device=self.wp_device, inputs=list(inputs))
+
     def _reset_and_observe(self) -> None:
-        w = self.world
-        wp.launch(K.reset_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
-            self._params, self._reset_mask, self._rng_reset, self._traj.count, self._spawn_pose,
-            self._spawn_lin_vel, self._spawn_ang_vel, self._spawn_traj, self._spawn_t0, self._spawn_theta,
-            self._ep_len, self._latch, self._rest_time, self._frame_yaw])
-        w.reset_envs(self._reset_mask, self._spawn_pose, self._spawn_lin_vel, self._spawn_ang_vel, self._spawn_traj,
-                     self._spawn_t0, self._spawn_theta)
-        wp.launch(sensor_reset_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
-            self._sensor_params, self._reset_mask, self._rng_sensor, self._sensor_rate, self._sensor_phase,
-            self._time_since_valid, self._sensor_flicker, self._sensor_noise, self._obs_delay, self._delay_count])
+        """Start new episodes in the envs flagged in ``_reset_mask``, then observe every env."""
+        p, ep, world, sensors = self._params, self._episode, self._world_view, self._sensor_state
+        self._launch(K.reset_kernel, p, self._reset_mask, self._rng_reset, self._traj.count, self._start, ep)
+        self.world.start_episodes(self._reset_mask, self._start)
+        self._launch(sensor_reset_kernel, self._sensor_params, self._reset_mask, sensors)
         self._events()
-        s = w.state_0
-        wp.launch(K.clean_obs_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
-            self._params, self._geo, self._deck, s.body_q, s.body_qd, w.drone_body, self._frame_yaw, self._clean])
-        wp.launch(corrupt_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
-            self._sensor_params, self._clean, self._sensor_group, self._step_count, self._sensor_flicker,
-            self._sensor_noise, self._rng_sensor, self._sensor_rate, self._sensor_phase, self._sensor_held,
-            self._measured, self._time_since_valid])
+        self._launch(K.clean_obs_kernel, p, self._geo, world, ep, self._clean)
+        self._launch(corrupt_kernel, self._sensor_params, self._sensor_group, self._step_count, self._clean, sensors,
+                     self._measured)
         if self._delay_ring is not None:
-            wp.launch(delay_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
-                self._measured, self._obs_delay, self._delay_ring, self._delay_head, self._delay_count, self._policy])
-        wp.launch(K.critic_obs_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
-            self._params, self._clean, self._flags, self._deck, w.thrust, self._time_since_valid, self._frame_yaw,
-            self._critic])
+            self._launch(delay_kernel, sensors, self._measured, self._policy)
+        self._launch(K.critic_obs_kernel, p, world, ep, sensors, self._clean, self._critic)
         if self.cfg.privileged_critic:
-            wp.launch(K.privileged_conditions_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
-                self._params, w.dyn_scale, w.air_vel, self._obs_delay, self._sensor_flicker, self._sensor_noise,
-                self._sensor_rate, self._frame_yaw, self._critic])
+            self._launch(K.privileged_conditions_kernel, p, world, ep, sensors, self._critic)
         if self.cfg.critic_land_state:
-            wp.launch(K.land_state_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
-                self._params, self._latch, self._latch_vals, self._rest_time,
-                self.obs_layouts["critic"]["land_state"].start, self._critic])
+            self._launch(K.land_state_kernel, p, ep, self.obs_layouts["critic"]["land_state"].start, self._critic)
 
     def _events(self) -> None:
         self.world.eval_events(self._geo, self._flags, self._deck)
 
     def _step_device(self) -> None:
-        w = self.world
-        wp.launch(K.action_guard_kernel, dim=self.num_envs, device=self.wp_device,
-                  inputs=[self.cfg.quadrotor.hover_action, int(self.cfg.land_detect.enabled), self._latch, w.actions,
-                          self._action_fault])
-        w.simulate()
+        """One control step: guard the actions, the physics, events, the land detector, the reward's terms, the
+        terminations and records, the log; then reset the ended envs and observe."""
+        p, geo, world, ep, step = self._params, self._geo, self._world_view, self._episode, self._step_buffers
+        self._launch(K.action_guard_kernel, p, ep, self.world.actions, step)
+        self.world.simulate()
         self._events()
         self._log_step.zero_()
-        s = w.state_0
-        wp.launch(K.step_kernel, dim=self.num_envs, device=self.wp_device, inputs=[
-            self._params, self._geo, self._flags, self._action_fault, self._deck, w.env_time, s.body_q, s.body_qd,
-            w.drone_body,
-            self._ep_len, self._latch, self._latch_vals, self._rest_time, self._reward, self._terminated,
-            self._time_out,
-            self._done, self._reset_mask, self._record, self._log_step])
-        wp.launch(K.log_kernel, dim=1, device=self.wp_device, inputs=[
-            self.cfg.log_decay, self._log_step, self._log_ema, self._nonfinite_total, self._step_count,
-            self._log_out])
+        self._log_reward_step.zero_()
+        self._launch(K.land_detector_kernel, p, geo, world, ep)
+        self._launch(K.reward_kernel, p, geo, world, ep, step)
+        self._launch(K.termination_kernel, p, geo, world, ep, step, self._episode_log)
+        self._launch(K.log_kernel, p, self._episode_log, self._step_count, dim=1)
         self._reset_and_observe()
 
     def _capture(self) -> None:
@@ -517,7 +506,7 @@ class LandingEnv(VecEnv):
         self._graph = cap.graph
         for a, copy in saved:
             wp.copy(a, copy)
-        for a in (self._log_ema, self._nonfinite_total, self._log_out, self._ep_len):
+        for a in (self._log_ema, self._nonfinite_total, self._log_out, self._log_reward_out, self._ep_len):
             a.zero_()
 
     # -- VecEnv API ---------------------------------------------------------------------------------
@@ -557,11 +546,26 @@ class LandingEnv(VecEnv):
         else:
             self._step_device()
         log = self._log_out_t.clone()
+        terms = self._log_reward_out_t.clone()
         extras = {
             "time_outs": self._time_out_t.clone(),
-            "log": {k: log[i] for i, k in enumerate(K.LOG_KEYS)},
+            "log": {**{k: log[i] for i, k in enumerate(K.LOG_KEYS)},
+                    **{f"Episode_Reward/{k}": terms[K.REWARD_TERMS.index(k)] for k in self.reward_term_names}},
         }
         return self.get_observations(), self._reward_t.clone(), self._done_t.clone(), extras
+
+    @property
+    def reward_term_names(self) -> tuple[str, ...]:
+        """The reward's terms under this config (:data:`tasks.landing_kernels.TERMS_OF_REWARD`)."""
+        return K.TERMS_OF_REWARD[self.cfg.reward]
+
+    @property
+    def reward_terms(self) -> dict[str, torch.Tensor]:
+        """This step's reward by term (views of (N,) device buffers, valid until the next step): the reward returned
+        by :meth:`step` is their sum, in :data:`tasks.landing_kernels.REWARD_TERMS` order. ``extras["log"]`` carries
+        ``Episode_Reward/<term>``: the term's sum over an episode, averaged over the episodes that ended on the step
+        (held from the last step that ended any, 0 before the first)."""
+        return {k: self._reward_terms_t[:, K.REWARD_TERMS.index(k)] for k in self.reward_term_names}
 
     # -- episode records and state access (evaluation, tests) ---------------------------------------
 
@@ -619,17 +623,23 @@ class LandingEnv(VecEnv):
 
     def load_state_dict(self, state: dict) -> None:
         """Restore a :meth:`state_dict` of an env of the same configuration (``ValueError`` naming what differs);
-        the solver then re-reads every world."""
+        the solver then re-reads every world. A state saved before the reward had named terms lacks their buffers
+        (:data:`TERM_BUFFERS`): they restart from zero, which changes only ``Episode_Reward/*`` of the episodes
+        under way."""
         mine = self.cfg.to_dict()
         diff = sorted(k for k in mine
                       if json.dumps(mine[k], default=str) != json.dumps(state["cfg"].get(k), default=str))
         if diff:
             raise ValueError(f"the saved env state is of another configuration (differs in {diff})")
         arrays = self._state_arrays()
-        if set(arrays) != set(state["arrays"]):
+        saved = dict(state["arrays"])
+        for k in TERM_BUFFERS:
+            if k not in saved and k in arrays:
+                saved[k] = np.zeros(arrays[k].shape, dtype=arrays[k].numpy().dtype)
+        if set(arrays) != set(saved):
             raise ValueError("the saved env state has other buffers than this env")
         for k, a in arrays.items():
-            v = state["arrays"][k]
+            v = saved[k]
             if v.shape != a.numpy().shape:
                 raise ValueError(f"the saved env state's {k} has shape {v.shape}, this env's {a.shape}")
             a.assign(v)

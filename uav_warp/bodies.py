@@ -12,6 +12,8 @@ from __future__ import annotations
 import newton
 import warp as wp
 
+from .cfg_struct import bundle
+
 
 @wp.struct
 class FreeBodies:
@@ -44,24 +46,14 @@ class BodyInertials:
     com: wp.array[wp.vec3]
 
 
-def free_bodies(body, q_start, qd_start) -> FreeBodies:
-    b = FreeBodies()
-    b.body, b.q_start, b.qd_start = body, q_start, qd_start
-    return b
-
-
 def body_states(state: newton.State) -> BodyStates:
-    s = BodyStates()
-    s.body_q, s.body_qd, s.body_f = state.body_q, state.body_qd, state.body_f
-    s.joint_q, s.joint_qd = state.joint_q, state.joint_qd
-    return s
+    return bundle(BodyStates, body_q=state.body_q, body_qd=state.body_qd, body_f=state.body_f, joint_q=state.joint_q,
+                  joint_qd=state.joint_qd)
 
 
 def body_inertials(model: newton.Model) -> BodyInertials:
-    m = BodyInertials()
-    m.mass, m.inv_mass, m.com = model.body_mass, model.body_inv_mass, model.body_com
-    m.inertia, m.inv_inertia = model.body_inertia, model.body_inv_inertia
-    return m
+    return bundle(BodyInertials, mass=model.body_mass, inv_mass=model.body_inv_mass, inertia=model.body_inertia,
+                  inv_inertia=model.body_inv_inertia, com=model.body_com)
 
 
 @wp.func
@@ -96,4 +88,4 @@ def write_free_body(s: BodyStates, bodies: FreeBodies, e: int, pose: wp.transfor
 
 
 __all__ = ["BodyInertials", "BodyStates", "FreeBodies", "body_inertials", "body_pose", "body_states", "body_twist",
-           "free_bodies", "write_free_body"]
+           "write_free_body"]

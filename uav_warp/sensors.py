@@ -116,74 +116,85 @@ def make_sensor_params(cfg: SensorCfg, dt: float, seed: int) -> SensorParams:
     return p
 
 
+@wp.struct
+class SensorState:
+    """Per-env state of the corruption, (N, ...) arrays: the random stream, each sensor's rate [Hz] and sample phase
+    (>= 1: samples this step), the held samples (N, D), the time since the last unflickered observation [s], the
+    episode's flicker probability and noise ratio, and the observation delay [control steps] with its ring buffer
+    (N, K + 1, D), write head and fill count (the ring is empty when no latency is configured)."""
+
+    rng: wp.array[wp.uint32]
+    rate: wp.array2d[float]
+    phase: wp.array2d[float]
+    held: wp.array2d[float]
+    time_since_valid: wp.array[float]
+    flicker: wp.array[float]
+    noise: wp.array[float]
+    delay: wp.array[wp.int32]
+    delay_count: wp.array[wp.int32]
+    delay_head: wp.array[wp.int32]
+    delay_ring: wp.array3d[float]
+
+
 @wp.kernel
-def sensor_reset_kernel(p: SensorParams, reset_mask: wp.array[wp.bool], rng: wp.array[wp.uint32],
-                        rate: wp.array2d[float], phase: wp.array2d[float], time_since_valid: wp.array[float],
-                        flicker: wp.array[float], noise: wp.array[float], delay: wp.array[wp.int32],
-                        delay_count: wp.array[wp.int32]):
+def sensor_reset_kernel(p: SensorParams, reset_mask: wp.array[wp.bool], st: SensorState):
     """Draw the per-sensor rates [Hz] of the envs that start an episode (sample every sensor next step) and, where
     randomised, their flicker probability, noise ratio and delay [control steps]; empty their delay buffers."""
     e = wp.tid()
     if not reset_mask[e]:
         return
-    s = rng[e]
-    for g in range(rate.shape[1]):
+    s = st.rng[e]
+    for g in range(st.rate.shape[1]):
         r = 1.0 / p.dt
         if p.sensor_rates != 0:
             r = wp.randf(s, p.rate_min, p.rate_max)
-        rate[e, g] = r
-        phase[e, g] = 1.0
-    time_since_valid[e] = 0.0
+        st.rate[e, g] = r
+        st.phase[e, g] = 1.0
+    st.time_since_valid[e] = 0.0
     if p.flicker_random != 0:
-        flicker[e] = wp.randf(s, p.flicker_lo, p.flicker_hi)
+        st.flicker[e] = wp.randf(s, p.flicker_lo, p.flicker_hi)
     if p.noise_random != 0:
-        noise[e] = wp.randf(s, p.noise_lo, p.noise_hi)
+        st.noise[e] = wp.randf(s, p.noise_lo, p.noise_hi)
     if p.latency != 0:
-        delay[e] = wp.int32(wp.round(wp.randf(s, p.latency_lo, p.latency_hi)))
-        delay_count[e] = 0
-    rng[e] = s
+        st.delay[e] = wp.int32(wp.round(wp.randf(s, p.latency_lo, p.latency_hi)))
+        st.delay_count[e] = 0
+    st.rng[e] = s
 
 
 @wp.kernel
 def corrupt_kernel(
     p: SensorParams,
-    clean: wp.array2d[float],
     group_of: wp.array[wp.int32],
     step_count: wp.array[wp.int64],
-    flicker: wp.array[float],
-    noise: wp.array[float],
-    rng: wp.array[wp.uint32],
-    rate: wp.array2d[float],
-    phase: wp.array2d[float],
-    held: wp.array2d[float],
+    clean: wp.array2d[float],
+    st: SensorState,
     policy: wp.array2d[float],
-    time_since_valid: wp.array[float],
 ):
     """policy[e] = corrupted clean[e] (before any delay); advances the env's random stream, sample phases and
     flicker clock.
 
-    ``group_of[i]``: the sensor (column of ``rate`` / ``phase``) that produces element ``i``; ``flicker`` /
-    ``noise`` (N,): the env's flicker probability and noise ratio."""
+    ``group_of[i]``: the sensor (column of ``st.rate`` / ``st.phase``) that produces element ``i``; ``st.flicker`` /
+    ``st.noise`` (N,): the env's flicker probability and noise ratio."""
     e = wp.tid()
-    s = rng[e]
+    s = st.rng[e]
     step = step_count[0]
     dim = clean.shape[1]
-    ratio = noise[e]
+    ratio = st.noise[e]
     if p.noise_ramp_steps > 0:
-        ratio = noise[e] * wp.min(1.0, float(step) / float(p.noise_ramp_steps))
+        ratio = st.noise[e] * wp.min(1.0, float(step) / float(p.noise_ramp_steps))
     for i in range(dim):
-        if p.sensor_rates == 0 or phase[e, group_of[i]] >= 1.0:  # this sensor samples now
+        if p.sensor_rates == 0 or st.phase[e, group_of[i]] >= 1.0:  # this sensor samples now
             o = clean[e, i]
             if ratio > 0.0:
                 o = o + ratio * wp.abs(o) * wp.randn(s)
-            held[e, i] = o
-    for g in range(phase.shape[1]):
-        ph = phase[e, g]
+            st.held[e, i] = o
+    for g in range(st.phase.shape[1]):
+        ph = st.phase[e, g]
         if p.sensor_rates == 0 or ph >= 1.0:
             ph = ph - wp.floor(ph)
-        phase[e, g] = ph + rate[e, g] * p.dt
+        st.phase[e, g] = ph + st.rate[e, g] * p.dt
     flick = False
-    fp = flicker[e]
+    fp = st.flicker[e]
     if fp > 0.0:
         if p.flicker_sync != 0:
             g_state = wp.rand_init(p.sync_seed, wp.int32(step % wp.int64(2147483647)))
@@ -191,28 +202,27 @@ def corrupt_kernel(
         else:
             flick = wp.randf(s) < fp
     for i in range(dim):
-        policy[e, i] = wp.where(flick, 0.0, held[e, i])
+        policy[e, i] = wp.where(flick, 0.0, st.held[e, i])
     if flick:
-        time_since_valid[e] = time_since_valid[e] + p.dt
+        st.time_since_valid[e] = st.time_since_valid[e] + p.dt
     else:
-        time_since_valid[e] = 0.0
-    rng[e] = s
+        st.time_since_valid[e] = 0.0
+    st.rng[e] = s
 
 
 @wp.kernel
-def delay_kernel(measured: wp.array2d[float], delay: wp.array[wp.int32], ring: wp.array3d[float],
-                 head: wp.array[wp.int32], count: wp.array[wp.int32], policy: wp.array2d[float]):
+def delay_kernel(st: SensorState, measured: wp.array2d[float], policy: wp.array2d[float]):
     """Push this step's measured vector into the env's delay ring (N, K + 1, D) and output the one measured
-    ``delay[e]`` steps ago (the oldest of the episode while fewer are held)."""
+    ``st.delay[e]`` steps ago (the oldest of the episode while fewer are held)."""
     e = wp.tid()
-    depth = ring.shape[1]
-    h = head[e]
+    depth = st.delay_ring.shape[1]
+    h = st.delay_head[e]
     for i in range(measured.shape[1]):
-        ring[e, h, i] = measured[e, i]
-    c = count[e]
-    back = wp.min(delay[e], c)
+        st.delay_ring[e, h, i] = measured[e, i]
+    c = st.delay_count[e]
+    back = wp.min(st.delay[e], c)
     src = (h - back + depth) % depth
     for i in range(measured.shape[1]):
-        policy[e, i] = ring[e, src, i]
-    head[e] = (h + 1) % depth
-    count[e] = wp.min(c + 1, depth - 1)
+        policy[e, i] = st.delay_ring[e, src, i]
+    st.delay_head[e] = (h + 1) % depth
+    st.delay_count[e] = wp.min(c + 1, depth - 1)

@@ -23,7 +23,8 @@ import newton
 import numpy as np
 import warp as wp
 
-from .bodies import BodyStates, FreeBodies, body_inertials, body_states, free_bodies, write_free_body
+from .bodies import BodyStates, FreeBodies, body_inertials, body_states, write_free_body
+from .cfg_struct import bundle
 from .dynamics import DynamicsCfg, draw_dynamics_kernel, make_dynamics_params, nominal_rows
 from .events import EventGeometry, events_kernel
 from .params import HuskyParams, QuadrotorParams
@@ -103,9 +104,7 @@ class EpisodeStart:
 
 
 def episode_start(pose, lin_vel, ang_vel, traj_id, t0, theta) -> EpisodeStart:
-    s = EpisodeStart()
-    s.pose, s.lin_vel, s.ang_vel, s.traj_id, s.t0, s.theta = pose, lin_vel, ang_vel, traj_id, t0, theta
-    return s
+    return bundle(EpisodeStart, pose=pose, lin_vel=lin_vel, ang_vel=ang_vel, traj_id=traj_id, t0=t0, theta=theta)
 
 
 @wp.kernel
@@ -238,10 +237,8 @@ class World:
         self.world_mask = wp.zeros(n + 1, dtype=wp.bool, device=dev)
         """Worlds reset this step (length N + 1, last entry = global world), for ``solver.reset``."""
         self._all_envs = wp.ones(n, dtype=wp.bool, device=dev)
-        self.track = PlatformTrack()
+        self.track = bundle(PlatformTrack, traj_id=self.traj_id, t0=self.t0, theta=self.theta, env_time=self.env_time)
         """The platform's per-env trajectory, phase, rotation and env time as one kernel argument."""
-        self.track.traj_id, self.track.t0, self.track.theta = self.traj_id, self.t0, self.theta
-        self.track.env_time = self.env_time
         self._alloc_airframe(seed)
         self.write_platform(advance=False)
 
@@ -254,11 +251,9 @@ class World:
         self.com = wp.array(rows["com"], dtype=wp.vec3, device=dev)
         self.hover_thrust = wp.array(rows["hover_thrust"], dtype=float, device=dev)
         self.dyn_scale = wp.array(rows["dyn_scale"], dtype=float, device=dev)
-        self.airframe = Airframe()
+        self.airframe = bundle(Airframe, thrust_max=self.rotor_thrust_max, motor_lag=self.motor_lag, drag=self.drag,
+                               com=self.com, hover_thrust=self.hover_thrust, dyn_scale=self.dyn_scale)
         """The per-env airframe arrays above as one kernel argument."""
-        a = self.airframe
-        a.thrust_max, a.motor_lag, a.drag, a.com = self.rotor_thrust_max, self.motor_lag, self.drag, self.com
-        a.hover_thrust, a.dyn_scale = self.hover_thrust, self.dyn_scale
         self.wind_mean = wp.zeros(n, dtype=wp.vec3, device=dev)
         self.wind_gust = wp.zeros(n, dtype=wp.vec3, device=dev)
         self.air_vel = wp.zeros(n, dtype=wp.vec3, device=dev)
@@ -342,9 +337,9 @@ class World:
         self._husky_idx = wp.to_torch(self.husky_body).long()
         self.drone_q, self.drone_qd = arr(q_start[joint_of_body[drone]]), arr(qd_start[joint_of_body[drone]])
         self.husky_q, self.husky_qd = arr(q_start[joint_of_body[husky]]), arr(qd_start[joint_of_body[husky]])
-        self.drone_bodies = free_bodies(self.drone_body, self.drone_q, self.drone_qd)
+        self.drone_bodies = bundle(FreeBodies, body=self.drone_body, q_start=self.drone_q, qd_start=self.drone_qd)
         """The UAV's per-env body and joint-coordinate indices as one kernel argument."""
-        self.husky_bodies = free_bodies(self.husky_body, self.husky_q, self.husky_qd)
+        self.husky_bodies = bundle(FreeBodies, body=self.husky_body, q_start=self.husky_q, qd_start=self.husky_qd)
 
     def states(self, state: newton.State | None = None) -> BodyStates:
         """The arrays of ``state`` (default ``state_0``, the current state) as one kernel argument."""
