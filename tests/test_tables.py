@@ -189,16 +189,31 @@ def test_the_robust_policy_fills_every_table2_row_and_entries_reevaluate_one_che
     assert (out / "play" / "rpo_mdp" / "play.json").is_file()
     with pytest.raises(ValueError, match="'rpo_nope' is not in the manifest"):
         evaluate_manifest(str(tmp_path / "m.json"), 2, 1, "cpu", str(out), lee_ekf=False, entries=["rpo_nope"])
-    with pytest.raises(ValueError, match=r"rpo_full_robust.play\.json holds 2 trials at seed 1 .* not 2 at seed 2"):
+    with pytest.raises(ValueError, match=r"evaluation of rpo_full_robust holds 2 trials at seed 1 .* not 2 at seed 2"):
         evaluate_manifest(str(tmp_path / "m.json"), 2, 2, "cpu", str(out), lee_ekf=False, entries=["rpo_mdp"])
+    # every cell is collected in <out>/plays.json, which stands in for the per-entry folders of a fresh checkout
+    plays = json.loads((out / "plays.json").read_text())
+    assert plays["format"] == "uav-warp/plays/1" and set(plays["plays"]) == {"rpo_mdp", "rpo_full_robust"}
+    assert plays["plays"]["rpo_mdp"] == json.loads((out / "play" / "rpo_mdp" / "play.json").read_text())
+    shutil.copy(earlier, tmp_path / "earlier.json")
+    shutil.copy(out / "play" / "rpo_mdp" / "play.json", tmp_path / "rpo_mdp.json")
+    shutil.rmtree(out / "play" / "rpo_full_robust")
+    again = evaluate_manifest(str(tmp_path / "m.json"), trials=2, seed=1, device="cpu", out=str(out),
+                              lee_ekf=False, entries=["rpo_mdp"], log=lambda m: None)
+    assert again["rpo_full_robust"] == cells
+    shutil.rmtree(out / "play")
+    (out / "plays.json").unlink()
+    with pytest.raises(ValueError, match="no earlier evaluation of rpo_full_robust"):
+        evaluate_manifest(str(tmp_path / "m.json"), 2, 1, "cpu", str(out), lee_ekf=False, entries=["rpo_mdp"])
+    earlier, mdp = tmp_path / "earlier.json", tmp_path / "rpo_mdp.json"
 
-    table = main(["--rpo_full", str(out / "play" / "rpo_mdp" / "play.json"), "--rpo_full_robust", str(earlier),
+    table = main(["--rpo_full", str(mdp), "--rpo_full_robust", str(earlier),
                   "--out", str(tmp_path / "tab")])["table2"]
     cols = table["columns"]
     assert cols.index("rpo_full") < cols.index("rpo_full_robust") < cols.index("lee_ekf")
     assert "rpo_full_robust safe" in cols and "ppo_robust" not in cols
     assert [row["rpo_full_robust"] for row in table["rows"]] == [f"{i % 3}/2" for i in range(len(TABLE2_ROWS))]
-    plain = main(["--rpo_full", str(out / "play" / "rpo_mdp" / "play.json"), "--out", str(tmp_path / "tab2")])
+    plain = main(["--rpo_full", str(mdp), "--out", str(tmp_path / "tab2")])
     assert not any(c.endswith("_robust") for c in plain["table2"]["columns"])
 
 

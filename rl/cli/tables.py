@@ -5,8 +5,10 @@ Lee-EKF baseline in both modes on every Table-2 row, then tabulates; CPU, about 
 
     uav-warp-tables --manifest checkpoints/MANIFEST.json --trials 100 --seed 1 --device cpu --out docs/tables
 
-After adding or replacing one checkpoint, ``--entries NAME`` evaluates only that entry and reads every other cell
-from the earlier run's ``docs/tables/play/<name>/play.json``::
+Every cell's play.json is also collected into ``<out>/plays.json`` (``plays``: entry name -> that play.json; the
+committed ``docs/tables/plays.json``). After adding or replacing one checkpoint, ``--entries NAME`` evaluates only
+that entry and reads every other cell from the earlier run's ``<out>/play/<name>/play.json``, or from
+``<out>/plays.json`` where that folder is gone (a fresh checkout)::
 
     uav-warp-tables --manifest checkpoints/MANIFEST.json --trials 100 --seed 1 --device cpu --out docs/tables \\
         --entries rpo_full_robust
@@ -87,15 +89,18 @@ def evaluate_manifest(manifest_path: str, trials: int, seed: int, device: str, o
 
     manifest = load_manifest(manifest_path)
     results: dict[str, dict[str, dict]] = {c: {} for c in COLUMNS}
+    plays: dict[str, dict] = {}
     jobs = manifest_jobs(manifest, os.path.dirname(os.path.abspath(manifest_path)), lee_ekf)
     if entries is not None:
         unknown = sorted(set(entries) - {j[0] for j in jobs})
         if unknown:
             raise EntriesError(f"--entries: {unknown[0]!r} is not in the manifest (or a Lee-EKF column); valid: "
                               f"{', '.join(j[0] for j in jobs)}")
+        earlier = _read_plays(out)
         for name, _, _, scenarios, column in (j for j in jobs if j[0] not in entries):
-            results[column].update(_earlier_cells(os.path.join(out, "play", name, "play.json"), scenarios, trials,
-                                                  seed))
+            data = _earlier_play(out, name, earlier)
+            plays[name] = data
+            results[column].update(_earlier_cells(data, name, scenarios, trials, seed))
         jobs = [j for j in jobs if j[0] in entries]
     for i, (name, controller, path, scenarios, column) in enumerate(jobs, 1):
         log(f"[tables] {i}/{len(jobs)} {name}: {', '.join(scenarios)}")
@@ -105,21 +110,72 @@ def evaluate_manifest(manifest_path: str, trials: int, seed: int, device: str, o
         if path is not None:
             r["checkpoint"] = os.path.relpath(path)
         write_outputs(r, os.path.join(out, "play", name), per_trial)
+        with open(os.path.join(out, "play", name, "play.json"), encoding="utf-8") as f:
+            plays[name] = json.load(f)  # as written, so that the collection reproduces the file
         if column in results:
             results[column].update(r["scenarios"])
+    _write_plays(out, plays)
     return results
 
 
-def _earlier_cells(path: str, scenarios: list[str], trials: int, seed: int) -> dict[str, dict]:
-    """The ``scenarios`` of an earlier evaluation's play.json, checked against this run's trials and seed."""
+PLAYS_FILE = "plays.json"
+PLAYS_FORMAT = "uav-warp/plays/1"
+
+
+def _read_plays(out: str) -> dict:
+    path = os.path.join(out, PLAYS_FILE)
     if not os.path.isfile(path):
-        raise EntriesError(f"--entries: no earlier evaluation {path} (evaluate that entry too, or run without "
-                           "--entries)")
+        return {}
     with open(path, encoding="utf-8") as f:
         data = json.load(f)
+    if data.get("format") != PLAYS_FORMAT:
+        raise EntriesError(f"--entries: {path} is not a {PLAYS_FORMAT} file")
+    return data
+
+
+def _write_plays(out: str, plays: dict[str, dict]) -> None:
+    """``<out>/plays.json``: every cell's play.json by entry name (other top-level keys of an existing file, such as
+    a provenance note, are kept)."""
+    data = {k: v for k, v in _read_plays(out).items() if k != "plays"}
+    data.update(format=PLAYS_FORMAT, what=data.get("what", "every cell of Table 2 and the ablation: each entry is the "
+                "play.json that uav-warp-tables --manifest writes to <out>/play/<name>/play.json (json.dumps(entry, "
+                "indent=2) + newline reproduces that file byte for byte)"), plays=dict(sorted(plays.items())))
+    write_text(os.path.join(out, PLAYS_FILE), _compact_json(data) + "\n")
+
+
+def _compact_json(obj, level: int = 0) -> str:
+    """JSON indented by one space per level, with every list or object of plain values on one line."""
+    if isinstance(obj, (dict, list)) and all(not isinstance(v, (dict, list))
+                                             for v in (obj.values() if isinstance(obj, dict) else obj)):
+        return json.dumps(obj)
+    pad, end = " " * (level + 1), " " * level
+    if isinstance(obj, dict):
+        items = [f"{pad}{json.dumps(k)}: {_compact_json(v, level + 1)}" for k, v in obj.items()]
+        return "{\n" + ",\n".join(items) + "\n" + end + "}"
+    if isinstance(obj, list):
+        return "[\n" + ",\n".join(pad + _compact_json(v, level + 1) for v in obj) + "\n" + end + "]"
+    return json.dumps(obj)
+
+
+def _earlier_play(out: str, name: str, earlier: dict) -> dict:
+    """Entry ``name``'s play.json of an earlier run into ``out``: its folder's file, else its ``plays.json`` cell."""
+    path = os.path.join(out, "play", name, "play.json")
+    if os.path.isfile(path):
+        with open(path, encoding="utf-8") as f:
+            return json.load(f)
+    if name in earlier.get("plays", {}):
+        return earlier["plays"][name]
+    raise EntriesError(f"--entries: no earlier evaluation of {name} ({path} or {os.path.join(out, PLAYS_FILE)}; "
+                       "evaluate that entry too, or run without --entries)")
+
+
+def _earlier_cells(data: dict, name: str, scenarios: list[str], trials: int, seed: int) -> dict[str, dict]:
+    """The ``scenarios`` of an earlier evaluation of ``name`` (its play.json), checked against this run's trials and
+    seed."""
     if (data.get("trials"), data.get("seed")) != (trials, seed) or not set(scenarios) <= set(data["scenarios"]):
-        raise EntriesError(f"--entries: {path} holds {data.get('trials')} trials at seed {data.get('seed')} on "
-                           f"{', '.join(data['scenarios'])}, not {trials} at seed {seed} on {', '.join(scenarios)}")
+        raise EntriesError(f"--entries: the earlier evaluation of {name} holds {data.get('trials')} trials at seed "
+                           f"{data.get('seed')} on {', '.join(data['scenarios'])}, not {trials} at seed {seed} on "
+                           f"{', '.join(scenarios)}")
     return {s: data["scenarios"][s] for s in scenarios}
 
 
