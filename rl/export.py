@@ -48,6 +48,44 @@ def training_env_overrides(checkpoint: dict) -> dict[str, Any]:
     return stored_env_overrides(checkpoint.get("env_cfg"), log=lambda msg: None)
 
 
+def _training_cfg(checkpoint: dict, overrides: dict[str, Any]) -> LandingEnvCfg:
+    """The checkpoint's training env config: its scenario (the sensor faults, wind, airframe draws) under its
+    overrides."""
+    from tasks.scenarios import make_env_cfg
+
+    scenario = (checkpoint.get("env_cfg") or {}).get("scenario") or "mdp"
+    return make_env_cfg(scenario=scenario, num_envs=1, seed=0, **overrides)
+
+
+def training_envelope(cfg: LandingEnvCfg) -> dict[str, Any]:
+    """The conditions a policy trained in ``cfg`` met, each drawn per env at every episode start: sensor faults, rates
+    and latency, wind, and the airframe's randomisation (``None`` where that part was off). Ranges are ``[lo, hi]``."""
+    s, w, d = cfg.sensors, cfg.wind, cfg.dynamics
+    flicker = list(s.flicker_p_range) if s.flicker_p_range is not None else [s.flicker_p, s.flicker_p]
+    noise = list(s.noise_s_range) if s.noise_s_range is not None else [s.noise_s, s.noise_s]
+    wind = None
+    if max(w.speed) > 0.0 or w.gust_std > 0.0:
+        wind = {"mean_speed_mps": list(w.speed), "gust_std_mps": w.gust_std,
+                "gust_vertical_ratio": w.gust_vertical_ratio, "gust_tau_s": w.gust_tau,
+                "direction": "uniform in the horizontal plane, drawn per episode"}
+    airframe = None
+    if d.enabled:
+        airframe = {"mass_scale": list(d.mass_scale), "inertia_scale": list(d.inertia_scale),
+                    "rotor_thrust_scale": list(d.thrust_scale), "motor_time_constant_scale": list(d.motor_tau_scale),
+                    "drag_scale": list(d.drag_scale), "com_offset_max_m": list(d.com_offset)}
+    return {
+        "scenario": cfg.scenario,
+        "flicker_probability": flicker, "flicker_sync": s.flicker_sync,
+        "noise_ratio": noise, "noise_ramp_steps": s.noise_ramp_steps,
+        "sensor_rates_hz": list(s.rate_range) if s.sensor_rates else None,
+        "latency_ms": list(s.latency_ms),
+        "wind": wind,
+        "airframe_randomisation": airframe,
+        "note": "what the policy was trained under; conditions outside these ranges were not trained for "
+                "(docs/results.md measures some of them)",
+    }
+
+
 def contract(checkpoint: dict, cfg: LandingEnvCfg, module, env_overrides: dict[str, Any] | None = None
              ) -> dict[str, Any]:
     """The deployment contract (see the module docstring) of a loaded checkpoint; ``env_overrides``: the
@@ -117,6 +155,7 @@ def contract(checkpoint: dict, cfg: LandingEnvCfg, module, env_overrides: dict[s
                     "the policy expects",
         },
         "landing_detection": landing_detection,
+        "training_envelope": training_envelope(_training_cfg(checkpoint, overrides)),
         "recurrent_state": state,
         "airframe": {"mass_kg": q.mass, "inertia_kg_m2": list(q.inertia), "arm_length_m": q.arm_length},
     }
@@ -166,4 +205,5 @@ def export_policy(checkpoint_path: str, out_dir: str) -> dict[str, str]:
     return paths
 
 
-__all__ = ["CONTRACT_FORMAT", "contract", "export_module", "export_policy", "training_env_overrides"]
+__all__ = ["CONTRACT_FORMAT", "contract", "export_module", "export_policy", "training_env_overrides",
+           "training_envelope"]

@@ -80,6 +80,23 @@ def test_the_contract_names_the_layout_rate_and_thrust_map(exported):
     assert c["observation"]["quaternion_order"].startswith("x, y, z, w") and c["observation"]["obs_frame"] == "heading"
     assert c["recurrent_state"]["shape"] == [1, "batch", 128] and len(c["checkpoint"]["sha256"]) == 64
     assert c["landing_detection"] is None  # the paper's task has no land detector
+    env = c["training_envelope"]  # fine-tuned on flicker 0.3: that fault alone, nothing else randomised
+    assert env["scenario"] == "flicker_0.3" and env["flicker_probability"] == [0.3, 0.3]
+    assert env["noise_ratio"] == [0.0, 0.0] and env["latency_ms"] == [0.0, 0.0] and env["sensor_rates_hz"] is None
+    assert env["wind"] is None and env["airframe_randomisation"] is None
+
+
+def test_the_training_envelope_states_every_randomised_range():
+    from rl.export import training_envelope
+    from tasks.scenarios import make_env_cfg
+
+    env = training_envelope(make_env_cfg(scenario="robust_dr_wind_0-8_latency_0-80ms", num_envs=1, seed=0))
+    assert env["flicker_probability"] == [0.0, 0.5] and env["noise_ratio"] == [0.0, 0.25]
+    assert env["sensor_rates_hz"] == [10.0, 100.0] and env["latency_ms"] == [0.0, 80.0]
+    assert env["wind"]["mean_speed_mps"] == [0.0, 8.0] and env["wind"]["gust_std_mps"] == pytest.approx(1.6)
+    frame = env["airframe_randomisation"]
+    assert frame["mass_scale"] == [0.8, 1.2] and frame["motor_time_constant_scale"] == [0.75, 1.5]
+    assert json.loads(json.dumps(env)) == env  # plain JSON
 
 
 def test_the_contract_states_the_land_detector_a_policy_was_trained_with(tmp_path):
