@@ -9,6 +9,8 @@ critic on every env step: a few hundred small kernels per step, launch-bound at 
   step first copies them into static "before" tensors (what the storage saves for the update), then advances them in
   place with the LSTM cell written out (:func:`rl.graph_update.lstm_step`); the done envs' states are zeroed in
   place after the env step (:meth:`rl.algorithm.LandingPPO.process_env_step`);
+- the sampled action is the Gaussian's mean plus its std times a standard-normal draw made before the step (a graph
+  replays no random draw of its own; on the CPU the draw is the one rsl_rl's ``sample`` makes);
 - actions, values, log-probabilities and the distribution's mean and std are written into static outputs that the
   transition points to (the storage copies them before the next step overwrites them).
 
@@ -42,6 +44,7 @@ class GraphAct:
         self.out: dict[str, torch.Tensor] = {}
         self.state: tuple[torch.Tensor, torch.Tensor] | None = None  # the actor's recurrent state (h, c)
         self.before: tuple[torch.Tensor, torch.Tensor] | None = None  # the state at the step's start
+        self.eps: torch.Tensor | None = None  # the step's standard-normal draw
 
     def _groups(self) -> list[str]:
         return list(dict.fromkeys([*self.alg.actor.obs_groups, *self.alg.critic.obs_groups]))
@@ -84,10 +87,11 @@ class GraphAct:
             latent, (h, c) = lstm_step(actor.rnn.rnn, x, self.state)
             self.state[0].copy_(h)
             self.state[1].copy_(c)
-            actor.distribution.update(actor.mlp(latent))
-            actions = actor.distribution.sample()
         else:
-            actions = actor(obs, stochastic_output=True)
+            latent = actor.get_latent(obs)
+        dist = actor.distribution
+        dist.update(actor.mlp(latent))
+        actions = dist.mean + dist.std * self.eps  # the Gaussian's sample, from the noise drawn before the step
         results = {"actions": actions, "values": alg.critic(obs),
                    "log_prob": actor.get_output_log_prob(actions)}
         results["mu"], results["sigma"] = actor.output_distribution_params
@@ -100,6 +104,11 @@ class GraphAct:
         """``PPO.act``: the transition filled from the static outputs; returns the sampled actions (a copy)."""
         alg = self.alg
         self._bind(obs)
+        n = obs.batch_size[0]
+        if self.eps is None or self.eps.shape[0] != n:
+            self.eps = torch.empty(n, alg.actor.distribution.output_dim, device=self.device)
+            self.graphs.clear()
+        self.eps.normal_()  # what rsl_rl's sample draws; a graph replays no draw of its own
         self.graphs.run("act", self._step)
         t, out = alg.transition, self.out
         t.hidden_states = (self.before, None) if alg.actor.is_recurrent else (None, None)

@@ -15,7 +15,9 @@ hundreds of small kernels and reads the KL, the losses and, for a recurrent acto
   out (PyTorch's gate order i, f, g, o) so that no cuDNN call sits in the graph;
 - the learning rate is a device tensor that Adam reads (``capturable``; ``fused`` on CUDA) and rsl_rl's adaptive
   schedule (x1.5 / /1.5 within [1e-5, 1e-2] by the mini-batch's mean KL against ``desired_kl``) runs on the device;
-- the loss sums stay on the device and are read once per update, with the learning rate, in one transfer.
+- the loss sums stay on the device and are read once per update, with the learning rate, in one transfer;
+- the step's random numbers (RPO's mean shift) are drawn into static buffers before each step, in rsl_rl's order:
+  the graph itself draws nothing.
 
 On a CUDA device the first two mini-batch steps run eagerly on a side stream (warm-up), the third is captured as a
 CUDA graph and every later step replays it; a critic-only update (:attr:`rl.algorithm.LandingPPO.critic_only`) has a
@@ -168,6 +170,7 @@ class GraphUpdate:
         self._sums: torch.Tensor | None = None
         self._coefs: torch.Tensor | None = None
         self._index = None
+        self._noise: tuple[torch.Tensor, torch.Tensor] | None = None
 
     # -- the learning rate and the optimizer ----------------------------------------------------------------
 
@@ -293,8 +296,7 @@ class GraphUpdate:
             with torch.no_grad():
                 batch.advantages = (batch.advantages - batch.advantages.mean()) / (batch.advantages.std() + 1e-8)
         dist = alg.actor.distribution
-        dist.update(self._forward(alg.actor, batch, "a"))
-        dist.sample()  # rsl_rl's forward samples (and discards) an action: the same random stream
+        dist.update(self._forward(alg.actor, batch, "a"))  # RPO's shift: drawn by _draw, outside the graph
         actions_log_prob = alg.actor.get_output_log_prob(batch.actions)
         values = self._forward(alg.critic, batch, "c")
         entropy = alg.actor.output_entropy
@@ -320,9 +322,28 @@ class GraphUpdate:
             self._sums += torch.stack([value_loss.detach(), surrogate_loss.detach(), entropy.mean().detach(),
                                        *(v.detach() for v in terms)]).to(self._sums.dtype)
 
+    def _draw(self) -> None:
+        """The mini-batch step's random numbers, drawn before it (a graph replays no draw of its own) in rsl_rl's
+        order: RPO's mean shift (while the perturbation is on), then the action rsl_rl's forward samples and
+        discards, so that on the CPU the random stream is rsl_rl's."""
+        dist = self.alg.actor.distribution
+        st = self.alg.storage
+        n = self._index.numel()
+        action = tuple(st.actions.shape[2:])
+        shape = (st.num_transitions_per_env, n, *action) if self._recurrent else (n, *action)
+        if self._noise is None or self._noise[0].shape != shape:
+            self._noise = (torch.empty(shape, device=self.device), torch.empty(shape, device=self.device))
+            self._graphs.clear()
+        shift, discarded = self._noise
+        if getattr(dist, "perturb_enabled", False) and getattr(dist, "rpo_alpha", 0.0) > 0.0:
+            shift.uniform_(-dist.rpo_alpha, dist.rpo_alpha)
+            dist.shift = shift
+        discarded.normal_()
+
     def _run_step(self, key: str, adaptive: bool) -> None:
         """One mini-batch step: eager (CPU, or CUDA warm-up), captured, or replayed."""
         opt = self.alg.optimizer
+        self._draw()
 
         def step():
             opt.zero_grad(set_to_none=True)  # no kernel: a captured backward allocates the gradients it writes
@@ -364,6 +385,8 @@ class GraphUpdate:
                 if n._std is not std:
                     std.copy_(n._std)
                     n._std = std
+        if hasattr(alg.actor.distribution, "shift"):
+            alg.actor.distribution.shift = None
         values = torch.cat([self._sums, self.lr.reshape(1)]).tolist()  # the update's one host transfer
         alg.learning_rate = values[-1]
         alg.storage.clear()

@@ -61,13 +61,17 @@ class RPOGaussianDistribution(BoundedGaussianDistribution):
         super().__init__(output_dim, **kwargs)
         self.perturb_enabled = False
         self._perturbed: Normal | None = None
+        self.shift: torch.Tensor | None = None
+        """A mean shift drawn beforehand (``U(-rpo_alpha, rpo_alpha)``, the mean's shape) that :meth:`update` uses
+        instead of drawing one: a CUDA graph replays no random draw of its own (:mod:`rl.graph_update`)."""
 
     def update(self, mlp_output: torch.Tensor) -> None:
         """Build the unshifted Gaussian and, if perturbation is on, a shifted copy for :meth:`log_prob`."""
         super().update(mlp_output)
         if self.perturb_enabled and self.rpo_alpha > 0.0:
             mean = self._distribution.mean  # type: ignore[union-attr]
-            z = torch.empty_like(mean).uniform_(-self.rpo_alpha, self.rpo_alpha)
+            z = self.shift if self.shift is not None else torch.empty_like(mean).uniform_(-self.rpo_alpha,
+                                                                                            self.rpo_alpha)
             self._perturbed = Normal(mean + z, self._distribution.stddev)  # type: ignore[union-attr]
         else:
             self._perturbed = None
