@@ -52,13 +52,18 @@ class PolicyController:
 def lee_ekf_controller(env, mode: str = "naive", planner_params=None) -> Controller:
     """The Lee-EKF baseline for ``env``: its airframe, policy-observation layout, control period and noise ratio
     (with a per-env noise range, the range's top: the filter then accepts the noisiest env's frames);
-    ``planner_params`` (a :class:`uav_warp.control.planner.PlannerParams`) replaces the planner's defaults."""
+    ``planner_params`` (a :class:`uav_warp.control.planner.PlannerParams`) replaces the planner's defaults.
+    ``mode="privileged"``: the same controller on the clean, undelayed state (the critic group's first columns; no
+    sensor fault reaches it), a teacher or an upper bound rather than a baseline a vehicle could fly."""
     from uav_warp.control import LeeEkfController
 
     sensors = env.cfg.sensors
     noise = sensors.noise_s if sensors.noise_s_range is None else float(sensors.noise_s_range[1])
+    group = "policy"
+    if mode == "privileged":
+        mode, group, noise = "naive", "critic", 0.0
     return LeeEkfController(env.cfg.quadrotor, env.obs_layouts["policy"], env.num_envs, env.device, mode=mode,
-                            dt=env.cfg.sim.dt, noise_ratio=noise, planner_params=planner_params)
+                            dt=env.cfg.sim.dt, noise_ratio=noise, planner_params=planner_params, obs_group=group)
 
 
 ControllerFactory = Callable[[Any, "dict | None", str], Controller]
@@ -68,6 +73,7 @@ CONTROLLERS: dict[str, ControllerFactory] = {
     "lee_ekf": lambda env, ckpt, device: lee_ekf_controller(env, "naive"),
     "lee_ekf:naive": lambda env, ckpt, device: lee_ekf_controller(env, "naive"),
     "lee_ekf:gated": lambda env, ckpt, device: lee_ekf_controller(env, "gated"),
+    "lee_ekf:privileged": lambda env, ckpt, device: lee_ekf_controller(env, "privileged"),
 }
 """Controller name -> factory ``(env, checkpoint dict or None, device) -> Controller``."""
 

@@ -430,6 +430,29 @@ def test_controller_interface_and_dropped_frames():
         LeeEkfController(env_cfg.quadrotor, ObsLayout.from_specs("x", [("lin_vel", 3, "obs", "m/s", 1.0, "")]), 4)
 
 
+def test_privileged_controller_flies_on_the_clean_state_of_the_critic_group():
+    """``lee_ekf:privileged`` reads the critic group's first 13 columns (the clean, undelayed state, in the policy
+    layout) and ignores the corrupted policy group: fed a fully dropped policy observation, it acts as a controller
+    given the clean one."""
+    from tensordict import TensorDict
+
+    env_cfg = LandingEnvCfg(num_envs=4, scenario="flicker_0.3", sensors=scenario_sensor_cfg("flicker_0.3"))
+    layout = policy_layout(env_cfg)
+    clean = torch.zeros(4, 13)
+    clean[:, layout["target_rel_pos"].slice] = torch.tensor([1.0, -2.0, -1.5]) * env_cfg.obs_scale_pos
+    clean[:, layout["quat"].stop - 1] = 1.0
+    obs = TensorDict({"policy": torch.zeros(4, 13), "critic": torch.cat([clean, torch.randn(4, 10)], 1)},
+                     batch_size=[4])
+    priv = LeeEkfController(env_cfg.quadrotor, layout, 4, "cpu", noise_ratio=0.0, obs_group="critic")
+    ref = LeeEkfController(env_cfg.quadrotor, layout, 4, "cpu", noise_ratio=0.0)
+    for _ in range(5):
+        a, b = priv(obs), ref(clean)
+        assert torch.equal(a, b)
+    assert bool(priv.ekf.initialized.all())
+    with pytest.raises(ValueError, match="obs_group"):
+        LeeEkfController(env_cfg.quadrotor, layout, 4, "cpu", obs_group="teacher")
+
+
 def test_controller_applied_re_advances_the_motor_model_with_the_given_actions():
     """Where another pilot flew (teacher-student training), ``applied`` replaces the step's command in the internal
     first-order motor model: T' = T0 + (T_cmd - T0) (1 - exp(-dt / tau)), tau_up or tau_down by direction."""

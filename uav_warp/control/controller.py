@@ -53,12 +53,17 @@ class LeeEkfController:
         dt: control period [s]; the env's.
         noise_ratio: proportional noise ratio assumed by the filter; None: ``ekf_params.noise_ratio``.
         gains, ekf_params, planner_params: override the defaults of the three parts.
+        obs_group: the observation group it reads from a TensorDict: ``"policy"`` (the corrupted observation the
+            policy gets) or ``"critic"`` (its first ``layout.dim`` columns: the same terms, clean and undelayed; a
+            privileged controller that sees the true state).
     """
 
     def __init__(self, quad: QuadrotorParams, layout: ObsLayout, num_envs: int, device: str | torch.device = "cpu",
                  mode: str = "naive", dt: float = 0.01, noise_ratio: float | None = None,
                  gains: LeeGains | None = None, ekf_params: EkfParams | None = None,
-                 planner_params: PlannerParams | None = None):
+                 planner_params: PlannerParams | None = None, obs_group: str = "policy"):
+        if obs_group not in ("policy", "critic"):
+            raise ValueError(f"obs_group must be 'policy' or 'critic' (got {obs_group!r})")
         if not isinstance(quad, QuadrotorParams):
             raise TypeError(f"quad must be a QuadrotorParams (got {type(quad).__name__})")
         if not (0.0 < dt <= 0.05):
@@ -69,6 +74,7 @@ class LeeEkfController:
         self.num_envs = num_envs
         self.device = torch.device(device)
         self.mode = mode
+        self.obs_group = obs_group
         self.dt = float(dt)
         ekf_params = ekf_params or EkfParams()
         if noise_ratio is None:
@@ -115,9 +121,9 @@ class LeeEkfController:
         self.held.reset(mask)
 
     def __call__(self, obs) -> torch.Tensor:
-        """``act`` on a TensorDict with a ``policy`` group (as the evaluator passes) or on the tensor."""
+        """``act`` on a TensorDict (its :attr:`obs_group`, as the evaluator passes it) or on the tensor."""
         if not isinstance(obs, torch.Tensor):
-            obs = obs["policy"]
+            obs = obs[self.obs_group][:, : self.layout.dim]
         return self.act(obs)
 
     @torch.no_grad()
