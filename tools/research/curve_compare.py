@@ -1,6 +1,7 @@
 """Learning curves of two groups of training runs (e.g. a speed option against the default, three seeds each).
 
-    python tools/research/curve_compare.py --a logs/base_s0 logs/base_s1 logs/base_s2 --b logs/bf16_s0 logs/bf16_s1 logs/bf16_s2 \
+    python tools/research/curve_compare.py --a logs/base_s0 logs/base_s1 logs/base_s2 \
+        --b logs/bf16_s0 logs/bf16_s1 logs/bf16_s2 \
         --every 50 --window 10 --out compare.md
 
 Each run is a log dir of ``uav-warp-train`` (its ``events.out.tfevents.*`` file) or an event file. For every tag

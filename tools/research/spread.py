@@ -1,6 +1,7 @@
 """Seed spread: min / median / max per scenario of several policies' ``play.json`` (training seeds of one recipe).
 
-    python tools/research/spread.py --out spread.md logs/robust/play/rpo_full_s0/play.json logs/robust/play/rpo_full_s1/play.json
+    python tools/research/spread.py --out spread.md logs/robust/play/rpo_full_s0/play.json \
+        logs/robust/play/rpo_full_s1/play.json
 
 Each file is one policy's evaluation on the same scenarios and trials; the table gives, per scenario, the spread
 of successful landings (paper metric) and of safe landings over the files.
