@@ -23,6 +23,8 @@ each mini-batch step is one CUDA-graph replay. With ``graph_act`` the rollout's 
 
 from __future__ import annotations
 
+import abc
+
 import torch
 import torch.nn as nn
 from rsl_rl.algorithms import PPO
@@ -38,7 +40,7 @@ class UpdateCallback:
         """Called after the update with its losses (entries may be added; rsl_rl logs each as ``Loss/<key>``)."""
 
 
-class LossTerm:
+class LossTerm(abc.ABC):
     """A named term of the policy-update loss: ``coef * term(alg, batch)`` is added to every mini-batch's loss.
 
     ``term`` runs after the update's own forward pass of the mini-batch, so it may read the actor's current
@@ -49,9 +51,12 @@ class LossTerm:
 
     name: str = "term"
     coef: float = 1.0
+    obs_groups: tuple[str, ...] = ()
+    """Observation groups the term reads beyond the models' own (the graph update keeps them in its buffers)."""
 
+    @abc.abstractmethod
     def __call__(self, alg: LandingPPO, batch) -> torch.Tensor:
-        raise NotImplementedError
+        """The term's value on ``batch`` (a scalar tensor with gradients)."""
 
     @staticmethod
     def samples(alg: LandingPPO, batch, tensor: torch.Tensor) -> torch.Tensor:

@@ -225,7 +225,7 @@ class GraphUpdate:
         alg = self.alg
         groups = list(dict.fromkeys([*alg.actor.obs_groups, *alg.critic.obs_groups]))
         for term in alg.loss_terms:
-            groups.extend(g for g in getattr(term, "obs_groups", ()) if g not in groups)
+            groups.extend(g for g in term.obs_groups if g not in groups)
         return groups
 
     def _fill(self) -> None:
