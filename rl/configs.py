@@ -269,16 +269,19 @@ class AgentCfg:
     mantissa in the products, accumulation in float32). cuDNN's LSTM already uses TF32 by torch's default. A
     speed option (:mod:`rl.speed`); it changes the arithmetic."""
 
-    graph_update: bool = False
+    graph_update: bool | None = None
     """Run each policy update on fixed-shape mini-batch steps with the learning rate and the loss sums on the
-    device, each step one CUDA-graph replay on a CUDA device (:mod:`rl.graph_update`; eager on the CPU). The same
-    update as rsl_rl's within float tolerance. Emitted only when on, so that configs stored before it read the
-    same."""
+    device, each step one CUDA-graph replay on a CUDA device (:mod:`rl.graph_update`). The same update as rsl_rl's
+    within float tolerance. None (the default): on for a CUDA device where the run allows it (not with mixed
+    precision, RND, symmetry or several GPUs), off on the CPU, where the same code runs eagerly and is slower than
+    rsl_rl's; true or false forces it (true with an unsupported option is an error naming it). Emitted only when
+    set, so that configs stored before it read the same."""
 
-    graph_act: bool = False
+    graph_act: bool | None = None
     """Run the rollout's policy step (actor, critic, sampled action) on static buffers, one CUDA-graph replay per
-    env step on a CUDA device (:mod:`rl.graph_act`; eager on the CPU). The same outputs as rsl_rl's ``act`` within
-    float tolerance. Emitted only when on."""
+    env step on a CUDA device (:mod:`rl.graph_act`). The same outputs as rsl_rl's ``act`` within float tolerance.
+    None (the default): on for a CUDA device where the models allow it (an LSTM or feed-forward actor, a
+    feed-forward critic), off on the CPU; true or false forces it. Emitted only when set."""
 
     recurrent_batches_once: bool = True
     """Build a recurrent update's mini-batches once per update rather than once per epoch
@@ -304,8 +307,8 @@ class AgentCfg:
             "fused_optimizer": self.fused_optimizer,
             "matmul_tf32": self.matmul_tf32,
             "recurrent_batches_once": self.recurrent_batches_once,
-            **({"graph_update": True} if self.graph_update else {}),
-            **({"graph_act": True} if self.graph_act else {}),
+            **({"graph_update": self.graph_update} if self.graph_update is not None else {}),
+            **({"graph_act": self.graph_act} if self.graph_act is not None else {}),
         }
 
 

@@ -129,7 +129,7 @@ def compare_update_engines(algo: str, num_envs: int, device: str, scenario: str 
     rates."""
     from rl.recipes import merge
 
-    over = {k: v for k, v in (agent_overrides or {}).items() if k != "graph_update"}
+    over = {**(agent_overrides or {}), "graph_update": False, "graph_act": False}  # the eager engine first
     if algo != "ppo":
         over = merge(over, {"algorithm": {"rpo_alpha": 0.0}})
     tf32 = torch.backends.cudnn.allow_tf32

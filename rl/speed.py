@@ -8,6 +8,8 @@
 * ``graph_update``: the update on fixed-shape mini-batch steps, each one CUDA-graph replay on CUDA
   (:mod:`rl.graph_update`).
 * ``graph_act``: the rollout's policy step as one CUDA-graph replay per env step on CUDA (:mod:`rl.graph_act`).
+  Both default to None: on for a CUDA device where the run allows them, off on the CPU (where their eager form is
+  slower than rsl_rl's); true or false forces them.
 * ``recurrent_batches_once`` (on by default): the recurrent update's mini-batches built once per update
   (:mod:`rl.recurrent_batches`); the same mini-batches as rsl_rl's generator.
 
@@ -43,9 +45,10 @@ def cpu_runs_lstm_in_bf16() -> bool:
 
 
 def apply_speed_options(alg, cfg: dict[str, Any]) -> None:
-    """Apply ``cfg["fused_optimizer"]``, ``cfg["matmul_tf32"]`` and ``cfg["recurrent_batches_once"]`` to ``alg`` (an
-    rsl_rl ``PPO``) and torch; ``ValueError`` naming ``algorithm.use_mixed_precision`` where this CPU cannot run
-    the recurrent model's update in bf16."""
+    """Apply ``cfg["fused_optimizer"]``, ``cfg["matmul_tf32"]``, ``cfg["recurrent_batches_once"]``,
+    ``cfg["graph_update"]`` and ``cfg["graph_act"]`` to ``alg`` (an rsl_rl ``PPO``) and torch; ``ValueError`` naming
+    ``algorithm.use_mixed_precision`` where this CPU cannot run the recurrent model's update in bf16, or naming a
+    graph option forced on for a run it cannot serve."""
     recurrent = any(getattr(m, "is_recurrent", False) for m in (alg.actor, alg.critic))
     if getattr(alg, "use_mixed_precision", False) and torch.device(alg.device).type == "cpu" and recurrent \
             and not cpu_runs_lstm_in_bf16():
@@ -55,16 +58,22 @@ def apply_speed_options(alg, cfg: dict[str, Any]) -> None:
         alg.recurrent_batches_once = True  # rsl_rl's own PPO class keeps its generator
     if cfg.get("matmul_tf32"):
         torch.set_float32_matmul_precision("high")
-    if cfg.get("graph_update"):
-        if not hasattr(alg, "enable_graph_update"):
-            raise ValueError(f"graph_update: needs the algorithm rl.algorithm:LandingPPO or rl.rpo:RPO, got "
+    cuda = torch.device(alg.device).type == "cuda"
+    for key in ("graph_update", "graph_act"):
+        value = cfg.get(key)
+        if value is False or (value is None and not cuda):
+            continue
+        enable = getattr(alg, f"enable_{key}", None)
+        if enable is None:
+            if value is None:
+                continue
+            raise ValueError(f"{key}: needs the algorithm rl.algorithm:LandingPPO or rl.rpo:RPO, got "
                              f"{type(alg).__name__}")
-        alg.enable_graph_update()
-    if cfg.get("graph_act"):
-        if not hasattr(alg, "enable_graph_act"):
-            raise ValueError(f"graph_act: needs the algorithm rl.algorithm:LandingPPO or rl.rpo:RPO, got "
-                             f"{type(alg).__name__}")
-        alg.enable_graph_act()
+        try:
+            enable()
+        except ValueError:
+            if value is not None:  # asked for; by default (None) a run it does not fit stays eager
+                raise
     if cfg.get("fused_optimizer"):
         old = alg.optimizer
         if not isinstance(old, torch.optim.Adam) or isinstance(old, torch.optim.AdamW):

@@ -334,7 +334,7 @@ class LandingEnv(VecEnv):
         self.trajectories = make_trajectory_set(cfg.trajectory_set, cfg.heldout_count, cfg.heldout_seed, h.max_speed)
         self._traj = self.trajectories.to_device(self.wp_device)
         self.world = World(cfg.num_envs, self.wp_device, self._traj, q, h, cfg.sim, dynamics=cfg.dynamics,
-                           wind=cfg.wind, seed=cfg.seed)
+                           wind=cfg.wind, seed=cfg.seed, preload=(K.reset_kernel.module, corrupt_kernel.module))
         self._geo = make_event_geometry(q, h, landing_radius=cfg.landing_radius)
         self._params = self._make_params()
         self._sensor_params = make_sensor_params(cfg.sensors, cfg.sim.dt, cfg.seed)

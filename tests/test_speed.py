@@ -165,3 +165,51 @@ def test_recurrent_batches_once_trains_the_same_weights_as_rsl_rls_generator(tmp
         weights.append({**alg.actor.state_dict(), **{f"critic.{k}": v for k, v in alg.critic.state_dict().items()}})
     assert weights[0].keys() == weights[1].keys()
     assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])
+
+
+class _StubAlg:
+    """What :func:`rl.speed.apply_speed_options` reads of an algorithm, on a pretended device; the graph engines
+    record that they were enabled, or refuse as the real ones do for a run they cannot serve."""
+
+    def __init__(self, device: str, refuse: bool = False):
+        self.device, self.refuse, self.enabled = device, refuse, []
+        self.actor = self.critic = torch.nn.Linear(1, 1)
+        self.optimizer = torch.optim.Adam(self.actor.parameters())
+
+    def enable_graph_update(self):
+        if self.refuse:
+            raise ValueError("graph_update: algorithm.use_mixed_precision is not supported with it")
+        self.enabled.append("graph_update")
+
+    def enable_graph_act(self):
+        self.enabled.append("graph_act")
+
+
+@pytest.mark.parametrize("device, cfg, enabled", [
+    ("cuda:0", {}, ["graph_update", "graph_act"]),  # the default (None) on CUDA: both on
+    ("cpu", {}, []),  # the default on the CPU: rsl_rl's eager update and act
+    ("cuda:0", {"graph_update": False}, ["graph_act"]),
+    ("cpu", {"graph_update": True, "graph_act": True}, ["graph_update", "graph_act"]),  # forced on the CPU
+])
+def test_graph_engines_default_to_on_for_cuda_only(device, cfg, enabled):
+    from rl.speed import apply_speed_options
+
+    alg = _StubAlg(device)
+    apply_speed_options(alg, cfg)
+    assert alg.enabled == enabled
+
+
+def test_graph_update_by_default_stays_eager_where_it_cannot_run_and_forced_it_names_why():
+    from rl.speed import apply_speed_options
+
+    alg = _StubAlg("cuda:0", refuse=True)
+    apply_speed_options(alg, {})
+    assert alg.enabled == ["graph_act"]
+    with pytest.raises(ValueError, match="graph_update: algorithm.use_mixed_precision"):
+        apply_speed_options(_StubAlg("cuda:0", refuse=True), {"graph_update": True})
+
+
+def test_graph_options_are_emitted_only_when_set():
+    assert "graph_update" not in make_agent_cfg("rpo_full")
+    d = make_agent_cfg("rpo_full", graph_update=False, graph_act=True)
+    assert d["graph_update"] is False and d["graph_act"] is True

@@ -26,6 +26,7 @@ import warp as wp
 from .bodies import BodyStates, FreeBodies, body_inertials, body_states, write_free_body
 from .cfg_struct import bundle
 from .dynamics import DynamicsCfg, draw_dynamics_kernel, make_dynamics_params, nominal_rows
+from . import kernel_preload
 from .events import EventGeometry, events_kernel
 from .params import HuskyParams, QuadrotorParams
 from .rng import STREAM_DYNAMICS, STREAM_WIND, env_streams
@@ -183,6 +184,11 @@ class World:
     or drawn at every reset when ``dynamics.enabled`` (mass and inertia then also in the Newton model). The air:
     ``wind_mean``, ``wind_gust`` and ``air_vel`` (N,) vec3, world frame [m/s]: zero, or the wind model of
     :mod:`uav_warp.wind` when ``wind.enabled``, advanced every substep.
+
+    The constructor compiles (or reads from Warp's kernel cache) every Warp module a reset and a step launch, its
+    own (:meth:`kernel_modules`), the caller's ``preload`` modules and, through one collision pass, the narrow phase
+    Newton generated for the scene, in parallel threads (:func:`uav_warp.kernel_preload.preload`), before the first
+    step.
     """
 
     def __init__(
@@ -196,6 +202,7 @@ class World:
         dynamics: DynamicsCfg | None = None,
         wind: WindCfg | None = None,
         seed: int = 0,
+        preload: tuple = (),
     ):
         if num_envs < 1:
             raise ValueError(f"num_envs must be >= 1 (got {num_envs})")
@@ -226,6 +233,8 @@ class World:
                                                  deterministic=self.cfg.deterministic_contacts)
         self.contacts = self.pipeline.contacts()
         self.rotor_model = make_rotor_model(quad, self.cfg.substep_dt)
+        kernel_preload.preload(self.device, [*self.kernel_modules(), *preload],
+                               warmups=[lambda: self.pipeline.collide(self.state_0, self.contacts)])
 
         n, dev = num_envs, self.device
         self.actions = wp.zeros((n, 4), dtype=float, device=dev)
@@ -241,6 +250,19 @@ class World:
         """The platform's per-env trajectory, phase, rotation and env time as one kernel argument."""
         self._alloc_airframe(seed)
         self.write_platform(advance=False)
+
+    def kernel_modules(self) -> list[wp.Module]:
+        """The Warp modules of every kernel a reset and a step of this world launch: its own (the wind's and the
+        drawn airframe's when they are on) and Newton's solver and collision modules (:mod:`uav_warp.kernel_preload`;
+        the narrow-phase kernels the collision pipeline generated are typed at their first launch: a collision pass
+        beside the loads compiles them)."""
+        kernels = [platform_kernel, reset_envs_kernel, set_drone_kernel, rotor_kernel, events_kernel]
+        if self.wind.enabled:
+            kernels += [wind_reset_kernel, wind_step_kernel]
+        if self.dynamics.enabled:
+            kernels.append(draw_dynamics_kernel)
+        newton_names = (*kernel_preload.NEWTON_MODULES["common"], *kernel_preload.NEWTON_MODULES[self.cfg.solver])
+        return [*(k.module for k in kernels), *kernel_preload.named_modules(newton_names)]
 
     def _alloc_airframe(self, seed: int) -> None:
         n, dev = self.num_envs, self.device

@@ -33,9 +33,9 @@ def build_parser() -> CliParser:
                     help="with --train: agent config overrides (dotted keys, as uav-warp-train --agent), e.g. the "
                          "speed options --agent fused_optimizer=true torch_compile_mode=default")
     ap.add_argument("--graph_update", action="store_true",
-                    help="with --train: profile every row twice, without and with --agent graph_update=true "
-                         "graph_act=true, and compare one update of both engines from the same state "
-                         "(rl.profile.compare_update_engines)")
+                    help="with --train: profile every row twice, with --agent graph_update=false graph_act=false "
+                         "(rsl_rl's eager update and act) and =true (on CUDA the default), and compare one update of "
+                         "both engines from the same state (rl.profile.compare_update_engines)")
     ap.add_argument("--iterations", type=int, default=3,
                     help="with --train: timed iterations after one warm-up iteration; the median is reported "
                          "(default 3)")
@@ -128,6 +128,8 @@ def _train_profile(ap, args, counts, device, argv) -> dict:
             ap.error(f"--agent {e}")
     variants = [(overrides, " ".join(args.agent))]
     if args.graph_update:
+        variants = [({**overrides, "graph_update": False, "graph_act": False},
+                     " ".join([*args.agent, "graph_update=false", "graph_act=false"]))]
         variants.append(({**overrides, "graph_update": True, "graph_act": True},
                          " ".join([*args.agent, "graph_update=true", "graph_act=true"])))
     rows, checks = [], []
