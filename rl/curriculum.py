@@ -1,8 +1,10 @@
-"""A reward curriculum: env options that change at given learning iterations of one run
-(``uav-warp-train --curriculum 500:soft_landing.safe_landing_bonus=800 --curriculum_warmup 50``).
+"""A curriculum: env options that change at given learning iterations of one run
+(``uav-warp-train --curriculum 500:soft_landing.safe_landing_bonus=800 --curriculum_warmup 50``, or disturbance
+ranges that widen: ``--curriculum 200:wind.speed=[0,4] 400:wind.speed=[0,8] sensors.latency_ms=[0,80]``).
 
-A :class:`CurriculumStage` sets ``env`` overrides (fields of :data:`tasks.landing.LIVE_FIELDS`, the soft-landing
-reward's weights) from learning iteration ``iteration`` on (0-based, as rsl_rl counts them: the rollout of that
+A :class:`CurriculumStage` sets ``env`` overrides (fields of :data:`tasks.landing.LIVE_FIELDS`: the soft-landing
+reward's weights and the ranges of the wind, the airframe draws and the sensor faults; a range applies from each
+env's next episode) from learning iteration ``iteration`` on (0-based, as rsl_rl counts them: the rollout of that
 iteration is the first to see them). :class:`Curriculum`, an update callback of the algorithm
 (:class:`rl.algorithm.UpdateCallback`), applies the stage right after the update of iteration ``iteration - 1``,
 before that iteration's checkpoint is written; a run
@@ -30,6 +32,17 @@ def apply_stages_until(env, cfg: CurriculumCfg, iteration: int) -> int:
     for stage in done:
         env.update_cfg(stage.env)
     return len(done)
+
+
+def check_stages(env, cfg: CurriculumCfg) -> None:
+    """``ValueError`` naming the first stage of ``cfg`` that ``env`` (the raw landing env) cannot switch to while it
+    runs (:meth:`tasks.landing.LandingEnv.live_cfg`), before the run starts rather than at that stage."""
+    base = env.cfg
+    for stage in cfg.stages:
+        try:
+            base = env.live_cfg(stage.env, base)
+        except ValueError as e:
+            raise ValueError(f"--curriculum {stage.iteration}: {e}") from None
 
 
 class Curriculum(UpdateCallback):
@@ -66,4 +79,4 @@ def add_curriculum(alg, env, cfg: CurriculumCfg, first_update: int, log: Callabl
         alg.callbacks.append(Curriculum(env, cfg, first_update, log))
 
 
-__all__ = ["Curriculum", "CurriculumCfg", "CurriculumStage", "add_curriculum", "apply_stages_until"]
+__all__ = ["Curriculum", "CurriculumCfg", "CurriculumStage", "add_curriculum", "apply_stages_until", "check_stages"]

@@ -36,7 +36,7 @@ import torch
 from rl.checkpoint import (SMALL_FORMAT, CheckpointError, env_cfg_dict, load_checkpoint, read_checkpoint_file,
                            save_small_checkpoint)
 from rl.algorithm import UpdateCallback, require_extension_points
-from rl.curriculum import add_curriculum, apply_stages_until
+from rl.curriculum import add_curriculum, apply_stages_until, check_stages
 from rl.episode_stats import LandingStatsEnv
 from rl.periodic_eval import PeriodicEvaluator
 from rl.recipes import resolved_config
@@ -198,6 +198,10 @@ def train(args: TrainOptions):
     runner.add_git_repo_to_log(os.path.dirname(os.path.abspath(__file__)))  # recorded if run from a checkout
 
     if args.curriculum is not None:  # the env a resumed run saved ran with the stages applied before it
+        try:
+            check_stages(env, args.curriculum)
+        except ValueError as e:
+            raise TrainError(str(e)) from None
         start = resumed_iter + 1 if resumed_iter is not None else 0
         apply_stages_until(env, args.curriculum, start)
     if args.resume:

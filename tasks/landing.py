@@ -46,14 +46,17 @@ from uav_warp.sensors import (SensorCfg, SensorState, corrupt_kernel, delay_kern
                               sensor_reset_kernel)
 from uav_warp.trajectories import make_trajectory_set
 from uav_warp.wind import WindCfg
-from uav_warp.world import SimCfg, World, episode_start
+from uav_warp.world import SimCfg, World, check_disturbance_change, episode_start
 
 from . import landing_kernels as K
 from .landing_kernels import OBS_FRAMES, REWARD_TERMS, REWARDS, TILT_TERMS, YAW_TERMS  # noqa: F401 (re-exported)
 from .observations import OBS_DIM, critic_layout, policy_layout, sensor_groups
 
-LIVE_FIELDS = ("soft_landing",)
-"""Config fields :meth:`LandingEnv.update_cfg` can change while the env runs: the soft-landing reward's weights."""
+LIVE_FIELDS = ("soft_landing", "wind", "dynamics", "sensors")
+"""Config fields :meth:`LandingEnv.update_cfg` can change while the env runs: the soft-landing reward's weights and
+the ranges the disturbances are drawn from (wind, the airframe, and of the sensors :data:`LIVE_SENSOR_FIELDS`)."""
+LIVE_SENSOR_FIELDS = ("latency_ms", "flicker_p_range", "noise_s_range", "rate_range")
+"""The :class:`uav_warp.sensors.SensorCfg` fields :meth:`LandingEnv.update_cfg` can change: per-episode ranges."""
 TERM_BUFFERS = ("env._reward_terms", "env._reward_sums", "env._latch_rise", "env._log_reward_step",
                 "env._log_reward_out")
 """Snapshot buffers of the reward's named terms (:meth:`LandingEnv.load_state_dict` zeroes them when missing)."""
@@ -648,24 +651,55 @@ class LandingEnv(VecEnv):
         self.world.world_mask.assign(state["arrays"]["world.world_mask"])
 
     def update_cfg(self, overrides: dict) -> None:
-        """Change the reward's weights while the env runs (a training curriculum, :mod:`rl.curriculum`).
+        """Change the reward's weights or the disturbance ranges while the env runs (a training curriculum,
+        :mod:`rl.curriculum`).
 
         ``overrides`` are :class:`LandingEnvCfg` fields as for :func:`tasks.make_env`, limited to
-        :data:`LIVE_FIELDS` (``{"soft_landing": {"safe_landing_bonus": 800.0}}``); they take effect at the next
-        step, in every env, without a reset or a host sync on the step (a captured CUDA graph is captured again).
-        Another field, or an out-of-range value, raises ``ValueError`` naming it; the env is then unchanged.
+        :data:`LIVE_FIELDS`, e.g. ``{"soft_landing": {"safe_landing_bonus": 800.0}}`` or ``{"wind": {"speed": (0.0,
+        4.0)}, "sensors": {"latency_ms": (0.0, 40.0)}}``. The reward's weights take effect at the next step; a range
+        at each env's next episode (the wind, the airframe, the fault levels and the delay are drawn per episode).
+        No reset and no host sync on the step (a captured CUDA graph is captured again). What the env was built
+        with stays: wind and airframe randomisation stay on or off, a range stays a range, and the delay stays
+        within the delay buffer (at most the ``latency_ms`` maximum it was built with, and on where it was).
+        Another field, or a value out of range, raises ``ValueError`` naming it; the env is then unchanged.
         """
-        fixed = sorted(set(overrides) - set(LIVE_FIELDS))
-        if fixed:
-            raise ValueError(f"{fixed[0]} cannot change while the env runs (only {', '.join(LIVE_FIELDS)} can)")
-        cfg = apply_overrides(self.cfg, overrides)
-        cfg.validate()
+        cfg = self.live_cfg(overrides)
+        self.world.set_disturbances(cfg.wind, cfg.dynamics)
         self.cfg = cfg
         self._params = self._make_params()
+        self._sensor_params = make_sensor_params(cfg.sensors, cfg.sim.dt, cfg.seed)
         if self._graph is not None:  # the graph holds the old parameters: record the step again (nothing runs)
             with wp.ScopedCapture(device=self.wp_device) as cap:
                 self._step_device()
             self._graph = cap.graph
+
+    def live_cfg(self, overrides: dict, base: LandingEnvCfg | None = None) -> LandingEnvCfg:
+        """The configuration :meth:`update_cfg` would switch to from ``base`` (default: the current one), checked
+        (``ValueError`` naming the first field it cannot change), without changing the env: a curriculum checks its
+        stages with it before the run starts."""
+        fixed = sorted(set(overrides) - set(LIVE_FIELDS))
+        if fixed:
+            raise ValueError(f"{fixed[0]} cannot change while the env runs (only {', '.join(LIVE_FIELDS)} can)")
+        sensors = overrides.get("sensors") or {}
+        fixed = sorted(set(sensors) - set(LIVE_SENSOR_FIELDS)) if isinstance(sensors, dict) else ["*"]
+        if fixed:
+            raise ValueError(f"sensors.{fixed[0]} cannot change while the env runs (only "
+                             f"sensors.{', sensors.'.join(LIVE_SENSOR_FIELDS)} can)")
+        old = base or self.cfg
+        cfg = apply_overrides(old, overrides)
+        cfg.validate()
+        check_disturbance_change(old.wind, old.dynamics, cfg.wind, cfg.dynamics)
+        for name in ("flicker_p_range", "noise_s_range"):
+            if (getattr(old.sensors, name) is None) != (getattr(cfg.sensors, name) is None):
+                raise ValueError(f"sensors.{name}: stays {'unset' if getattr(old.sensors, name) is None else 'a range'}"
+                                 " while the env runs")
+        dt, built = cfg.sim.dt, self._delay_ring.shape[1] - 1 if self._delay_ring is not None else 0
+        want = cfg.sensors.max_latency_steps(dt)
+        if want > built or (want > 0) != (built > 0):
+            span = f"(0, {built * dt * 1e3:g}] ms" if built else "0 ms (the env has no delay buffer)"
+            raise ValueError(f"sensors.latency_ms: while the env runs its maximum must stay in {span} (got "
+                             f"{cfg.sensors.latency_ms})")
+        return cfg
 
     def reset(self) -> TensorDict:
         """Reset every env (outside of training: rsl_rl resets envs inside ``step``)."""

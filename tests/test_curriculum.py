@@ -97,3 +97,60 @@ def test_a_curriculum_built_in_python_is_validated_before_training(stages, warmu
     opts = training.TrainOptions(num_envs=4, max_iterations=1, device="cpu", curriculum=cfg)
     with pytest.raises(training.TrainError, match=f"--curriculum: .*{message}"):
         training.train(opts)
+
+
+def _wind_latency_env():
+    from tasks import make_env
+
+    return make_env("robust_dr_wind_0-8_latency_0-80ms", num_envs=64, device="cpu", seed=3)
+
+
+def test_a_live_range_applies_from_the_next_episode_on():
+    """Wind 0-8 m/s and 0-80 ms latency narrowed to 0-2 m/s, 0-30 ms and a 0.95-1.05 mass scale while the env runs:
+    the next reset of every env draws within the new ranges (before it: the old draws, up to 8 m/s and 8 steps)."""
+    env = _wind_latency_env()
+    env.reset()
+    before = float(env.world.wind_mean.numpy()[:, :2].__abs__().max())
+    env.update_cfg({"wind": {"speed": (0.0, 2.0)}, "sensors": {"latency_ms": (0.0, 30.0)},
+                    "dynamics": {"mass_scale": (0.95, 1.05)}})
+    assert float(env.world.wind_mean.numpy()[:, :2].__abs__().max()) == before  # nothing redrawn yet
+    assert before > 2.0
+    env.reset()
+    speed = np.linalg.norm(env.world.wind_mean.numpy()[:, :2], axis=1)
+    assert speed.max() <= 2.0 + 1e-5 and speed.max() > 0.5
+    assert env._obs_delay.numpy().max() <= 3  # 30 ms at the 100 Hz control rate
+    from uav_warp.dynamics import DYN_COLUMNS
+
+    mass = env.world.dyn_scale.numpy()[:, list(DYN_COLUMNS).index("mass_scale")]
+    assert mass.min() >= 0.95 - 1e-6 and mass.max() <= 1.05 + 1e-6 and mass.std() > 0.0
+
+
+@pytest.mark.parametrize("overrides, message", [
+    ({"sensors": {"latency_ms": (0.0, 120.0)}},
+     "sensors.latency_ms: while the env runs its maximum must stay in (0, 80] ms"),
+    ({"sensors": {"sensor_rates": False}}, "sensors.sensor_rates cannot change while the env runs"),
+    ({"wind": {"speed": (0.0, 0.0), "gust_std": 0.0}}, "wind: randomisation was built on and stays so"),
+    ({"dynamics": {"enabled": False}}, "dynamics: randomisation was built on and stays so"),
+    ({"spawn_radius": 2.0}, "spawn_radius cannot change while the env runs"),
+])
+def test_a_live_change_the_built_env_cannot_follow_is_refused_and_changes_nothing(overrides, message):
+    env = _wind_latency_env()
+    cfg = env.cfg
+    with pytest.raises(ValueError) as e:
+        env.update_cfg(overrides)
+    assert message in str(e.value)
+    assert env.cfg is cfg
+
+
+def test_curriculum_stages_are_checked_against_the_env_before_the_run():
+    from rl.curriculum import CurriculumCfg, CurriculumStage, check_stages
+
+    env = _wind_latency_env()
+    ok = CurriculumCfg(stages=[CurriculumStage(iteration=10, env={"wind": {"speed": (0.0, 4.0)}}),
+                               CurriculumStage(iteration=20, env={"sensors": {"latency_ms": (0.0, 80.0)}})])
+    check_stages(env, ok)
+    assert env.cfg.wind.speed == (0.0, 8.0)  # checked, not applied
+    late = CurriculumStage(iteration=30, env={"sensors": {"latency_ms": (0.0, 99.0)}})
+    bad = CurriculumCfg(stages=[*ok.stages, late])
+    with pytest.raises(ValueError, match="--curriculum 30: sensors.latency_ms"):
+        check_stages(env, bad)

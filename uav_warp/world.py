@@ -171,6 +171,17 @@ def set_drone_kernel(
 # ---------------------------------------------------------------------------------------------------
 
 
+def check_disturbance_change(wind: WindCfg, dynamics: DynamicsCfg, new_wind: WindCfg,
+                             new_dynamics: DynamicsCfg) -> None:
+    """``ValueError`` naming ``wind`` or ``dynamics`` where the new configuration turns that randomisation on or off:
+    a built :class:`World` chose its step's kernels by it, and only its ranges can change."""
+    for name, was, now in (("wind", wind.enabled, new_wind.enabled),
+                           ("dynamics", dynamics.enabled, new_dynamics.enabled)):
+        if was != now:
+            raise ValueError(f"{name}: randomisation was built {'on' if was else 'off'} and stays so while the env "
+                             f"runs (got a configuration that turns it {'on' if now else 'off'})")
+
+
 class World:
     """N landing environments in one Newton model, with all per-env state on ``device``.
 
@@ -263,6 +274,17 @@ class World:
             kernels.append(draw_dynamics_kernel)
         newton_names = (*kernel_preload.NEWTON_MODULES["common"], *kernel_preload.NEWTON_MODULES[self.cfg.solver])
         return [*(k.module for k in kernels), *kernel_preload.named_modules(newton_names)]
+
+    def set_disturbances(self, wind: WindCfg, dynamics: DynamicsCfg) -> None:
+        """New ranges for the wind and the airframe draws, used from each env's next reset on; randomisation that
+        was off stays off and on stays on (``ValueError`` naming it otherwise: the step's kernels were chosen by
+        it)."""
+        wind.validate()
+        dynamics.validate(self.quad)
+        check_disturbance_change(self.wind, self.dynamics, wind, dynamics)
+        self.wind, self.dynamics = wind, dynamics
+        self._dyn_params = make_dynamics_params(dynamics, self.quad, self.cfg.substep_dt)
+        self._wind_params = make_wind_params(wind, self.cfg.substep_dt)
 
     def _alloc_airframe(self, seed: int) -> None:
         n, dev = self.num_envs, self.device

@@ -111,9 +111,10 @@ def build_parser() -> CliParser:
                    help="success rate every scenario must reach to report the training time to first reach it "
                         "(default: the recipe's, 0.98)")
     p.add_argument("--curriculum", nargs="+", default=None, metavar="ITER:KEY=VALUE",
-                   help="reward weights that change at a learning iteration of the run (rl.curriculum), replacing the "
-                        "recipe's stages, e.g. --curriculum 500:soft_landing.safe_landing_bonus=800 (KEY: a "
-                        "soft_landing.* field); none: no curriculum (default: the recipe's)")
+                   help="env options that change at a learning iteration of the run (rl.curriculum), replacing the "
+                        "recipe's stages, e.g. --curriculum 500:soft_landing.safe_landing_bonus=800 or 200:wind.speed="
+                        "[0,4] (KEY: a soft_landing.*, wind.*, dynamics.* field or sensors.latency_ms, "
+                        "flicker_p_range, noise_s_range, rate_range); none: no curriculum (default: the recipe's)")
     p.add_argument("--curriculum_warmup", type=int, default=None, metavar="N",
                    help="updates after each curriculum switch that train only the critic (default: the recipe's)")
     return p
@@ -142,7 +143,7 @@ def parse_curriculum(items: list[str] | None, warmup: int | None, base: Curricul
             grouped.setdefault(int(it), []).append(kv)
         stages = [CurriculumStage(iteration=it, env=parse_overrides(grouped[it], "--curriculum", parser))
                   for it in sorted(grouped)]
-    if base_env.get("reward", "paper") != "soft_landing":
+    if base_env.get("reward", "paper") != "soft_landing" and any("soft_landing" in s.env for s in stages):
         parser.error("--curriculum changes soft_landing.* reward weights, which only --task soft_landing (or --env "
                      "reward=soft_landing) uses; --curriculum none drops the recipe's")
     from tasks.landing import LIVE_FIELDS
