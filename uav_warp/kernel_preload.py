@@ -15,9 +15,10 @@ with every feature on load nothing outside it.
 
 from __future__ import annotations
 
+import functools
 import os
 import sys
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from concurrent.futures import ThreadPoolExecutor
 
 import warp as wp
@@ -34,40 +35,27 @@ MAX_WORKERS = 16
 """At most this many compile threads (and at most the machine's CPU count)."""
 
 
-def named_modules(names: Iterable[str]) -> list[tuple[wp.Module, int | None]]:
-    """The Warp modules of the imported Python modules ``names``, at the default block size (a name not imported
-    yet is skipped: nothing of it can be launched)."""
-    return [(wp.get_module(n), None) for n in names if n in sys.modules]
+def named_modules(names: Iterable[str]) -> list[wp.Module]:
+    """The Warp modules of the imported Python modules ``names`` (a name not imported yet is skipped: nothing of it
+    can be launched)."""
+    return [wp.get_module(n) for n in names if n in sys.modules]
 
 
-def preload(device, modules: Iterable[wp.Module | tuple[wp.Module, int | None]], warmups: Iterable = (),
+def preload(device, modules: Iterable[wp.Module], warmups: Iterable[Callable[[], None]] = (),
             max_workers: int | None = None) -> None:
-    """Compile (or read from the kernel cache) and load ``modules`` on ``device``, and run ``warmups``
-    (callables), ``max_workers`` jobs at a time (default: ``min(MAX_WORKERS, os.cpu_count())``). An entry of
-    ``modules`` is a module (the default block size) or a ``(module, block_dim)`` pair. A warm-up launches the
-    generic kernels that no list can name: their overloads exist only once a launch gave them argument types."""
-    jobs = {}
-    for entry in modules:
-        module, block_dim = entry if isinstance(entry, tuple) else (entry, None)
-        jobs[(module.name, block_dim)] = (module, block_dim)
-    tasks = [*({"load": job} for job in jobs.values()), *({"call": f} for f in warmups)]
-    if not tasks:
-        return
+    """Compile (or read from the kernel cache) and load ``modules`` on ``device``, and run ``warmups``,
+    ``max_workers`` jobs at a time (default: ``min(MAX_WORKERS, os.cpu_count())``). A warm-up launches the generic
+    kernels that no list can name: their overloads exist only once a launch gave them argument types."""
+    unique = {m.name: m for m in modules}.values()
+    loads = [functools.partial(wp.load_module, m, device=device, max_workers=0) for m in unique]
+    jobs = [*warmups, *loads]  # warm-ups first: they hold the longest chains
     workers = max_workers if max_workers is not None else min(MAX_WORKERS, os.cpu_count() or 1)
-
-    def run(task) -> None:
-        if "call" in task:
-            task["call"]()
-            return
-        module, block_dim = task["load"]
-        wp.load_module(module, device=device, block_dim=block_dim, max_workers=0)
-
     if workers <= 1:
-        for task in tasks:
-            run(task)
+        for job in jobs:
+            job()
         return
-    with ThreadPoolExecutor(max_workers=workers) as pool:  # warm-ups first: they hold the longest chains
-        for future in [pool.submit(run, t) for t in [*tasks[len(jobs):], *tasks[:len(jobs)]]]:
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        for future in [pool.submit(job) for job in jobs]:
             future.result()
 
 

@@ -213,7 +213,7 @@ class World:
         dynamics: DynamicsCfg | None = None,
         wind: WindCfg | None = None,
         seed: int = 0,
-        preload: tuple = (),
+        preload: tuple[wp.Module, ...] = (),
     ):
         if num_envs < 1:
             raise ValueError(f"num_envs must be >= 1 (got {num_envs})")
