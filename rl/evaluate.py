@@ -54,16 +54,31 @@ def lee_ekf_controller(env, mode: str = "naive", planner_params=None) -> Control
     (with a per-env noise range, the range's top: the filter then accepts the noisiest env's frames);
     ``planner_params`` (a :class:`uav_warp.control.planner.PlannerParams`) replaces the planner's defaults.
     ``mode="privileged"``: the same controller on the clean, undelayed state (the critic group's first columns; no
-    sensor fault reaches it), a teacher or an upper bound rather than a baseline a vehicle could fly."""
+    sensor fault reaches it), a teacher or an upper bound rather than a baseline a vehicle could fly.
+    ``"adaptive"`` / ``"privileged_adaptive"``: ``gated`` / ``privileged`` with the disturbance observer
+    (:data:`DISTURBANCE_TAU`; wind, mass and thrust errors), the allweather recipe's teacher."""
     from uav_warp.control import LeeEkfController
 
+    if mode not in LEE_EKF_MODES:
+        raise ValueError(f"Lee-EKF mode must be one of {', '.join(LEE_EKF_MODES)} (got {mode!r})")
     sensors = env.cfg.sensors
     noise = sensors.noise_s if sensors.noise_s_range is None else float(sensors.noise_s_range[1])
     group = "policy"
+    tau = None
+    if mode.endswith("adaptive"):
+        tau = DISTURBANCE_TAU
+        mode = "privileged" if mode == "privileged_adaptive" else "gated"
     if mode == "privileged":
         mode, group, noise = "naive", "critic", 0.0
     return LeeEkfController(env.cfg.quadrotor, env.obs_layouts["policy"], env.num_envs, env.device, mode=mode,
-                            dt=env.cfg.sim.dt, noise_ratio=noise, planner_params=planner_params, obs_group=group)
+                            dt=env.cfg.sim.dt, noise_ratio=noise, planner_params=planner_params, obs_group=group,
+                            disturbance_tau=tau)
+
+
+LEE_EKF_MODES = ("naive", "gated", "privileged", "adaptive", "privileged_adaptive")
+"""Modes of :func:`lee_ekf_controller` (controller names ``lee_ekf:<mode>``)."""
+DISTURBANCE_TAU = 0.5
+"""Time constant [s] of the adaptive modes' disturbance observer."""
 
 
 ControllerFactory = Callable[[Any, "dict | None", str], Controller]
@@ -74,6 +89,8 @@ CONTROLLERS: dict[str, ControllerFactory] = {
     "lee_ekf:naive": lambda env, ckpt, device: lee_ekf_controller(env, "naive"),
     "lee_ekf:gated": lambda env, ckpt, device: lee_ekf_controller(env, "gated"),
     "lee_ekf:privileged": lambda env, ckpt, device: lee_ekf_controller(env, "privileged"),
+    "lee_ekf:adaptive": lambda env, ckpt, device: lee_ekf_controller(env, "adaptive"),
+    "lee_ekf:privileged_adaptive": lambda env, ckpt, device: lee_ekf_controller(env, "privileged_adaptive"),
 }
 """Controller name -> factory ``(env, checkpoint dict or None, device) -> Controller``."""
 

@@ -11,6 +11,7 @@ as ``uav-warp-train --print_config`` prints it and ``params/config.json`` record
 ==============  ==========================================================================================
 ``robust``      the default: one policy for every sensor fault, soft landings
 ``paper``       the reference paper's MDP stage: paper reward and protocol
+``allweather``  the robust recipe under wind, airframe error and latency too, a privileged adaptive teacher
 ==============  ==========================================================================================
 
 What each part of a recipe does and why: docs/recipes.md.
@@ -109,7 +110,23 @@ PAPER = Recipe(
     validation=EvalCfg(every=50, scenarios=(), metric="successes"),
 )
 
-RECIPES: dict[str, Recipe] = {r.name: r for r in (ROBUST, PAPER)}
+ALLWEATHER_SCENARIO = "robust_dr_wind_0-8_latency_0-80ms"
+"""The allweather training distribution: the robust sensor faults, the airframe draw (``dr``, mass widened to
+0.7-1.3 by the recipe), mean wind 0-8 m/s with gusts and observation latency 0-80 ms, per env and episode."""
+
+ALLWEATHER = dataclasses.replace(
+    ROBUST,
+    name="allweather",
+    summary="sensor faults + airframe error (mass 0.7-1.3) + wind 0-8 m/s + latency 0-80 ms; the Lee-EKF on the "
+            "true state with a disturbance observer cloned and kept in the loss, validation pick",
+    scenario=ALLWEATHER_SCENARIO,
+    env={"dynamics": {"mass_scale": (0.7, 1.3)}},
+    imitation=dataclasses.replace(ROBUST.imitation, teacher="lee_ekf:privileged_adaptive"),
+    validation=dataclasses.replace(ROBUST.validation, scenarios=(ALLWEATHER_SCENARIO, "mass_0.7-1.3",
+                                                                  "latency_0-80ms", "flicker_0.5")),
+)
+
+RECIPES: dict[str, Recipe] = {r.name: r for r in (ROBUST, PAPER, ALLWEATHER)}
 """Recipe name -> :class:`Recipe`; :data:`DEFAULT_RECIPE` first."""
 
 DEFAULT_RECIPE = "robust"
@@ -175,5 +192,5 @@ def resolved_config(opts) -> dict[str, Any]:
     return json.loads(json.dumps(out, default=str))
 
 
-__all__ = ["DEFAULT_RECIPE", "PAPER", "RECIPES", "ROBUST", "Recipe", "get_recipe", "merge", "resolve_agent_cfg",
+__all__ = ["ALLWEATHER", "DEFAULT_RECIPE", "PAPER", "RECIPES", "ROBUST", "Recipe", "get_recipe", "merge", "resolve_agent_cfg",
            "resolve_env_cfg", "resolved_config"]

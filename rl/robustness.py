@@ -1,8 +1,8 @@
-"""Robustness sweeps: success and safe-landing rates of several controllers versus mean wind speed, mass error and
-observation latency (what ``uav-warp-robustness`` runs and plots).
+"""Robustness sweeps: success and safe-landing rates of several controllers versus mean wind speed, mass error,
+observation latency and flicker probability (what ``uav-warp-robustness`` runs and plots).
 
 Every point is :func:`rl.evaluate.evaluate` on one scenario of :data:`tasks.names.ROBUSTNESS_SCENARIOS`
-(``wind_<v>``, ``mass_<m>``, ``latency_<ms>ms``; clean sensors otherwise): ``trials`` held-out trials of trial seed
+(``wind_<v>``, ``mass_<m>``, ``latency_<ms>ms``, ``flicker_<p>``; clean sensors otherwise): ``trials`` held-out trials of trial seed
 ``seed``, the same trials for every controller.
 """
 
@@ -12,18 +12,23 @@ import re
 from collections.abc import Callable
 from typing import Any
 
-from tasks.names import LATENCY_SWEEP, MASS_SWEEP, WIND_SWEEP
+from tasks.names import FLICKER_SWEEP, LATENCY_SWEEP, MASS_SWEEP, WIND_SWEEP
 
 SWEEPS: dict[str, tuple[tuple[str, ...], str]] = {
     "wind": (WIND_SWEEP, "mean wind speed [m/s]"),
     "mass": (MASS_SWEEP, "mass error [%]"),
     "latency": (LATENCY_SWEEP, "observation latency [ms]"),
+    "flicker": (FLICKER_SWEEP, "flicker probability"),
 }
 """Sweep name -> (its scenarios, the x-axis label)."""
 
 
+LEE_EKF_BASELINES = ("naive", "gated", "adaptive")
+"""Lee-EKF modes ``--lee_ekf`` takes: the ones a vehicle could fly (not the privileged teachers)."""
+
+
 def sweep_value(sweep: str, scenario: str) -> float:
-    """The x value of a sweep scenario: wind speed [m/s], mass error [%] or latency [ms]."""
+    """The x value of a sweep scenario: wind speed [m/s], mass error [%], latency [ms] or flicker probability."""
     v = float(re.search(r"_(\d+(?:\.\d*)?)", scenario).group(1))
     return round(100.0 * (v - 1.0), 6) if sweep == "mass" else v
 
@@ -37,8 +42,8 @@ def parse_controllers(policies: list[str], lee_ekf: list[str]) -> dict[str, tupl
             raise ValueError(f"--policy must be LABEL=CHECKPOINT (got {spec!r})")
         out[label] = ("policy", path)
     for mode in lee_ekf:
-        if mode not in ("naive", "gated"):
-            raise ValueError(f"--lee_ekf must be naive or gated (got {mode!r})")
+        if mode not in LEE_EKF_BASELINES:
+            raise ValueError(f"--lee_ekf must be one of {', '.join(LEE_EKF_BASELINES)} (got {mode!r})")
         out[f"lee_ekf_{mode}"] = (f"lee_ekf:{mode}", None)
     if not out:
         raise ValueError("give at least one --policy or --lee_ekf")
@@ -131,4 +136,4 @@ def plot(result: dict[str, Any], path: str) -> str:
     return save_figure(fig, path)
 
 
-__all__ = ["SWEEPS", "markdown", "merge", "parse_controllers", "plot", "run_robustness", "sweep_value"]
+__all__ = ["LEE_EKF_BASELINES", "SWEEPS", "markdown", "merge", "parse_controllers", "plot", "run_robustness", "sweep_value"]

@@ -10,10 +10,11 @@ from tasks import expand_scenarios
 
 
 def test_sweep_scenarios_and_values():
-    assert expand_scenarios("robustness") == [s for k in ("wind", "mass", "latency") for s in SWEEPS[k][0]]
-    assert [sweep_value("wind", s) for s in SWEEPS["wind"][0]] == [0, 2, 4, 6, 8]
-    assert [sweep_value("mass", s) for s in SWEEPS["mass"][0]] == [-30, -20, -10, 0, 10, 20, 30]
-    assert [sweep_value("latency", s) for s in SWEEPS["latency"][0]] == [0, 20, 40, 60, 80]
+    assert expand_scenarios("robustness") == [s for k in ("wind", "mass", "latency", "flicker") for s in SWEEPS[k][0]]
+    assert [sweep_value("wind", s) for s in SWEEPS["wind"][0]] == [0, 2, 4, 6, 8, 10]
+    assert [sweep_value("mass", s) for s in SWEEPS["mass"][0]] == [-40, -30, -20, -10, 0, 10, 20, 30, 40]
+    assert [sweep_value("latency", s) for s in SWEEPS["latency"][0]] == [0, 20, 40, 60, 80, 100, 120]
+    assert [sweep_value("flicker", s) for s in SWEEPS["flicker"][0]] == [0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7]
 
 
 @pytest.mark.slow
@@ -23,7 +24,7 @@ def test_cli_writes_tables_and_curves_and_merges(tmp_path, capsys):
     b = cli.main(["--policy", "rpo_full=checkpoints/rpo_full_mdp.pt", "--out", str(tmp_path / "b")] + short)
     for r, label in ((a, "lee_ekf_gated"), (b, "rpo_full")):
         pts = r["sweeps"]["mass"][label]
-        assert [p["x"] for p in pts] == [-30, -20, -10, 0, 10, 20, 30]
+        assert [p["x"] for p in pts] == [-40, -30, -20, -10, 0, 10, 20, 30, 40]
         assert all(0.0 <= p["success_rate"] <= 1.0 and 0.0 <= p["safe_landing_rate"] <= p["success_rate"]
                    for p in pts)
     m = cli.main(["--merge", str(tmp_path / "a" / "robustness.json"), str(tmp_path / "b" / "robustness.json"),
@@ -31,7 +32,7 @@ def test_cli_writes_tables_and_curves_and_merges(tmp_path, capsys):
     assert set(m["sweeps"]["mass"]) == {"lee_ekf_gated", "rpo_full"}
     assert json.loads((tmp_path / "m" / "robustness.json").read_text())["sweeps"] == m["sweeps"]
     md = (tmp_path / "m" / "robustness.md").read_text()
-    assert "| lee_ekf_gated | rpo_full |" in md and md.count("\n| ") == 8
+    assert "| lee_ekf_gated | rpo_full |" in md and md.count("\n| ") == 10
     assert (tmp_path / "m" / "robustness.png").stat().st_size > 10_000
 
 

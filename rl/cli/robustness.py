@@ -1,5 +1,5 @@
-"""``uav-warp-robustness`` / ``python tools/robustness.py``: success and safe-landing rates versus wind, mass error
-and latency, for policies and the Lee-EKF baseline on the same held-out trials.
+"""``uav-warp-robustness`` / ``python tools/robustness.py``: success and safe-landing rates versus wind, mass error,
+latency and flicker, for policies and the Lee-EKF baseline on the same held-out trials.
 
     uav-warp-robustness --policy rpo_full=checkpoints/rpo_full_mdp.pt --policy ppo=checkpoints/ppo_mdp.pt \\
         --lee_ekf gated --trials 100 --seed 1 --device cpu --out docs/robustness
@@ -16,16 +16,16 @@ import os
 import sys
 
 from rl.cli.common import CliParser, parse_eval_overrides, resolve_device, run
-from rl.robustness import SWEEPS, markdown, merge, parse_controllers, plot, run_robustness
+from rl.robustness import LEE_EKF_BASELINES, SWEEPS, markdown, merge, parse_controllers, plot, run_robustness
 from uav_warp.atomic import write_text
 
 
 def build_parser() -> CliParser:
-    p = CliParser(prog="uav-warp-robustness", description="Success and safe landings versus wind, mass and latency.")
+    p = CliParser(prog="uav-warp-robustness", description="Success and safe landings versus wind, mass, latency and flicker.")
     p.add_argument("--policy", action="append", default=[], metavar="LABEL=CHECKPOINT",
                    help="a policy to evaluate (repeatable)")
     p.add_argument("--lee_ekf", action="append", default=[], metavar="MODE",
-                   help="the Lee-EKF baseline in mode naive or gated (repeatable)")
+                   help=f"the Lee-EKF baseline in mode {', '.join(LEE_EKF_BASELINES)} (repeatable)")
     p.add_argument("--sweeps", default=",".join(SWEEPS), help=f"comma-separated sweeps of {', '.join(SWEEPS)}")
     p.add_argument("--trials", type=int, default=100, help="held-out trials per point (default 100)")
     p.add_argument("--seed", type=int, default=1, help="trial seed (default 1)")

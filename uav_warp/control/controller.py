@@ -16,6 +16,16 @@ Per control step, batched over envs on the env's device (no Python loop over env
 4. the planner (:mod:`.planner`): approach -> hover above the deck -> descend -> motors off;
 5. the Lee controller (:mod:`.lee`): thrust and moments -> X allocation -> rotor thrusts -> actions.
 
+With ``disturbance_tau`` set, a disturbance observer adds what the model lacks: the filter's velocity correction
+of each step, ``v_post - v_pred``, is integrated with gain ``1 / disturbance_tau`` into an estimate ``a_dist``
+[m/s^2, world frame] of the acceleration no commanded thrust explains (wind drag, a mass or thrust error). The
+filter predicts with ``a_cmd + a_dist`` and the position loop asks for ``m (a_d + g e3 - a_dist)``, so a steady
+disturbance is cancelled with time constant ``disturbance_tau`` (integral action on the velocity error). It is off
+by default (the baseline of the results tables). Its rotational half does the same for the body rates: the
+measured rates minus those the rigid-body model predicted, integrated with the same gain, estimate an angular
+acceleration ``alpha_dist`` [rad/s^2, body frame] (a centre-of-mass offset, unequal rotors); the model predicts
+with it and the attitude loop subtracts ``J alpha_dist`` from its moment.
+
 The controller keeps an internal copy of the first-order motor model (the same time constants as
 the simulator's rotors) so that its predictions use the thrust the rotors really produce.
 """
@@ -34,6 +44,10 @@ from .ekf import EkfParams, RelativeDeckEkf
 from .held import HeldSamples
 from .lee import LeeController, LeeGains, quat_mul, quat_normalize, quat_to_rotmat, yaw_of_rotmat
 from .planner import LANDED, WAIT, LandingPlanner, PlannerParams
+
+ALPHA_LIMIT = 20.0
+"""Bound of each component of the estimated disturbance angular acceleration [rad/s^2] (a 1 cm centre-of-mass
+offset of the nominal airframe at hover gives ~9 rad/s^2 about roll and pitch)."""
 
 REQUIRED_TERMS = ("target_rel_pos", "lin_vel", "ang_vel", "quat")
 """Observation terms the controller reads: deck target minus UAV position [m] and UAV velocity [m/s] in an
@@ -56,12 +70,21 @@ class LeeEkfController:
         obs_group: the observation group it reads from a TensorDict: ``"policy"`` (the corrupted observation the
             policy gets) or ``"critic"`` (its first ``layout.dim`` columns: the same terms, clean and undelayed; a
             privileged controller that sees the true state).
+        disturbance_tau: time constant [s] of the disturbance observer (see the module docstring), in [0.05, 10];
+            None: no observer.
+        disturbance_limit: largest norm of the estimated disturbance acceleration [m/s^2], in (0, 9.81].
     """
 
     def __init__(self, quad: QuadrotorParams, layout: ObsLayout, num_envs: int, device: str | torch.device = "cpu",
                  mode: str = "naive", dt: float = 0.01, noise_ratio: float | None = None,
                  gains: LeeGains | None = None, ekf_params: EkfParams | None = None,
-                 planner_params: PlannerParams | None = None, obs_group: str = "policy"):
+                 planner_params: PlannerParams | None = None, obs_group: str = "policy",
+                 disturbance_tau: float | None = None, disturbance_limit: float = 0.5 * GRAVITY):
+        if disturbance_tau is not None and not (isinstance(disturbance_tau, (int, float))
+                                                and 0.05 <= disturbance_tau <= 10.0):
+            raise ValueError(f"disturbance_tau must be in [0.05, 10] s or None (got {disturbance_tau!r})")
+        if not (isinstance(disturbance_limit, (int, float)) and 0.0 < disturbance_limit <= GRAVITY):
+            raise ValueError(f"disturbance_limit must be in (0, {GRAVITY}] m/s^2 (got {disturbance_limit!r})")
         if obs_group not in ("policy", "critic"):
             raise ValueError(f"obs_group must be 'policy' or 'critic' (got {obs_group!r})")
         if not isinstance(quad, QuadrotorParams):
@@ -97,6 +120,12 @@ class LeeEkfController:
         """Mean wrench [f, M] the rotors gave over the last step (the model's input)."""
         self.held = HeldSamples(n, 7, dev)
         """``[q, w]`` of the last non-empty frame, to recognise held samples (gated)."""
+        self.disturbance_gain = 0.0 if disturbance_tau is None else 1.0 / float(disturbance_tau)
+        self.disturbance_limit = float(disturbance_limit)
+        self.a_dist = torch.zeros(n, 3, dtype=f32, device=dev)
+        """Estimated disturbance acceleration [m/s^2, world frame] (zero without the observer)."""
+        self.alpha_dist = torch.zeros(n, 3, dtype=f32, device=dev)
+        """Estimated disturbance angular acceleration [rad/s^2, body frame] (zero without the observer)."""
         self._q_identity = torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=f32, device=dev)
         self._hover_wrench = torch.tensor([4.0 * quad.hover_thrust, 0.0, 0.0, 0.0], dtype=f32, device=dev)
         self.reset()
@@ -119,6 +148,8 @@ class LeeEkfController:
         self._motor_start = self.motor
         self.wrench_applied = torch.where(m, self._hover_wrench, self.wrench_applied)
         self.held.reset(mask)
+        self.a_dist = torch.where(m, torch.zeros_like(self.a_dist), self.a_dist)
+        self.alpha_dist = torch.where(m, torch.zeros_like(self.alpha_dist), self.alpha_dist)
 
     def __call__(self, obs) -> torch.Tensor:
         """``act`` on a TensorDict (its :attr:`obs_group`, as the evaluator passes it) or on the tensor."""
@@ -144,20 +175,29 @@ class LeeEkfController:
         use_q, use_w = use, use
         if self.mode == "gated":  # a held sample is no measurement
             use_q, use_w = self.held.fresh((q, w), use)
+        if self.disturbance_gain > 0.0:
+            self._observe_rotation(w - w_pred, use_w)
         self.q = torch.where(use_q[:, None], q, q_pred)
         self.omega = torch.where(use_w[:, None], w, w_pred)
         R = quat_to_rotmat(self.q)
 
-        # deck filter
-        self.ekf.step(d, v, empty, self._applied_accel(R_prev))
+        # deck filter (and the disturbance observer on its velocity correction)
+        was_valid = self.ekf.initialized
+        self.ekf.predict(self._applied_accel(R_prev) + self.a_dist)
+        v_pred = self.ekf.v_uav
+        self.ekf.update(d, v, empty)
         valid = self.ekf.initialized
         r, vp, vu = self.ekf.r, self.ekf.v_platform, self.ekf.v_uav
+        if self.disturbance_gain > 0.0:
+            self._observe_disturbance(vu - v_pred, was_valid & valid)
 
         # plan and control (relative coordinates: the UAV sits at -r from the target)
         p_d, v_d, a_d = self.planner.plan(r, vp, vu, valid)
         pos = torch.where(valid[:, None], -r, p_d)
         vel = torch.where(valid[:, None], vu, v_d)
-        T = self.lee(pos, vel, R, self.omega, p_d, v_d, a_d, yaw_of_rotmat(R))
+        F = self.lee.force(pos, vel, R, p_d, v_d, a_d - self.a_dist)
+        f, M, _ = self.lee.attitude(F, R, self.omega, yaw_of_rotmat(R))
+        T = self.lee.allocate(f, M - self.lee.J * self.alpha_dist)
         T = torch.where((self.planner.phase == LANDED)[:, None], torch.zeros_like(T), T)
 
         self._advance_motors(T)
@@ -170,7 +210,7 @@ class LeeEkfController:
         w = self.omega
         M = self.wrench_applied[:, 1:]
         J = self.lee.J
-        w_dot = (M - torch.cross(w, J * w, dim=1) - self.quad.drag_angular * w) / J
+        w_dot = (M - torch.cross(w, J * w, dim=1) - self.quad.drag_angular * w) / J + self.alpha_dist
         w_new = w + self.dt * w_dot
         w_mid = 0.5 * (w + w_new)
         dq = torch.cat([0.5 * self.dt * w_mid, torch.ones_like(w[:, :1])], 1)
@@ -185,6 +225,22 @@ class LeeEkfController:
         drag = torch.einsum("nij,nj->ni", R, self.lee.drag * v_b)
         a = (R[:, :, 2] * f - drag) / self.quad.mass - GRAVITY * self.lee.e3
         return torch.where(self.ekf.initialized[:, None], a, torch.zeros_like(a))
+
+    def _observe_disturbance(self, dv: torch.Tensor, live: torch.Tensor) -> None:
+        """Integrate the filter's velocity correction ``dv`` (N, 3) [m/s] of this step into ``a_dist`` where
+        ``live`` (the filter ran before and after the step) and the UAV is not on the deck (motors off: the deck
+        carries it); the norm is bounded by ``disturbance_limit``."""
+        live = live & (self.planner.phase != LANDED)
+        a = self.a_dist + self.disturbance_gain * dv
+        a = a * (self.disturbance_limit / a.norm(dim=1, keepdim=True).clamp_min(1e-9)).clamp(max=1.0)
+        self.a_dist = torch.where(live[:, None], a, self.a_dist)
+
+    def _observe_rotation(self, dw: torch.Tensor, live: torch.Tensor) -> None:
+        """Integrate the rate prediction error ``dw`` (N, 3) [rad/s] of a fresh gyro sample into ``alpha_dist``
+        where ``live`` and the UAV flies (not on the deck, where contact torques act)."""
+        live = live & self.ekf.initialized & (self.planner.phase != LANDED)
+        a = self.alpha_dist + self.disturbance_gain * dw
+        self.alpha_dist = torch.where(live[:, None], a.clamp(-ALPHA_LIMIT, ALPHA_LIMIT), self.alpha_dist)
 
     def applied(self, actions: torch.Tensor) -> None:
         """The actions (N, 4) in [-1, 1] the rotors were really given this step, where another pilot flew instead
