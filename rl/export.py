@@ -50,11 +50,14 @@ def training_env_overrides(checkpoint: dict) -> dict[str, Any]:
 
 def _training_cfg(checkpoint: dict, overrides: dict[str, Any]) -> LandingEnvCfg:
     """The checkpoint's training env config: its scenario (the sensor faults, wind, airframe draws) under its
-    overrides."""
+    overrides, and the sensor, wind and airframe settings it stored (a recipe can widen a scenario's range, e.g. the
+    allweather recipe's mass 0.7-1.3 on ``dr``)."""
     from tasks.scenarios import make_env_cfg
 
-    scenario = (checkpoint.get("env_cfg") or {}).get("scenario") or "mdp"
-    return make_env_cfg(scenario=scenario, num_envs=1, seed=0, **overrides)
+    stored = checkpoint.get("env_cfg") or {}
+    cfg = make_env_cfg(scenario=stored.get("scenario") or "mdp", num_envs=1, seed=0, **overrides)
+    trained = {k: stored[k] for k in ("sensors", "wind", "dynamics") if isinstance(stored.get(k), dict)}
+    return apply_overrides(cfg, trained) if trained else cfg
 
 
 def training_envelope(cfg: LandingEnvCfg) -> dict[str, Any]:

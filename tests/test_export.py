@@ -99,6 +99,19 @@ def test_the_training_envelope_states_every_randomised_range():
     assert json.loads(json.dumps(env)) == env  # plain JSON
 
 
+def test_the_envelope_of_a_recipe_states_the_ranges_it_widened():
+    """The allweather recipe widens ``dr``'s mass range to 0.7-1.3 (a recipe override, not the scenario's): the
+    envelope is read from the checkpoint's stored config, not rebuilt from the scenario name alone."""
+    from rl.export import _training_cfg, training_env_overrides, training_envelope
+    from rl.recipes import get_recipe, resolve_env_cfg
+
+    ckpt = {"env_cfg": resolve_env_cfg(get_recipe("allweather").train_options()).to_dict()}
+    env = training_envelope(_training_cfg(ckpt, training_env_overrides(ckpt)))
+    assert env["airframe_randomisation"]["mass_scale"] == [0.7, 1.3]
+    assert env["latency_ms"] == [0.0, 80.0] and env["wind"]["mean_speed_mps"] == [0.0, 8.0]
+    assert env["flicker_probability"] == [0.0, 0.5] and env["sensor_rates_hz"] == [10.0, 100.0]
+
+
 def test_the_contract_states_the_land_detector_a_policy_was_trained_with(tmp_path):
     from types import SimpleNamespace
 

@@ -518,3 +518,38 @@ def test_lee_ekf_gated_lands_under_flicker():
     landed, failed, crashed_after = _fly("flicker_0.3", "gated", seed=3)
     assert int(landed.sum()) >= 6, (landed, failed)
     assert not crashed_after.any()
+
+
+@pytest.mark.parametrize("scale", [0.7, 1.3])
+def test_disturbance_observer_estimates_a_mass_error(scale):
+    """The adaptive modes' observer: flying an airframe of ``scale`` times the nominal mass that the controller
+    does not know, its vertical estimate settles at ``g (1 - scale)`` (hover: the rotors give the true weight, the
+    model predicts ``f / m_nominal - g``); without the observer the estimate stays zero."""
+    from rl.evaluate import lee_ekf_controller
+
+    env = make_env(f"mass_{scale}", num_envs=16, device="cpu", seed=3)
+    adaptive, plain = lee_ekf_controller(env, "privileged_adaptive"), lee_ekf_controller(env, "privileged")
+    obs = env.get_observations()
+    for _ in range(250):
+        plain(obs)
+        obs, _, dones, _ = env.step(adaptive(obs))
+        adaptive.reset(dones)
+        plain.reset(dones)
+    expected = 9.81 * (1.0 - scale)
+    assert abs(adaptive.a_dist[:, 2].mean().item() - expected) < 0.1 * abs(expected)
+    assert adaptive.a_dist[:, :2].abs().max().item() < 0.2 * abs(expected)  # manoeuvres: inertia error
+    assert not plain.a_dist.any() and not plain.alpha_dist.any()
+    with pytest.raises(ValueError, match="disturbance_tau"):
+        LeeEkfController(env.cfg.quadrotor, policy_layout(env.cfg), 4, "cpu", disturbance_tau=0.0)
+
+
+@pytest.mark.slow
+def test_adaptive_teacher_lands_under_wind_and_mass_error():
+    """Wind drag and a mass error are what the plain controller's model lacks (no integral action): on held-out
+    trials of ``wind_0-8`` and ``mass_0.7-1.3`` the observer's privileged controller lands (nearly) all."""
+    from rl.evaluate import evaluate
+
+    res = evaluate(None, "wind_0-8,mass_0.7-1.3", trials=16, seed=11, controller="lee_ekf:privileged_adaptive",
+                   log=lambda m: None)
+    for name, m in res["scenarios"].items():
+        assert m["safe_landings"] >= 15, (name, m["safe_landings"])
