@@ -56,7 +56,9 @@ def lee_ekf_controller(env, mode: str = "naive", planner_params=None) -> Control
     ``mode="privileged"``: the same controller on the clean, undelayed state (the critic group's first columns; no
     sensor fault reaches it), a teacher or an upper bound rather than a baseline a vehicle could fly.
     ``"adaptive"`` / ``"privileged_adaptive"``: ``gated`` / ``privileged`` with the disturbance observer
-    (:data:`DISTURBANCE_TAU`; wind, mass and thrust errors), the allweather recipe's teacher."""
+    (:data:`DISTURBANCE_TAU`; wind, mass and thrust errors). ``"adaptive_delay"``: ``adaptive`` told each env's true
+    observation delay (:meth:`tasks.landing.LandingEnv.observation_delay`), which it predicts across: a teacher
+    that knows the latency (the allweather recipe's), not a baseline."""
     from uav_warp.control import LeeEkfController
 
     if mode not in LEE_EKF_MODES:
@@ -64,18 +66,20 @@ def lee_ekf_controller(env, mode: str = "naive", planner_params=None) -> Control
     sensors = env.cfg.sensors
     noise = sensors.noise_s if sensors.noise_s_range is None else float(sensors.noise_s_range[1])
     group = "policy"
-    tau = None
-    if mode.endswith("adaptive"):
+    tau, delay = None, {}
+    if mode == "adaptive_delay" and env.max_observation_delay > 0:
+        delay = {"delay": env.observation_delay, "max_delay": env.max_observation_delay}
+    if "adaptive" in mode:
         tau = DISTURBANCE_TAU
         mode = "privileged" if mode == "privileged_adaptive" else "gated"
     if mode == "privileged":
         mode, group, noise = "naive", "critic", 0.0
     return LeeEkfController(env.cfg.quadrotor, env.obs_layouts["policy"], env.num_envs, env.device, mode=mode,
                             dt=env.cfg.sim.dt, noise_ratio=noise, planner_params=planner_params, obs_group=group,
-                            disturbance_tau=tau)
+                            disturbance_tau=tau, **delay)
 
 
-LEE_EKF_MODES = ("naive", "gated", "privileged", "adaptive", "privileged_adaptive")
+LEE_EKF_MODES = ("naive", "gated", "privileged", "adaptive", "privileged_adaptive", "adaptive_delay")
 """Modes of :func:`lee_ekf_controller` (controller names ``lee_ekf:<mode>``)."""
 DISTURBANCE_TAU = 0.5
 """Time constant [s] of the adaptive modes' disturbance observer."""
@@ -91,6 +95,7 @@ CONTROLLERS: dict[str, ControllerFactory] = {
     "lee_ekf:privileged": lambda env, ckpt, device: lee_ekf_controller(env, "privileged"),
     "lee_ekf:adaptive": lambda env, ckpt, device: lee_ekf_controller(env, "adaptive"),
     "lee_ekf:privileged_adaptive": lambda env, ckpt, device: lee_ekf_controller(env, "privileged_adaptive"),
+    "lee_ekf:adaptive_delay": lambda env, ckpt, device: lee_ekf_controller(env, "adaptive_delay"),
 }
 """Controller name -> factory ``(env, checkpoint dict or None, device) -> Controller``."""
 

@@ -11,7 +11,7 @@ as ``uav-warp-train --print_config`` prints it and ``params/config.json`` record
 ==============  ==========================================================================================
 ``robust``      the default: one policy for every sensor fault, soft landings
 ``paper``       the reference paper's MDP stage: paper reward and protocol
-``allweather``  the robust recipe under wind, airframe error and latency too, a privileged adaptive teacher
+``allweather``  the robust recipe under wind, airframe error and latency too, an adaptive delay-aware teacher
 ==============  ==========================================================================================
 
 What each part of a recipe does and why: docs/recipes.md.
@@ -117,11 +117,11 @@ ALLWEATHER_SCENARIO = "robust_dr_wind_0-8_latency_0-80ms"
 ALLWEATHER = dataclasses.replace(
     ROBUST,
     name="allweather",
-    summary="sensor faults + airframe error (mass 0.7-1.3) + wind 0-8 m/s + latency 0-80 ms; the Lee-EKF on the "
-            "true state with a disturbance observer cloned and kept in the loss, validation pick",
+    summary="sensor faults + airframe error (mass 0.7-1.3) + wind 0-8 m/s + latency 0-80 ms; the gated Lee-EKF "
+            "with a disturbance observer, told the delay, cloned and kept in the loss, validation pick",
     scenario=ALLWEATHER_SCENARIO,
     env={"dynamics": {"mass_scale": (0.7, 1.3)}},
-    imitation=dataclasses.replace(ROBUST.imitation, teacher="lee_ekf:privileged_adaptive"),
+    imitation=dataclasses.replace(ROBUST.imitation, teacher="lee_ekf:adaptive_delay"),
     validation=dataclasses.replace(ROBUST.validation, scenarios=(ALLWEATHER_SCENARIO, "mass_0.7-1.3",
                                                                   "latency_0-80ms", "flicker_0.5")),
 )

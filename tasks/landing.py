@@ -594,6 +594,20 @@ class LandingEnv(VecEnv):
     def terminated(self) -> torch.Tensor:
         return self._terminated_t
 
+    def observation_delay(self) -> torch.Tensor:
+        """(N,) int32: how many control steps ago the current ``policy`` observation was measured (the episode's
+        drawn delay, less while fewer steps of the episode are held; zeros without latency). A copy."""
+        if self._delay_ring is None:
+            return torch.zeros(self.num_envs, dtype=torch.int32, device=self.device)
+        k = self._delay_ring.shape[1] - 1
+        delay, count = wp.to_torch(self._obs_delay), wp.to_torch(self._delay_count)
+        return torch.where(count >= k, delay, torch.minimum(delay, count - 1)).clamp_min(0)
+
+    @property
+    def max_observation_delay(self) -> int:
+        """The longest delay :meth:`observation_delay` can return [control steps] (0 without latency)."""
+        return 0 if self._delay_ring is None else self._delay_ring.shape[1] - 1
+
     def drone_state(self) -> dict[str, torch.Tensor]:
         """Current UAV state (copies): ``pose`` (N, 7) position [m] + quaternion xyzw, ``twist`` (N, 6) COM linear
         [m/s] + angular [rad/s] velocity, world frame."""

@@ -26,6 +26,13 @@ measured rates minus those the rigid-body model predicted, integrated with the s
 acceleration ``alpha_dist`` [rad/s^2, body frame] (a centre-of-mass offset, unequal rotors); the model predicts
 with it and the attitude loop subtracts ``J alpha_dist`` from its moment.
 
+With ``delay`` set (a function giving each env's observation delay ``L`` in control steps), the controller knows
+that its observation was measured ``L`` steps ago: attitude and deck filter run at the measurement's time (each
+predict uses the wrench and acceleration the rotors gave ``L`` steps ago, kept in a ring of the last
+``max_delay`` steps), and their estimates are carried forward ``L`` steps with the rotors' last ``L`` wrenches
+before the planner and the Lee controller use them (the usual forward prediction of a flight stack with a known
+sensor delay). ``delay`` returning zeros is the undelayed controller.
+
 The controller keeps an internal copy of the first-order motor model (the same time constants as
 the simulator's rotors) so that its predictions use the thrust the rotors really produce.
 """
@@ -73,13 +80,19 @@ class LeeEkfController:
         disturbance_tau: time constant [s] of the disturbance observer (see the module docstring), in [0.05, 10];
             None: no observer.
         disturbance_limit: largest norm of the estimated disturbance acceleration [m/s^2], in (0, 9.81].
+        delay: ``() -> (N,)`` integer tensor: each env's observation delay [control steps] this step, in
+            [0, max_delay]; None: the observation is taken as current.
+        max_delay: the longest delay ``delay`` returns [control steps] (the depth of the wrench ring).
     """
 
     def __init__(self, quad: QuadrotorParams, layout: ObsLayout, num_envs: int, device: str | torch.device = "cpu",
                  mode: str = "naive", dt: float = 0.01, noise_ratio: float | None = None,
                  gains: LeeGains | None = None, ekf_params: EkfParams | None = None,
                  planner_params: PlannerParams | None = None, obs_group: str = "policy",
-                 disturbance_tau: float | None = None, disturbance_limit: float = 0.5 * GRAVITY):
+                 disturbance_tau: float | None = None, disturbance_limit: float = 0.5 * GRAVITY,
+                 delay=None, max_delay: int = 0):
+        if delay is not None and not (isinstance(max_delay, int) and max_delay >= 1):
+            raise ValueError(f"max_delay must be an integer >= 1 with a delay source (got {max_delay!r})")
         if disturbance_tau is not None and not (isinstance(disturbance_tau, (int, float))
                                                 and 0.05 <= disturbance_tau <= 10.0):
             raise ValueError(f"disturbance_tau must be in [0.05, 10] s or None (got {disturbance_tau!r})")
@@ -126,6 +139,17 @@ class LeeEkfController:
         """Estimated disturbance acceleration [m/s^2, world frame] (zero without the observer)."""
         self.alpha_dist = torch.zeros(n, 3, dtype=f32, device=dev)
         """Estimated disturbance angular acceleration [rad/s^2, body frame] (zero without the observer)."""
+        self.delay = delay
+        self.max_delay = int(max_delay) if delay is not None else 0
+        k = self.max_delay + 1
+        self._wrench_ring = torch.zeros(n, k, 4, dtype=f32, device=dev)
+        """Mean wrench of the last steps (index j: the step that ended j steps ago), with a delay source."""
+        self._accel_ring = torch.zeros(n, k, 3, dtype=f32, device=dev)
+        """World acceleration [m/s^2] the rotors gave over the same steps (without ``a_dist``)."""
+        self.q_now = self.q
+        self.omega_now = self.omega
+        """Attitude and rates carried forward to the current step (= ``q``, ``omega`` without a delay)."""
+        self._v_now = torch.zeros(n, 3, dtype=f32, device=dev)
         self._q_identity = torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=f32, device=dev)
         self._hover_wrench = torch.tensor([4.0 * quad.hover_thrust, 0.0, 0.0, 0.0], dtype=f32, device=dev)
         self.reset()
@@ -150,6 +174,12 @@ class LeeEkfController:
         self.held.reset(mask)
         self.a_dist = torch.where(m, torch.zeros_like(self.a_dist), self.a_dist)
         self.alpha_dist = torch.where(m, torch.zeros_like(self.alpha_dist), self.alpha_dist)
+        if self.delay is not None:
+            self._wrench_ring = torch.where(m[:, :, None], self._hover_wrench, self._wrench_ring)
+            self._accel_ring = torch.where(m[:, :, None], torch.zeros_like(self._accel_ring), self._accel_ring)
+            self.q_now = torch.where(m, self.q, self.q_now)
+            self.omega_now = torch.where(m, self.omega, self.omega_now)
+            self._v_now = torch.where(m, torch.zeros_like(self._v_now), self._v_now)
 
     def __call__(self, obs) -> torch.Tensor:
         """``act`` on a TensorDict (its :attr:`obs_group`, as the evaluator passes it) or on the tensor."""
@@ -167,6 +197,8 @@ class LeeEkfController:
         w = L.unscale(o, "ang_vel")
         q = quat_normalize(L.unscale(o, "quat"))
         empty = (o == 0).all(1)
+        if self.delay is not None:
+            return self._act_delayed(d, v, w, q, empty)
 
         # own attitude: measurement, or (gated, dropped frame) the rigid body driven by the applied moment
         R_prev = quat_to_rotmat(self.q)
@@ -191,36 +223,89 @@ class LeeEkfController:
         if self.disturbance_gain > 0.0:
             self._observe_disturbance(vu - v_pred, was_valid & valid)
 
-        # plan and control (relative coordinates: the UAV sits at -r from the target)
+        return self._control(r, vp, vu, valid, R, self.omega)
+
+    def _control(self, r, vp, vu, valid, R, omega) -> torch.Tensor:
+        """Plan and control from the current estimates (relative coordinates: the UAV sits at -r from the target);
+        advances the motor model and returns the actions."""
         p_d, v_d, a_d = self.planner.plan(r, vp, vu, valid)
         pos = torch.where(valid[:, None], -r, p_d)
         vel = torch.where(valid[:, None], vu, v_d)
         F = self.lee.force(pos, vel, R, p_d, v_d, a_d - self.a_dist)
-        f, M, _ = self.lee.attitude(F, R, self.omega, yaw_of_rotmat(R))
+        f, M, _ = self.lee.attitude(F, R, omega, yaw_of_rotmat(R))
         T = self.lee.allocate(f, M - self.lee.J * self.alpha_dist)
         T = torch.where((self.planner.phase == LANDED)[:, None], torch.zeros_like(T), T)
 
         self._advance_motors(T)
         return self.lee.thrust_to_action(T)
 
+    def _act_delayed(self, d, v, w, q, empty) -> torch.Tensor:
+        """``act`` for an observation measured ``delay()`` steps ago (see the module docstring)."""
+        n = self.num_envs
+        rows = torch.arange(n, device=self.device)
+        lag = self.delay().to(self.device, torch.long).reshape(n).clamp(0, self.max_delay)
+        # the step that just ended: its wrench, and the world acceleration it gave (current attitude and velocity)
+        self._wrench_ring = torch.cat([self.wrench_applied[:, None], self._wrench_ring[:, :-1]], 1)
+        accel = self._applied_accel(quat_to_rotmat(self.q_now), self._v_now)
+        self._accel_ring = torch.cat([accel[:, None], self._accel_ring[:, :-1]], 1)
+
+        # attitude at the measurement's time: measured, or the rigid body driven by the moment of that time
+        q_pred, w_pred = self._predict_attitude(self._wrench_ring[rows, lag])
+        use = self.ekf.usable(empty)
+        use_q, use_w = use, use
+        if self.mode == "gated":
+            use_q, use_w = self.held.fresh((q, w), use)
+        if self.disturbance_gain > 0.0:
+            self._observe_rotation(w - w_pred, use_w)
+        self.q = torch.where(use_q[:, None], q, q_pred)
+        self.omega = torch.where(use_w[:, None], w, w_pred)
+
+        # deck filter at the measurement's time
+        was_valid = self.ekf.initialized
+        self.ekf.predict(self._accel_ring[rows, lag] + self.a_dist)
+        v_pred = self.ekf.v_uav
+        self.ekf.update(d, v, empty)
+        valid = self.ekf.initialized
+        if self.disturbance_gain > 0.0:
+            self._observe_disturbance(self.ekf.v_uav - v_pred, was_valid & valid)
+
+        # carried forward over the delay with the rotors' wrenches since then
+        r, vp, vu = self.ekf.r, self.ekf.v_platform, self.ekf.v_uav
+        qn, wn = self.q, self.omega
+        dt = self.dt
+        for k in range(1, self.max_delay + 1):
+            on = (lag >= k)[:, None]
+            j = (lag - k).clamp_min(0)
+            a = self._accel_ring[rows, j] + self.a_dist
+            r = torch.where(on, r + dt * (vp - vu) - 0.5 * dt * dt * a, r)
+            vu = torch.where(on, vu + dt * a, vu)
+            q2, w2 = self._step_attitude(qn, wn, self._wrench_ring[rows, j])
+            qn, wn = torch.where(on, q2, qn), torch.where(on, w2, wn)
+        self.q_now, self.omega_now, self._v_now = qn, wn, torch.where(valid[:, None], vu, self._v_now)
+        return self._control(r, vp, vu, valid, quat_to_rotmat(qn), wn)
+
     # -- internal models ------------------------------------------------------------------------------
 
-    def _predict_attitude(self):
-        """One Euler step of ``J w' = M - w x J w - c w`` and ``q' = q (1, w dt / 2)``."""
-        w = self.omega
-        M = self.wrench_applied[:, 1:]
+    def _predict_attitude(self, wrench: torch.Tensor | None = None):
+        """One step of the rigid body from ``(q, omega)`` with the mean wrench of the last step (or ``wrench``)."""
+        return self._step_attitude(self.q, self.omega, self.wrench_applied if wrench is None else wrench)
+
+    def _step_attitude(self, q: torch.Tensor, w: torch.Tensor, wrench: torch.Tensor):
+        """One Euler step of ``J w' = M - w x J w - c w (+ J alpha_dist)`` and ``q' = q (1, w dt / 2)`` from
+        attitude ``q`` (x, y, z, w) and body rates ``w`` [rad/s] under the wrench's moment ``M`` [N m]."""
+        M = wrench[:, 1:]
         J = self.lee.J
         w_dot = (M - torch.cross(w, J * w, dim=1) - self.quad.drag_angular * w) / J + self.alpha_dist
         w_new = w + self.dt * w_dot
         w_mid = 0.5 * (w + w_new)
         dq = torch.cat([0.5 * self.dt * w_mid, torch.ones_like(w[:, :1])], 1)
-        return quat_normalize(quat_mul(self.q, dq)), w_new
+        return quat_normalize(quat_mul(q, dq)), w_new
 
-    def _applied_accel(self, R: torch.Tensor) -> torch.Tensor:
-        """World acceleration [m/s^2] the applied thrust gave over the last step (attitude ``R``,
-        velocity estimate with the airframe's linear drag)."""
+    def _applied_accel(self, R: torch.Tensor, v: torch.Tensor | None = None) -> torch.Tensor:
+        """World acceleration [m/s^2] the applied thrust gave over the last step (attitude ``R``, velocity ``v``
+        (default: the filter's estimate) with the airframe's linear drag)."""
         f = self.wrench_applied[:, 0:1]
-        v = self.ekf.v_uav
+        v = self.ekf.v_uav if v is None else v
         v_b = torch.einsum("nji,nj->ni", R, v)
         drag = torch.einsum("nij,nj->ni", R, self.lee.drag * v_b)
         a = (R[:, :, 2] * f - drag) / self.quad.mass - GRAVITY * self.lee.e3
