@@ -553,3 +553,31 @@ def test_adaptive_teacher_lands_under_wind_and_mass_error():
                    log=lambda m: None)
     for name, m in res["scenarios"].items():
         assert m["safe_landings"] >= 15, (name, m["safe_landings"])
+
+
+def test_observation_delay_counts_the_steps_behind_the_policy_observation():
+    """``LandingEnv.observation_delay``: the drawn delay (30 ms = 3 control steps) once the episode holds that
+    many steps, fewer before (the delay ring outputs the episode's oldest vector); zeros without latency."""
+    env = make_env("latency_30ms", num_envs=3, device="cpu", seed=0)
+    assert env.max_observation_delay == 3
+    seen = []
+    for _ in range(5):
+        env.step(torch.full((3, 4), env.cfg.quadrotor.hover_action))
+        seen.append(env.observation_delay().tolist())
+    assert seen[-1] == [3, 3, 3] and seen[0][0] < 3
+    plain = make_env("mdp", num_envs=2, device="cpu", seed=0)
+    assert plain.max_observation_delay == 0 and plain.observation_delay().tolist() == [0, 0]
+
+
+@pytest.mark.slow
+def test_the_delay_aware_teacher_lands_where_the_delay_breaks_the_adaptive_controller():
+    """60 ms of observation delay (6 control steps) breaks the adaptive Lee-EKF's loops (it treats a 60 ms old
+    state as current); told the delay, ``lee_ekf:adaptive_delay`` predicts across it and lands safely."""
+    from rl.evaluate import evaluate
+
+    def safe(controller):
+        res = evaluate(None, "latency_60ms", trials=12, seed=11, controller=controller, log=lambda m: None)
+        return res["scenarios"]["latency_60ms"]["safe_landings"]
+
+    assert safe("lee_ekf:adaptive_delay") >= 11
+    assert safe("lee_ekf:adaptive") <= 6
