@@ -121,7 +121,8 @@ ALLWEATHER = dataclasses.replace(
             "with a disturbance observer, told the delay, cloned and kept in the loss, validation pick",
     scenario=ALLWEATHER_SCENARIO,
     env={"dynamics": {"mass_scale": (0.7, 1.3)}},
-    imitation=dataclasses.replace(ROBUST.imitation, teacher="lee_ekf:adaptive_delay"),
+    imitation=dataclasses.replace(ROBUST.imitation, teacher="lee_ekf:adaptive_delay", teacher_join_speed=0.1,
+                                  teacher_join_speed_gain=0.3),
     validation=dataclasses.replace(ROBUST.validation, scenarios=(ALLWEATHER_SCENARIO, "mass_0.7-1.3",
                                                                   "latency_0-80ms", "flicker_0.5")),
 )
