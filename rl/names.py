@@ -9,7 +9,8 @@ CONTROLLER_NAMES = ("policy", "lee_ekf", "lee_ekf:naive", "lee_ekf:gated", "lee_
 """Controllers ``uav-warp-play --controller`` flies: a trained ``policy``, or the Lee-EKF baseline (``lee_ekf`` is
 ``lee_ekf:naive``; ``lee_ekf:privileged`` flies on the clean, undelayed state: a teacher or an upper bound;
 ``:adaptive`` adds a disturbance observer for wind and airframe errors to ``gated``, ``:privileged_adaptive`` to
-``privileged``; ``:adaptive_delay`` is ``:adaptive`` told the true observation delay, a teacher); the keys of :data:`rl.evaluate.CONTROLLERS`, in order."""
+``privileged``; ``:adaptive_delay`` is ``:adaptive`` told the true observation delay, a teacher); the keys of
+:data:`rl.evaluate.CONTROLLERS`, in order."""
 
 METRICS = ("successes", "safe_landings")
 """Counts a checkpoint can be picked by (keys of a scenario's metrics in :func:`rl.evaluate.evaluate`)."""

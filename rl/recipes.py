@@ -193,5 +193,6 @@ def resolved_config(opts) -> dict[str, Any]:
     return json.loads(json.dumps(out, default=str))
 
 
-__all__ = ["ALLWEATHER", "DEFAULT_RECIPE", "PAPER", "RECIPES", "ROBUST", "Recipe", "get_recipe", "merge", "resolve_agent_cfg",
+__all__ = ["ALLWEATHER", "DEFAULT_RECIPE", "PAPER", "RECIPES", "ROBUST", "Recipe", "get_recipe", "merge",
+           "resolve_agent_cfg",
            "resolve_env_cfg", "resolved_config"]

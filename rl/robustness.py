@@ -2,8 +2,8 @@
 observation latency and flicker probability (what ``uav-warp-robustness`` runs and plots).
 
 Every point is :func:`rl.evaluate.evaluate` on one scenario of :data:`tasks.names.ROBUSTNESS_SCENARIOS`
-(``wind_<v>``, ``mass_<m>``, ``latency_<ms>ms``, ``flicker_<p>``; clean sensors otherwise): ``trials`` held-out trials of trial seed
-``seed``, the same trials for every controller.
+(``wind_<v>``, ``mass_<m>``, ``latency_<ms>ms``, ``flicker_<p>``; clean sensors otherwise): ``trials`` held-out trials
+of trial seed ``seed``, the same trials for every controller.
 """
 
 from __future__ import annotations
@@ -136,4 +136,5 @@ def plot(result: dict[str, Any], path: str) -> str:
     return save_figure(fig, path)
 
 
-__all__ = ["LEE_EKF_BASELINES", "SWEEPS", "markdown", "merge", "parse_controllers", "plot", "run_robustness", "sweep_value"]
+__all__ = ["LEE_EKF_BASELINES", "SWEEPS", "markdown", "merge", "parse_controllers", "plot", "run_robustness",
+           "sweep_value"]

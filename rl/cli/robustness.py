@@ -21,7 +21,8 @@ from uav_warp.atomic import write_text
 
 
 def build_parser() -> CliParser:
-    p = CliParser(prog="uav-warp-robustness", description="Success and safe landings versus wind, mass, latency and flicker.")
+    p = CliParser(prog="uav-warp-robustness",
+                  description="Success and safe landings versus wind, mass, latency and flicker.")
     p.add_argument("--policy", action="append", default=[], metavar="LABEL=CHECKPOINT",
                    help="a policy to evaluate (repeatable)")
     p.add_argument("--lee_ekf", action="append", default=[], metavar="MODE",
