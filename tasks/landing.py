@@ -597,9 +597,9 @@ class LandingEnv(VecEnv):
     def observation_delay(self) -> torch.Tensor:
         """(N,) int32: how many control steps ago the current ``policy`` observation was measured (the episode's
         drawn delay, less while fewer steps of the episode are held; zeros without latency). A copy."""
-        if self._delay_ring is None:
+        k = self.max_observation_delay
+        if k == 0:
             return torch.zeros(self.num_envs, dtype=torch.int32, device=self.device)
-        k = self._delay_ring.shape[1] - 1
         delay, count = wp.to_torch(self._obs_delay), wp.to_torch(self._delay_count)
         return torch.where(count >= k, delay, torch.minimum(delay, count - 1)).clamp_min(0)
 
@@ -707,7 +707,7 @@ class LandingEnv(VecEnv):
             if (getattr(old.sensors, name) is None) != (getattr(cfg.sensors, name) is None):
                 raise ValueError(f"sensors.{name}: stays {'unset' if getattr(old.sensors, name) is None else 'a range'}"
                                  " while the env runs")
-        dt, built = cfg.sim.dt, self._delay_ring.shape[1] - 1 if self._delay_ring is not None else 0
+        dt, built = cfg.sim.dt, self.max_observation_delay
         want = cfg.sensors.max_latency_steps(dt)
         if want > built or (want > 0) != (built > 0):
             span = f"(0, {built * dt * 1e3:g}] ms" if built else "0 ms (the env has no delay buffer)"

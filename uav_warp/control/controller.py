@@ -200,9 +200,17 @@ class LeeEkfController:
         if self.delay is not None:
             return self._act_delayed(d, v, w, q, empty)
 
+        accel = self._applied_accel(quat_to_rotmat(self.q))  # over the last step, from last step's attitude
+        valid = self._measure(d, v, w, q, empty, self.wrench_applied, accel)
+        return self._control(self.ekf.r, self.ekf.v_platform, self.ekf.v_uav, valid, quat_to_rotmat(self.q),
+                             self.omega)
+
+    def _measure(self, d, v, w, q, empty, wrench: torch.Tensor, accel: torch.Tensor) -> torch.Tensor:
+        """Attitude and deck filter at the measurement's time, one step on from the last: predicted with the mean
+        ``wrench`` (N, 4) and world acceleration ``accel`` (N, 3) [m/s^2] the rotors gave over that step, then
+        updated with the observation (the disturbance observer fed on the way); returns the filter's valid mask."""
         # own attitude: measurement, or (gated, dropped frame) the rigid body driven by the applied moment
-        R_prev = quat_to_rotmat(self.q)
-        q_pred, w_pred = self._predict_attitude()
+        q_pred, w_pred = self._step_attitude(self.q, self.omega, wrench)
         use = self.ekf.usable(empty)
         use_q, use_w = use, use
         if self.mode == "gated":  # a held sample is no measurement
@@ -211,19 +219,16 @@ class LeeEkfController:
             self._observe_rotation(w - w_pred, use_w)
         self.q = torch.where(use_q[:, None], q, q_pred)
         self.omega = torch.where(use_w[:, None], w, w_pred)
-        R = quat_to_rotmat(self.q)
 
         # deck filter (and the disturbance observer on its velocity correction)
         was_valid = self.ekf.initialized
-        self.ekf.predict(self._applied_accel(R_prev) + self.a_dist)
+        self.ekf.predict(accel + self.a_dist)
         v_pred = self.ekf.v_uav
         self.ekf.update(d, v, empty)
         valid = self.ekf.initialized
-        r, vp, vu = self.ekf.r, self.ekf.v_platform, self.ekf.v_uav
         if self.disturbance_gain > 0.0:
-            self._observe_disturbance(vu - v_pred, was_valid & valid)
-
-        return self._control(r, vp, vu, valid, R, self.omega)
+            self._observe_disturbance(self.ekf.v_uav - v_pred, was_valid & valid)
+        return valid
 
     def _control(self, r, vp, vu, valid, R, omega) -> torch.Tensor:
         """Plan and control from the current estimates (relative coordinates: the UAV sits at -r from the target);
@@ -249,25 +254,8 @@ class LeeEkfController:
         accel = self._applied_accel(quat_to_rotmat(self.q_now), self._v_now)
         self._accel_ring = torch.cat([accel[:, None], self._accel_ring[:, :-1]], 1)
 
-        # attitude at the measurement's time: measured, or the rigid body driven by the moment of that time
-        q_pred, w_pred = self._predict_attitude(self._wrench_ring[rows, lag])
-        use = self.ekf.usable(empty)
-        use_q, use_w = use, use
-        if self.mode == "gated":
-            use_q, use_w = self.held.fresh((q, w), use)
-        if self.disturbance_gain > 0.0:
-            self._observe_rotation(w - w_pred, use_w)
-        self.q = torch.where(use_q[:, None], q, q_pred)
-        self.omega = torch.where(use_w[:, None], w, w_pred)
-
-        # deck filter at the measurement's time
-        was_valid = self.ekf.initialized
-        self.ekf.predict(self._accel_ring[rows, lag] + self.a_dist)
-        v_pred = self.ekf.v_uav
-        self.ekf.update(d, v, empty)
-        valid = self.ekf.initialized
-        if self.disturbance_gain > 0.0:
-            self._observe_disturbance(self.ekf.v_uav - v_pred, was_valid & valid)
+        # attitude and filter at the measurement's time, driven by the rotors of that time
+        valid = self._measure(d, v, w, q, empty, self._wrench_ring[rows, lag], self._accel_ring[rows, lag])
 
         # carried forward over the delay with the rotors' wrenches since then
         r, vp, vu = self.ekf.r, self.ekf.v_platform, self.ekf.v_uav
@@ -285,10 +273,6 @@ class LeeEkfController:
         return self._control(r, vp, vu, valid, quat_to_rotmat(qn), wn)
 
     # -- internal models ------------------------------------------------------------------------------
-
-    def _predict_attitude(self, wrench: torch.Tensor | None = None):
-        """One step of the rigid body from ``(q, omega)`` with the mean wrench of the last step (or ``wrench``)."""
-        return self._step_attitude(self.q, self.omega, self.wrench_applied if wrench is None else wrench)
 
     def _step_attitude(self, q: torch.Tensor, w: torch.Tensor, wrench: torch.Tensor):
         """One Euler step of ``J w' = M - w x J w - c w (+ J alpha_dist)`` and ``q' = q (1, w dt / 2)`` from
