@@ -60,6 +60,10 @@ class ImitationCfg:
     [1/s], in [0, 10] (> 0: no descent profile; every descent label asks for the UAV's own height, falling at
     ``teacher_join_speed + teacher_join_speed_gain * h`` [m/s], capped at 0.75 m/s, ``h`` its height above the deck
     [m])."""
+    teacher_join_radius: float = 0.0
+    """With ``teacher_join_descent``: the planner's :attr:`~uav_warp.control.planner.PlannerParams.join_radius` [m],
+    in [0, 0.35) (0: the settle radius for the join, the hold radius for the descent's pause, both 0.15 m; wider:
+    a UAV hovering off-centre by up to this much is labelled with a descent that centres on the way down)."""
 
     def validate(self) -> None:
         """``ValueError`` naming the field and its range."""
@@ -90,6 +94,11 @@ class ImitationCfg:
             raise ValueError(f"teacher_join_speed_gain must be in [0, 10] 1/s (got {self.teacher_join_speed_gain!r})")
         if self.teacher_join_speed_gain > 0.0 and not self.teacher_join_speed > 0.0:
             raise ValueError("teacher_join_speed_gain > 0 needs teacher_join_speed > 0 (the speed at the deck)")
+        if isinstance(self.teacher_join_radius, bool) or not (
+                isinstance(self.teacher_join_radius, (int, float)) and 0.0 <= self.teacher_join_radius < 0.35):
+            raise ValueError(f"teacher_join_radius must be in [0, 0.35) m (got {self.teacher_join_radius!r})")
+        if self.teacher_join_radius > 0.0 and not self.teacher_join_descent:
+            raise ValueError("teacher_join_radius > 0 needs teacher_join_descent=true")
         if self.iterations == 0 and not self.rl_coef > 0.0:
             raise ValueError("iterations=0 (no cloning) needs rl_coef > 0, else the teacher is not used")
         if self.action_std is not None and not (isinstance(self.action_std, (int, float))
@@ -104,7 +113,8 @@ class ImitationCfg:
         from uav_warp.control.planner import PlannerParams
 
         return PlannerParams(join_descent=True, join_speed=float(self.teacher_join_speed),
-                             join_speed_gain=float(self.teacher_join_speed_gain))
+                             join_speed_gain=float(self.teacher_join_speed_gain),
+                             join_radius=float(self.teacher_join_radius))
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -122,7 +122,7 @@ ALLWEATHER = dataclasses.replace(
     scenario=ALLWEATHER_SCENARIO,
     env={"dynamics": {"mass_scale": (0.7, 1.3)}},
     imitation=dataclasses.replace(ROBUST.imitation, teacher="lee_ekf:adaptive_delay", teacher_join_speed=0.1,
-                                  teacher_join_speed_gain=0.3),
+                                  teacher_join_speed_gain=0.3, teacher_join_radius=0.3),
     validation=dataclasses.replace(ROBUST.validation, scenarios=(ALLWEATHER_SCENARIO, "mass_0.7-1.3",
                                                                   "latency_0-80ms", "flicker_0.5")),
 )

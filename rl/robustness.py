@@ -63,7 +63,7 @@ def run_robustness(controllers: dict[str, tuple[str, str | None]], sweeps: list[
     result: dict[str, Any] = {"trials": trials, "seed": seed, "device": device, "env_overrides": env_overrides or {},
                               "controllers": {}, "sweeps": {}}
     for label, (controller, ckpt) in controllers.items():
-        result["controllers"][label] = {"controller": controller, "checkpoint": ckpt}
+        result["controllers"][label] = {"controller": controller, "checkpoint": ckpt, "device": device}
         for sweep in sweeps:
             scenarios = list(SWEEPS[sweep][0])
             res = evaluate(ckpt, scenarios, trials=trials, seed=seed, device=device, controller=controller,
@@ -82,7 +82,9 @@ def run_robustness(controllers: dict[str, tuple[str, str | None]], sweeps: list[
 
 
 def merge(results: list[dict[str, Any]]) -> dict[str, Any]:
-    """One result from several runs of the same trials (e.g. one per controller, run in parallel)."""
+    """One result from several runs of the same trials (e.g. one per controller, run in parallel, or on different
+    machines): each controller keeps the device it ran on; the top-level ``device`` is the runs' one device, or
+    ``"mixed"``."""
     first = results[0]
     out = {k: first.get(k) for k in ("trials", "seed", "device", "env_overrides")}
     out["controllers"], out["sweeps"] = {}, {}
@@ -90,7 +92,10 @@ def merge(results: list[dict[str, Any]]) -> dict[str, Any]:
         if (r["trials"], r["seed"], r.get("env_overrides")) != (first["trials"], first["seed"],
                                                                 first.get("env_overrides")):
             raise ValueError("results to merge must have the same trials, seed and env overrides")
-        out["controllers"].update(r["controllers"])
+        for label, c in r["controllers"].items():
+            out["controllers"][label] = {**c, "device": c.get("device", r.get("device"))}
+        if r.get("device") != out["device"]:
+            out["device"] = "mixed"
         for sweep, by_label in r["sweeps"].items():
             out["sweeps"].setdefault(sweep, {}).update(by_label)
     return out

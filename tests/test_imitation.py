@@ -156,6 +156,13 @@ def test_join_descent_reaches_the_teachers_planner_in_cloning_and_labelling():
         imitation_cfg("lee_ekf:gated", teacher_join_descent=True, teacher_join_speed=0.2, teacher_join_speed_gain=20)
     with pytest.raises(ValueError, match="needs teacher_join_speed > 0"):
         imitation_cfg("lee_ekf:gated", teacher_join_descent=True, teacher_join_speed_gain=0.5)
+    wide = imitation_cfg("lee_ekf:gated", teacher_join_descent=True, teacher_join_speed=0.1,
+                         teacher_join_speed_gain=0.3, teacher_join_radius=0.3).planner_params()
+    assert wide.join_radius == 0.3 and gain.join_radius == 0.0
+    with pytest.raises(ValueError, match=r"teacher_join_radius must be in \[0, 0.35\) m"):
+        imitation_cfg("lee_ekf:gated", teacher_join_descent=True, teacher_join_radius=0.5)
+    with pytest.raises(ValueError, match="teacher_join_radius > 0 needs teacher_join_descent"):
+        imitation_cfg("lee_ekf:gated", teacher_join_radius=0.2)
 
 
 def test_rl_coef_schedule():

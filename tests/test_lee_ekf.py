@@ -397,6 +397,34 @@ def test_join_speed_gain_labels_the_descent_by_height_alone():
         PlannerParams(join_max_speed=0.0)
 
 
+def test_join_radius_labels_an_off_centre_hover_with_a_descent():
+    """A UAV hovering 0.25 m off the deck axis under the hover point: with the default radii (0.15 m) the label
+    neither joins the descent nor, once descending, lets it run (a hold above the commit height); with
+    join_radius=0.3 it joins and falls at the speed of its height, centring on the way (p_d on the axis); beyond
+    the radius it still holds, and beyond abort_radius it climbs back."""
+    dt, v0, k = 0.01, 0.1, 0.3
+    valid, vp = torch.ones(3, dtype=torch.bool), torch.zeros(3, 3)
+    pos = torch.tensor([[0.25, 0.0, 0.8], [0.0, 0.25, 0.8], [0.32, 0.0, 0.8]])
+    narrow = LandingPlanner(3, dt, PlannerParams(join_descent=True, join_speed=v0, join_speed_gain=k))
+    wide = LandingPlanner(3, dt, PlannerParams(join_descent=True, join_speed=v0, join_speed_gain=k, join_radius=0.3))
+    for _ in range(5):
+        _, v_n, _ = narrow.plan(-pos, vp, vp, valid)
+        p_w, v_w, _ = wide.plan(-pos, vp, vp, valid)
+    assert narrow.phase.tolist() == [APPROACH] * 3 and torch.equal(v_n, torch.zeros_like(v_n))
+    assert wide.phase.tolist() == [DESCEND, DESCEND, APPROACH]
+    assert torch.allclose(-v_w[:2, 2], torch.full((2,), v0 + k * 0.8))
+    assert torch.equal(p_w[:2, :2], torch.zeros(2, 2)) and float(v_w[2, 2]) == 0.0
+    # joined, then pushed out to 0.32 m (inside abort_radius 0.35): the descent holds; out to 0.4 m: back to the hover
+    out = torch.tensor([[0.32, 0.0, 0.7], [0.0, 0.4, 0.7], [0.32, 0.0, 0.8]])
+    _, v_w, _ = wide.plan(-out, vp, vp, valid)
+    assert float(v_w[0, 2]) == 0.0 and wide.phase.tolist() == [DESCEND, APPROACH, APPROACH]
+    assert int(wide.aborts[1]) == 1
+    with pytest.raises(ValueError, match=r"join_radius must be in \[0, 0.35\) m"):
+        PlannerParams(join_descent=True, join_radius=0.35)
+    with pytest.raises(ValueError, match="join_radius > 0 needs join_descent=True"):
+        PlannerParams(join_radius=0.2)
+
+
 # ---------------------------------------------------------------------------------------------------
 # the whole controller
 

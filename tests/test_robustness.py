@@ -30,10 +30,29 @@ def test_cli_writes_tables_and_curves_and_merges(tmp_path, capsys):
     m = cli.main(["--merge", str(tmp_path / "a" / "robustness.json"), str(tmp_path / "b" / "robustness.json"),
                   "--out", str(tmp_path / "m")])
     assert set(m["sweeps"]["mass"]) == {"lee_ekf_gated", "rpo_full"}
+    assert m["device"] == "cpu" and {c["device"] for c in m["controllers"].values()} == {"cpu"}
     assert json.loads((tmp_path / "m" / "robustness.json").read_text())["sweeps"] == m["sweeps"]
     md = (tmp_path / "m" / "robustness.md").read_text()
     assert "| lee_ekf_gated | rpo_full |" in md and md.count("\n| ") == 10
     assert (tmp_path / "m" / "robustness.png").stat().st_size > 10_000
+
+
+def test_merge_keeps_each_controllers_device():
+    from rl.robustness import merge
+
+    def run(label, device):
+        return {"trials": 100, "seed": 1, "device": device, "env_overrides": {},
+                "controllers": {label: {"controller": "policy", "checkpoint": f"{label}.pt", "device": device}},
+                "sweeps": {"wind": {label: [{"x": 0}]}}}
+
+    m = merge([run("a", "cpu"), run("b", "cuda:0")])
+    assert m["device"] == "mixed" and m["controllers"]["a"]["device"] == "cpu"
+    assert m["controllers"]["b"]["device"] == "cuda:0" and set(m["sweeps"]["wind"]) == {"a", "b"}
+    old = run("c", "cpu")
+    del old["controllers"]["c"]["device"]  # a file written before controllers carried their device
+    assert merge([old])["controllers"]["c"]["device"] == "cpu"
+    with pytest.raises(ValueError, match="same trials, seed"):
+        merge([run("a", "cpu"), {**run("b", "cpu"), "seed": 2}])
 
 
 @pytest.mark.parametrize("argv, option", [

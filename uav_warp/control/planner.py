@@ -96,6 +96,12 @@ class PlannerParams:
     profile's height; the speed still pauses (0) while the UAV is off-centre above ``commit_height``."""
     join_max_speed: float = 0.75
     """With ``join_speed_gain``: the descent speed's cap [m/s] (the full profile's peak is ~0.75 m/s)."""
+    join_radius: float = 0.0
+    """With ``join_descent``: the horizontal error [m] within which a UAV under the hover point joins the descent
+    and (with ``join_speed_gain``) within which its descent speed runs above ``commit_height``; 0: ``settle_radius``
+    for the join and ``hold_radius`` for the pause. A wider radius labels a UAV that hovers slightly off-centre (a
+    steady offset under wind and latency) with a descent that centres on the way down, not with a hold; in
+    [0, ``abort_radius``)."""
 
     def __post_init__(self):
         for name, lo, hi, unit in (("join_speed", 0.0, 5.0, "m/s"), ("join_speed_gain", 0.0, 10.0, "1/s"),
@@ -105,6 +111,11 @@ class PlannerParams:
                 raise ValueError(f"{name} must be in [{lo:g}, {hi:g}] {unit} (got {v!r})")
         if self.join_speed_gain > 0.0 and not (self.join_descent and self.join_speed > 0.0):
             raise ValueError("join_speed_gain > 0 needs join_descent=True and join_speed > 0 (the speed at the deck)")
+        r = self.join_radius
+        if isinstance(r, bool) or not (isinstance(r, (int, float)) and 0.0 <= r < self.abort_radius):
+            raise ValueError(f"join_radius must be in [0, {self.abort_radius:g}) m, below abort_radius (got {r!r})")
+        if r > 0.0 and not self.join_descent:
+            raise ValueError("join_radius > 0 needs join_descent=True")
 
     @property
     def speed_by_height(self) -> bool:
@@ -213,7 +224,8 @@ class LandingPlanner:
         z_start = torch.where(start, torch.full_like(self.z_start, p.hover_height), self.z_start)
         t_descent = torch.where(start, torch.full_like(self.t_descent, p.descent_time), self.t_descent)
         if p.join_descent:  # already under the hover point and on the axis: descend from here
-            join = (phase == APPROACH) & (e_xy < p.settle_radius) & (pos[:, 2] < p.hover_height - p.settle_height_tol)
+            join_radius = p.join_radius if p.join_radius > 0.0 else p.settle_radius
+            join = (phase == APPROACH) & (e_xy < join_radius) & (pos[:, 2] < p.hover_height - p.settle_height_tol)
             phase = torch.where(join, torch.full_like(phase, DESCEND), phase)
             if p.speed_by_height:  # no profile or clock to set: the descent speed follows the height (below)
                 pass
@@ -233,7 +245,8 @@ class LandingPlanner:
         phase = torch.where(abort, torch.full_like(phase, APPROACH), phase)
         self.aborts = self.aborts + abort.int()
         descending = phase == DESCEND
-        run = descending & ((e_xy < p.hold_radius) | (z_d <= p.commit_height))
+        hold_radius = p.join_radius if (p.join_radius > 0.0 and p.speed_by_height) else p.hold_radius
+        run = descending & ((e_xy < hold_radius) | (z_d <= p.commit_height))
         tau = torch.where(run & ~start, torch.minimum(tau + dt, t_descent), tau)
 
         # touchdown
