@@ -85,8 +85,17 @@ def table_rows(scenario: str) -> list[str]:
     return list(TABLE2_ROWS) if scenario == ROBUST_SCENARIO else [scenario]
 
 
+def in_tables(scenario: str) -> bool:
+    """Whether a policy trained on ``scenario`` fills table cells: a Table-2 or ablation row, or ``robust``. Others
+    (e.g. ``allweather``'s ``robust_dr_wind_0-8_latency_0-80ms``) are reported by their own docs, not the tables."""
+    return scenario == ROBUST_SCENARIO or scenario in TABLE2_ROWS or scenario in ABLATION_ROWS
+
+
 def budget_cells(s: dict) -> list[tuple[str, str]]:
-    """The ``(column, row)`` cells a training record's policy fills (:func:`table_column`, :func:`table_rows`)."""
+    """The ``(column, row)`` cells a training record's policy fills (:func:`table_column`, :func:`table_rows`);
+    none outside the tables (:func:`in_tables`)."""
+    if not in_tables(s["scenario"]):
+        return []
     col = table_column(s["algo"], s["scenario"])
     return [(col, r) for r in table_rows(s["scenario"])]
 

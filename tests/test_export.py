@@ -19,18 +19,31 @@ from tasks import make_env
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-@pytest.fixture(scope="module")
-def exported(tmp_path_factory):
-    out = tmp_path_factory.mktemp("export")
-    cli.main(["--checkpoint", os.path.join(ROOT, "checkpoints", "rpo_full_flicker_0.3.pt"), "--out", str(out)])
+def _export(tmp_path_factory, name):
+    out = tmp_path_factory.mktemp(f"export_{name}")
+    cli.main(["--checkpoint", os.path.join(ROOT, "checkpoints", f"{name}.pt"), "--out", str(out)])
     return out
 
 
-def _record(steps=200, seed=4):
-    """Observations of one env over ``steps`` steps flown by the torch policy, and its actions."""
-    ckpt = load_checkpoint(os.path.join(ROOT, "checkpoints", "rpo_full_flicker_0.3.pt"))
-    env = make_env("flicker_0.3", num_envs=1, device="cpu", seed=seed, trajectory_set="heldout", heldout_seed=seed,
-                   episode_length_s=1.0)  # episodes end inside the window: the state is reset on done
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    return _export(tmp_path_factory, "rpo_full_flicker_0.3")
+
+
+@pytest.fixture(scope="module")
+def exported_allweather(tmp_path_factory):
+    return _export(tmp_path_factory, "rpo_full_allweather")
+
+
+def _record(steps=200, seed=4, name="rpo_full_flicker_0.3", scenario="flicker_0.3"):
+    """Observations of one env over ``steps`` steps flown by the torch policy of ``checkpoints/<name>.pt`` on
+    ``scenario``, and its actions."""
+    from rl.evaluate import stored_env_overrides
+
+    ckpt = load_checkpoint(os.path.join(ROOT, "checkpoints", f"{name}.pt"))
+    overrides = stored_env_overrides(ckpt["env_cfg"], {"episode_length_s": 1.0}, lambda _: None)
+    env = make_env(scenario, num_envs=1, device="cpu", seed=seed, trajectory_set="heldout", heldout_seed=seed,
+                   **overrides)  # episodes end inside the window: the state is reset on done
     actor = build_actor(ckpt["agent_cfg"], env.get_observations(), 4, "cpu", ckpt["actor_state_dict"])
     obs = env.get_observations()
     actor.reset()
@@ -46,8 +59,13 @@ def _record(steps=200, seed=4):
     return torch.cat(rows), torch.cat(actions), dones
 
 
-def test_onnx_and_torchscript_match_the_torch_policy_over_200_recurrent_steps(exported):
-    obs, ref, dones = _record()
+@pytest.mark.parametrize("name, scenario, folder", [
+    ("rpo_full_flicker_0.3", "flicker_0.3", "exported"),
+    ("rpo_full_allweather", "robust_dr_wind_0-8_latency_0-80ms", "exported_allweather"),
+])
+def test_onnx_and_torchscript_match_the_torch_policy_over_200_recurrent_steps(name, scenario, folder, request):
+    exported = request.getfixturevalue(folder)
+    obs, ref, dones = _record(name=name, scenario=scenario)
     contract = json.loads((exported / "contract.json").read_text())
     shape = [1 if d == "batch" else d for d in contract["recurrent_state"]["shape"]]  # one env at a time
     sess = ort.InferenceSession(str(exported / "policy.onnx"))
@@ -110,6 +128,19 @@ def test_the_envelope_of_a_recipe_states_the_ranges_it_widened():
     assert env["airframe_randomisation"]["mass_scale"] == [0.7, 1.3]
     assert env["latency_ms"] == [0.0, 80.0] and env["wind"]["mean_speed_mps"] == [0.0, 8.0]
     assert env["flicker_probability"] == [0.0, 0.5] and env["sensor_rates_hz"] == [10.0, 100.0]
+
+
+def test_the_allweather_contract_states_its_envelope_and_land_detector(exported_allweather):
+    """The committed allweather policy's contract: every range it was trained on (the recipe's widened mass too),
+    the land detector and the frame it expects."""
+    c = json.loads((exported_allweather / "contract.json").read_text())
+    env = c["training_envelope"]
+    assert env["scenario"] == "robust_dr_wind_0-8_latency_0-80ms"
+    assert env["flicker_probability"] == [0.0, 0.5] and env["noise_ratio"] == [0.0, 0.25]
+    assert env["sensor_rates_hz"] == [10.0, 100.0] and env["latency_ms"] == [0.0, 80.0]
+    assert env["wind"]["mean_speed_mps"] == [0.0, 8.0] and env["airframe_randomisation"]["mass_scale"] == [0.7, 1.3]
+    assert c["landing_detection"] is not None and c["observation"]["obs_frame"] == "heading"
+    assert c["control_rate_hz"] == pytest.approx(100.0)
 
 
 def test_the_contract_states_the_land_detector_a_policy_was_trained_with(tmp_path):

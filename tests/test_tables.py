@@ -170,9 +170,13 @@ def test_the_robust_policy_fills_every_table2_row_and_entries_reevaluate_one_che
     budget = {"device": "cpu", "num_envs": 64, "iterations": 2}
     manifest = {"format": "uav-warp/manifest/1", "checkpoints": {
         "rpo_mdp": {"file": "rpo_mdp.pt", "algo": "rpo", "scenario": "mdp", **budget},
-        "rpo_full_robust": {"file": "rpo_full_robust.pt", "algo": "rpo_full", "scenario": "robust", **budget}}}
+        "rpo_full_robust": {"file": "rpo_full_robust.pt", "algo": "rpo_full", "scenario": "robust", **budget},
+        "rpo_full_allweather": {"file": "rpo_full_allweather.pt", "algo": "rpo_full",
+                                "scenario": "robust_dr_wind_0-8_latency_0-80ms", **budget}}}
     (tmp_path / "m.json").write_text(json.dumps(manifest))
     jobs = {j[0]: j for j in manifest_jobs(manifest, str(tmp_path), lee_ekf=False)}
+    assert "rpo_full_allweather" not in jobs  # no table row: its figures live in its recipe's docs
+    del manifest["checkpoints"]["rpo_full_allweather"]
     assert jobs["rpo_full_robust"][3:] == (list(TABLE2_ROWS), "rpo_full_robust")
     assert jobs["rpo_mdp"][3:] == (["mdp"], "rpo")
     tags = manifest_budgets(manifest)

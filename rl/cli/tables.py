@@ -32,8 +32,8 @@ import sys
 from rl.cli.common import CliParser, resolve_device, run
 from uav_warp.atomic import write_json, write_text
 from rl.tables import (ABLATION_COLUMNS, ROBUST_COLUMNS, TABLE2_COLUMNS, TABLE2_ROWS, load_budgets, load_curves,
-                       load_manifest, load_results, manifest_budgets, plot_curves, plot_scenario_curves, table_column,
-                       table_rows, to_markdown, write_tables)
+                       in_tables, load_manifest, load_results, manifest_budgets, plot_curves, plot_scenario_curves,
+                       table_column, table_rows, to_markdown, write_tables)
 
 COLUMNS = tuple(sorted(set(TABLE2_COLUMNS) | set(ABLATION_COLUMNS) | set(ROBUST_COLUMNS)))
 LEE_EKF_COLUMNS = {"lee_ekf": "lee_ekf:naive", "lee_ekf_gated": "lee_ekf:gated"}
@@ -67,7 +67,7 @@ def manifest_jobs(manifest: dict, base: str, lee_ekf: bool = True) -> list[tuple
     checkpoint on its scenario (the ``robust`` policy on every Table-2 row) and the Lee-EKF on the Table-2 rows."""
     jobs = [(name, "policy", os.path.join(base, e["file"]), table_rows(e["scenario"]),
              table_column(e["algo"], e["scenario"]))
-            for name, e in sorted(manifest["checkpoints"].items())]
+            for name, e in sorted(manifest["checkpoints"].items()) if in_tables(e["scenario"])]
     if lee_ekf:
         jobs += [(col, ctrl, None, list(TABLE2_ROWS), col) for col, ctrl in LEE_EKF_COLUMNS.items()]
     return jobs
