@@ -17,6 +17,8 @@ TensorBoard ``Eval/<scenario>/success_rate``, ``Eval/<scenario>/safe_landing_rat
 * ``train_time_s``: wall time since the start of this process's learning loop (after any behaviour cloning)
   *without* the evaluations' own time — the time a run without them would have taken to get there (rsl_rl's
   console "learning time" of an evaluated iteration includes the evaluation);
+* ``unix_time``: the wall clock (seconds since the epoch) when the evaluation and any ``policy_best.pt`` it
+  wrote were done — the time from a command's start to its pick is this minus the command's start;
 * per scenario every metric ``uav-warp-play`` reports (``play.json``: landings, safe landings, failure modes,
   touchdown speed, ...), and the paper's landings (``successes``) and ``safe_landings`` summed.
 
@@ -116,6 +118,7 @@ class PeriodicEvaluator(UpdateCallback):
                                   self.runner.cfg, policy["env_cfg"], iteration,
                                   infos={"eval": {**self.cfg.to_dict(), "record": record}})
         record["eval_time_s"] = time.perf_counter() - t0
+        record["unix_time"] = time.time()
         self.eval_time_s += record["eval_time_s"]
         self._log(record, best is record)
         return record

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import time
 
 import pytest
 import torch
@@ -69,6 +70,7 @@ def test_each_evaluation_is_what_play_reports_for_that_iteration(evaluated_run):
     assert kept["iter"] == best["iteration"]
     assert _replay(os.path.join(summary["log_dir"], "policy_best.pt")) == json.loads(json.dumps(best["per_scenario"]))
     assert 0.0 < records[0]["train_time_s"] < records[1]["train_time_s"] and ev["eval_time_s"] > 0.0
+    assert records[0]["unix_time"] < records[1]["unix_time"] <= time.time()
     first = next((r for r in records if all(p["success_rate"] >= 0.98 for p in r["per_scenario"].values())), None)
     assert ev["first_reached_iteration"] == (None if first is None else first["iteration"])
 
