@@ -1,15 +1,18 @@
-"""The research harnesses of tools/research/ (not installed): the seed-spread table (``spread.py``) and the
-learning-curve comparison of two groups of runs (``curve_compare.py``) on event files written here."""
+"""The research harnesses of tools/research/ (not installed): the seed-spread table (``spread.py``), the
+learning-curve comparison of two groups of runs (``curve_compare.py``) on event files written here, and the
+mean-against-sampled-actions probe (``action_noise.py``)."""
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 
 import pytest
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "tools", "research"))
+import action_noise  # noqa: E402
 import curve_compare  # noqa: E402
 import spread  # noqa: E402
 
@@ -76,3 +79,33 @@ def test_seed_spread_table(tmp_path):
     md = spread.main(files + ["--out", str(tmp_path / "s.md")])
     assert "| mdp | 95 / 98 / 100 | 90 / 96 / 97 |" in md and "| noise_0.2 | 90 / 91 / 92 | 0 / 1 / 2 |" in md
     assert (tmp_path / "s.md").read_text() == md
+
+
+def test_expected_clipped_action_matches_monte_carlo():
+    import torch
+
+    mu = torch.tensor([-1.0, -0.6, 0.0, 0.3, 0.95, 1.0])
+    std = torch.tensor([0.05, 1.1, 0.5, 2.0, 0.64, 1.0])
+    g = torch.Generator().manual_seed(0)
+    eps = torch.randn(400_000, mu.numel(), generator=g, dtype=torch.float64)
+    mc = (mu.double() + std.double() * eps).clamp(-1.0, 1.0).mean(0)
+    assert torch.allclose(action_noise.expected_clipped(mu, std).double(), mc, atol=5e-3)
+    # a narrow Gaussian inside the limits keeps its mean; one centred on a limit: 1 + std * E[min(eps, 0)]
+    assert abs(action_noise.expected_clipped(torch.tensor(0.2), torch.tensor(1e-3)).item() - 0.2) < 1e-6
+    assert abs(action_noise.expected_clipped(torch.tensor(1.0), torch.tensor(0.5)).item()
+               - (1.0 - 0.5 / math.sqrt(2.0 * math.pi))) < 1e-5
+
+
+@pytest.mark.slow
+def test_action_noise_mean_mode_flies_as_uav_warp_play(tmp_path):
+    """The probe's ``mean`` mode is the controller uav-warp-play evaluates: the same landings on the same trials."""
+    from rl.evaluate import evaluate
+
+    ckpt = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "checkpoints", "rpo_full_mdp.pt")
+    res = action_noise.main(["--checkpoint", ckpt, "--trials", "6", "--seed", "3", "--out", str(tmp_path / "n.json")])
+    play = evaluate(ckpt, ["mdp"], trials=6, seed=3, device="cpu", log=lambda m: None)["scenarios"]["mdp"]
+    assert res["modes"]["mean"]["landed"] == play["successes"]
+    assert res["modes"]["mean"]["safe"] == play["safe_landings"]
+    assert json.loads((tmp_path / "n.json").read_text())["modes"].keys() == set(action_noise.MODES)
+    for r in res["modes"].values():
+        assert 0.0 <= r["mean_beyond_0.9"] <= 1.0 and r["mean_gap_to_clipped_mean"] >= 0.0 and r["std"] > 0.0
