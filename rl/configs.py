@@ -41,6 +41,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import inspect
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -283,6 +284,11 @@ class AgentCfg:
     None (the default): on for a CUDA device where the models allow it (an LSTM or feed-forward actor, a
     feed-forward critic), off on the CPU; true or false forces it. Emitted only when set."""
 
+    std_ceiling: list[tuple[int, float]] | None = None
+    """A ceiling on the actor's action std over the learning iterations, ``[[iteration, max_std], ...]``: none
+    before the first point, linear between points, the last std after it (:mod:`rl.std_ceiling`). None (the
+    default): the distribution's ``std_range`` only. Emitted only when set."""
+
     recurrent_batches_once: bool = True
     """Build a recurrent update's mini-batches once per update rather than once per epoch
     (:mod:`rl.recurrent_batches`): the same tensors in the same order as rsl_rl's generator, without its
@@ -309,6 +315,7 @@ class AgentCfg:
             "recurrent_batches_once": self.recurrent_batches_once,
             **({"graph_update": self.graph_update} if self.graph_update is not None else {}),
             **({"graph_act": self.graph_act} if self.graph_act is not None else {}),
+            **({"std_ceiling": [list(p) for p in self.std_ceiling]} if self.std_ceiling is not None else {}),
         }
 
 
@@ -377,9 +384,37 @@ def make_agent_cfg(algo: str = DEFAULT_ALGO, **overrides: Any) -> dict[str, Any]
     if cfg.algorithm.optimizer not in OPTIMIZERS:
         raise ValueError(f"algorithm.optimizer: expected one of {', '.join(OPTIMIZERS)}, "
                          f"got {cfg.algorithm.optimizer!r}")
+    check_std_ceiling(cfg.std_ceiling)
     out = cfg.to_dict()
     check_class_kwargs(out)
     return out
+
+
+STD_CEILING_OPTION = "std_ceiling"
+"""The option :func:`check_std_ceiling` names (:mod:`rl.std_ceiling`)."""
+
+
+def check_std_ceiling(points) -> None:
+    """``ValueError`` naming :data:`STD_CEILING_OPTION` unless ``points`` (``AgentCfg.std_ceiling``) is None or a
+    non-empty list of ``[iteration, max_std]`` with int iterations >= 0 strictly increasing and finite stds > 0."""
+    if points is None:
+        return
+    if len(points) == 0:
+        raise ValueError(f"{STD_CEILING_OPTION}: expected [[iteration, max_std], ...] with at least one point (or "
+                         "null), got []")
+    last = -1
+    for p in points:
+        if len(p) != 2:
+            raise ValueError(f"{STD_CEILING_OPTION}: each point is [iteration, max_std], got {list(p)!r}")
+        it, std = p
+        if isinstance(it, bool) or not isinstance(it, int) or it < 0:
+            raise ValueError(f"{STD_CEILING_OPTION}: iterations must be ints >= 0, got {it!r}")
+        if it <= last:
+            raise ValueError(f"{STD_CEILING_OPTION}: iterations must be strictly increasing, got "
+                             f"{[q[0] for q in points]}")
+        if isinstance(std, bool) or not isinstance(std, (int, float)) or not math.isfinite(std) or std <= 0.0:
+            raise ValueError(f"{STD_CEILING_OPTION}: max_std must be a finite number > 0, got {std!r}")
+        last = it
 
 
 OPTIMIZERS = ("adam", "adamw", "sgd", "rmsprop")

@@ -37,6 +37,7 @@ from rl.checkpoint import (SMALL_FORMAT, CheckpointError, env_cfg_dict, load_che
                            save_small_checkpoint)
 from rl.algorithm import UpdateCallback, require_extension_points
 from rl.curriculum import add_curriculum, apply_stages_until, check_stages
+from rl.std_ceiling import add_std_ceiling
 from rl.episode_stats import LandingStatsEnv
 from rl.periodic_eval import PeriodicEvaluator
 from rl.recipes import resolved_config
@@ -234,6 +235,8 @@ def train(args: TrainOptions):
         if hasattr(runner.env, "restart_teacher"):  # a TeacherLabelEnv under the stats wrapper
             runner.env.restart_teacher()
         add_imitation(runner.alg, cfg, runner.current_learning_iteration)
+
+    add_std_ceiling(runner.alg, agent_cfg.get("std_ceiling"), runner.current_learning_iteration)
 
     if args.curriculum is not None:
         if dist["is_main"]:
