@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from helpers import tiny_runner, tiny_train
+from rl.checkpoint import read_checkpoint_file
 from rl.configs import make_agent_cfg
 from rl.std_ceiling import StdCeiling, ceiling_at, check_std_ceiling
 
@@ -65,5 +66,5 @@ def test_a_training_run_holds_the_std_under_the_ceiling_from_its_first_point(tmp
     held, held_runner = tiny_train(tmp_path / "held", 4, algo="rpo_full", agent=["std_ceiling=[[2,0.45]]"])
     assert _std(held_runner.alg._raw_actor) <= 0.45 + 1e-6
     assert _std(free_runner.alg._raw_actor) > 0.45
-    stored = torch.load(tmp_path / "held" / "policy_small.pt", weights_only=False)
+    stored = read_checkpoint_file(str(tmp_path / "held" / "policy_small.pt"))
     assert stored["agent_cfg"]["std_ceiling"] == [[2, 0.45]]
