@@ -13,6 +13,7 @@ baseline; ``lee_ekf:gated``: empty frames and chi-square outliers skipped).
 
 from __future__ import annotations
 
+import json
 import os
 from collections.abc import Callable
 from typing import Any
@@ -143,7 +144,6 @@ def stored_env_overrides(stored: dict | None, overrides: dict[str, Any] | None =
 def _normal(value):
     """JSON-like normal form (dataclasses as dicts, tuples as lists) for comparing stored and given values."""
     import dataclasses
-    import json
 
     if dataclasses.is_dataclass(value):
         value = dataclasses.asdict(value)
@@ -170,6 +170,7 @@ def evaluate(
     per_trial: dict[str, list[dict[str, Any]]] | None = None,
     log: Callable[[str], None] = print,
     progress: Callable[[str, int, int], None] | None = None,
+    env_cache: TrialEnvCache | None = None,
 ) -> dict[str, Any]:
     """Evaluate ``controller`` (default: the policy in ``checkpoint``) on each scenario; returns play.json's dict.
 
@@ -183,7 +184,8 @@ def evaluate(
     when several scenarios run); ``plot_dir``: write ``<scenario>_paths.png`` per scenario and, for several
     scenarios, ``success_rates.png``; ``video``: an animation (``.gif``, or ``.mp4`` with ffmpeg) of the first
     ``video_trials`` trials, ``<stem>_<scenario><ext>`` when several scenarios run. ``log`` receives notes on the
-    env configuration, ``progress(scenario, done, total)`` the number of finished trials.
+    env configuration, ``progress(scenario, done, total)`` the number of finished trials. ``env_cache``: keep each
+    scenario's env for the next call with the same settings (:class:`TrialEnvCache`; the same trials, built once).
     """
     if controller not in CONTROLLERS:
         raise ValueError(f"unknown controller {controller!r}; valid: {', '.join(CONTROLLERS)}")
@@ -214,9 +216,10 @@ def evaluate(
         "env_overrides": dict(env_overrides or {}),
     }
     for scenario in scenarios:
-        torch.manual_seed(seed)
-        env = make_env(scenario=scenario, num_envs=trials, device=device, seed=seed, trajectory_set="heldout",
-                       heldout_seed=seed, **overrides)
+        if env_cache is not None:
+            env = env_cache.env(scenario, trials, seed, device, overrides)
+        else:
+            env = trial_env(scenario, trials, seed, device, overrides)
         ctrl = CONTROLLERS[controller](env, ckpt, device)
         observers: list[TrialObserver] = []
         if usd:
@@ -247,6 +250,40 @@ def evaluate(
     return result
 
 
+def trial_env(scenario: str, trials: int, seed: int, device: str, overrides: dict[str, Any]):
+    """The env of one scenario's ``trials`` held-out trials of ``seed`` (torch seeded first, as every evaluation)."""
+    torch.manual_seed(seed)
+    return make_env(scenario=scenario, num_envs=trials, device=device, seed=seed, trajectory_set="heldout",
+                    heldout_seed=seed, **overrides)
+
+
+class TrialEnvCache:
+    """Trial envs kept between evaluations of the same settings (a training run's validations,
+    :mod:`rl.periodic_eval`): each is built once, its state right after construction kept
+    (:meth:`tasks.landing.LandingEnv.state_dict`, a host copy) and restored before every later use, so that every
+    evaluation flies the trials a freshly built env gives, without building the Newton model and capturing the step
+    graph again."""
+
+    def __init__(self) -> None:
+        self._envs: dict[tuple, tuple[Any, dict]] = {}
+
+    def __len__(self) -> int:
+        return len(self._envs)
+
+    def env(self, scenario: str, trials: int, seed: int, device: str, overrides: dict[str, Any]):
+        """The env :func:`trial_env` builds for these settings, in its initial state."""
+        key = (scenario, trials, seed, str(device), json.dumps(overrides, sort_keys=True, default=str))
+        kept = self._envs.get(key)
+        if kept is None:
+            env = trial_env(scenario, trials, seed, device, overrides)
+            self._envs[key] = (env, env.state_dict())
+            return env
+        env, state = kept
+        torch.manual_seed(seed)
+        env.load_state_dict(state)
+        return env
+
+
 def check_video(video: str | None, video_trials: int) -> None:
     """ValueError naming ``--video`` / ``--video_trials`` when the animation path or the trial count is invalid."""
     if video and os.path.splitext(video)[1] not in (".gif", ".mp4"):
@@ -268,5 +305,5 @@ def check_usd(usd: str | None, usd_envs: int) -> None:
         raise ValueError(f"--usd_envs must be >= 1 (got {usd_envs})")
 
 
-__all__ = ["CONTROLLERS", "EVAL_FIELDS", "PolicyController", "check_usd", "check_video", "evaluate",
-           "lee_ekf_controller", "stored_env_overrides"]
+__all__ = ["CONTROLLERS", "EVAL_FIELDS", "PolicyController", "TrialEnvCache", "check_usd", "check_video", "evaluate",
+           "lee_ekf_controller", "stored_env_overrides", "trial_env"]

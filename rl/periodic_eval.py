@@ -7,7 +7,9 @@ published tables use test seeds 1 and 2), exactly as ``uav-warp-play`` evaluates
 (:func:`rl.evaluate.evaluate` on a copy of the weights: deterministic mean action, the run's env configuration,
 ``trials`` envs per scenario, every trial's first episode). Nothing of the training changes: the copy has its own
 recurrent state, the evaluation envs are separate, and torch's random state is restored afterwards, so a run with
-evaluations takes the same training steps as one without.
+evaluations takes the same training steps as one without. The validation envs are built at the first evaluation
+and restored to their initial state for every later one (:class:`rl.evaluate.TrialEnvCache`): every evaluation flies
+the same trials, without building them again.
 
 Per evaluation the run records (``evaluations.json`` in the log dir, the summary's ``evaluation`` entry, and
 TensorBoard ``Eval/<scenario>/success_rate``, ``Eval/<scenario>/safe_landing_rate``, ``Eval/successes``,
@@ -63,6 +65,10 @@ class PeriodicEvaluator(UpdateCallback):
         self.records: list[dict[str, Any]] = self._previous_records(start_iteration)
         self.eval_time_s = 0.0
         self.t_start = time.perf_counter()
+        from rl.evaluate import TrialEnvCache
+
+        self.env_cache = TrialEnvCache()
+        """The validation envs, built at the first evaluation and restored to their initial state for each later one."""
 
     # -- hooking into the run --------------------------------------------------------------------
 
@@ -102,7 +108,7 @@ class PeriodicEvaluator(UpdateCallback):
         device = torch.device(self.runner.device)
         with torch.random.fork_rng(devices=[device] if device.type == "cuda" else []):
             result = evaluate(policy, list(self.cfg.scenarios), trials=self.cfg.trials, seed=self.cfg.seed,
-                              device=str(device), log=lambda msg: None)
+                              device=str(device), log=lambda msg: None, env_cache=self.env_cache)
         per = result["scenarios"]  # per scenario: uav-warp-play's metrics (play.json)
         steps = getattr(self.runner.env, "_steps", 0) * self.env.num_envs
         record = {"iteration": iteration, "env_steps": steps, "train_time_s": train_time,

@@ -103,10 +103,16 @@ ROBUST = Recipe(
                        metric="safe_landings"),
 )
 
+PAPER_STD_CEILING = [[500, 2.0], [700, 0.6]]
+"""The paper recipe's action-std ceiling (``AgentCfg.std_ceiling``): free (the distribution's own 2.0) up to
+iteration 500, then down to 0.6 by iteration 700 and held there; why: docs/recipes/paper.md."""
+
 PAPER = Recipe(
     name="paper",
-    summary="the reference paper's MDP stage: paper reward, clean observations, RPO-LSTM from scratch, "
-            "validation pick",
+    summary="the reference paper's MDP stage: paper reward, clean observations, RPO-LSTM from scratch, the action "
+            "std held <= 0.6 from iteration 700, validation pick",
+    max_iterations=1000,
+    agent={"std_ceiling": PAPER_STD_CEILING},
     validation=EvalCfg(every=50, scenarios=(), metric="successes"),
 )
 
@@ -193,6 +199,5 @@ def resolved_config(opts) -> dict[str, Any]:
     return json.loads(json.dumps(out, default=str))
 
 
-__all__ = ["ALLWEATHER", "DEFAULT_RECIPE", "PAPER", "RECIPES", "ROBUST", "Recipe", "get_recipe", "merge",
-           "resolve_agent_cfg",
-           "resolve_env_cfg", "resolved_config"]
+__all__ = ["ALLWEATHER", "DEFAULT_RECIPE", "PAPER", "PAPER_STD_CEILING", "RECIPES", "ROBUST", "Recipe", "get_recipe",
+           "merge", "resolve_agent_cfg", "resolve_env_cfg", "resolved_config"]

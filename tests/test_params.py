@@ -1,6 +1,7 @@
 """Airframe/platform parameter files and validation; the benchmark tool runs."""
 
 import json
+import os
 from pathlib import Path
 
 import pytest
@@ -57,6 +58,19 @@ def test_benchmark_tool_runs_on_cpu(tmp_path):
     assert row["scenario_step_ms"]["mdp_dr_wind_5_latency_40ms"] > 0
     assert row["scenario_vs_first"]["mdp_dr_wind_5_latency_40ms"] > 0
     assert row["scenario_vs_first"]["mdp + sim.deterministic_contacts=true"] > 0
+
+
+def test_validation_benchmark_times_built_and_kept_envs(tmp_path):
+    from rl.cli.benchmark import main
+
+    out = tmp_path / "validation.json"
+    robust = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "checkpoints",
+                          "rpo_full_robust.pt")
+    res = main(["--validation", robust, "--eval_scenarios", "mdp", "--eval_trials", "2",
+                "--repeats", "1", "--device", "cpu", "--out", str(out)])
+    assert json.loads(out.read_text()) == json.loads(json.dumps(res))
+    assert len(res["fresh_s"]) == len(res["kept_s"]) == 1 and res["fresh_median_s"] > 0 and res["kept_median_s"] > 0
+    assert res["same_results"] is True and res["kept_over_fresh"] > 0 and res["landed"] == {"mdp": 2}
 
 
 @pytest.mark.slow

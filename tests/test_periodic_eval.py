@@ -125,3 +125,26 @@ def test_the_evaluated_iterations_are_the_multiples_from_the_start_and_the_last(
     ev = PeriodicEvaluator.__new__(PeriodicEvaluator)
     ev.cfg, ev.last_iteration = EvalCfg(every=100, start=500, scenarios=("mdp",)), 999
     assert [it for it in range(1000) if ev.due(it)] == [500, 600, 700, 800, 900, 999]
+
+
+@pytest.mark.slow
+def test_kept_validation_envs_fly_the_trials_of_fresh_ones(monkeypatch):
+    """A :class:`rl.evaluate.TrialEnvCache` builds each scenario's env once and restores its initial state for the
+    next evaluation: a second evaluation through the cache (its envs flown to the end by the first) reports what an
+    evaluation on freshly built envs reports, metric for metric and trial for trial."""
+    path = os.path.join(ROOT, "checkpoints", "rpo_full_robust.pt")
+    built = []
+    make = rl_evaluate.make_env
+    monkeypatch.setattr(rl_evaluate, "make_env", lambda **kw: built.append(kw["scenario"]) or make(**kw))
+    kwargs = dict(trials=4, seed=11, device="cpu", log=lambda m: None, env_overrides={"episode_length_s": EPISODE_S})
+    fresh_rows, cached_rows = {}, {}
+    fresh = rl_evaluate.evaluate(path, SCENARIOS, per_trial=fresh_rows, **kwargs)
+    cache = rl_evaluate.TrialEnvCache()
+    rl_evaluate.evaluate(path, SCENARIOS, env_cache=cache, **kwargs)
+    again = rl_evaluate.evaluate(path, SCENARIOS, env_cache=cache, per_trial=cached_rows, **kwargs)
+    assert built == SCENARIOS * 2 and len(cache) == len(SCENARIOS)  # fresh: once each; the cache: once each
+    dump = lambda r: json.dumps(r, sort_keys=True, default=str)  # noqa: E731
+    assert dump(again["scenarios"]) == dump(fresh["scenarios"]) and dump(cached_rows) == dump(fresh_rows)
+    assert sum(m["successes"] for m in fresh["scenarios"].values()) > 0  # trials that land, not idle ones
+    other = rl_evaluate.evaluate(path, SCENARIOS, env_cache=cache, **{**kwargs, "seed": 12})
+    assert len(cache) == 2 * len(SCENARIOS) and dump(other["scenarios"]) != dump(fresh["scenarios"])

@@ -11,6 +11,7 @@ import pytest
 
 from rl import recipes
 from rl.checkpoint import CheckpointError, load_checkpoint, policy_path
+from rl.configs import make_agent_cfg
 from rl.cli import export_policy, play, train
 from tasks import landing
 from tasks.landing import LandingEnvCfg
@@ -50,7 +51,8 @@ def test_the_default_recipe_is_robust_and_print_config_builds_no_env(capsys, mon
 def test_the_paper_recipe_is_the_reference_protocol(capsys, monkeypatch):
     cfg = _printed(["--recipe", "paper"], capsys, monkeypatch)
     assert (cfg["recipe"], cfg["algo"], cfg["scenario"], cfg["task"], cfg["num_envs"], cfg["max_iterations"]) == (
-        "paper", "rpo_full", "mdp", "paper", 4096, 500)
+        "paper", "rpo_full", "mdp", "paper", 4096, 1000)
+    assert cfg["agent"]["std_ceiling"] == [[500, 2.0], [700, 0.6]]
     assert cfg["imitation"] is None and cfg["curriculum"] is None
     assert cfg["validation"]["scenarios"] == ["mdp"] and cfg["validation"]["metric"] == "successes"
     assert cfg["env"]["land_detect"]["enabled"] is False and cfg["env"]["sensors"]["flicker_p"] == 0.0
@@ -69,6 +71,12 @@ def test_options_change_only_their_part_of_the_recipe(capsys, monkeypatch):
     assert cfg["curriculum"]["stages"] == [{"iteration": 7, "env": {"soft_landing": {"rest_bonus": 1}}}]
     assert cfg["validation"]["every"] == 10 and cfg["validation"]["scenarios"] == ["mdp"]
     assert cfg["validation"]["metric"] == "safe_landings"  # not given: the recipe's
+    # repeated lists add up (argparse "extend"), the later value of a key winning
+    twice = _printed(["--recipe", "paper", "--agent", "algorithm.learning_rate=3e-4", "--env", "spawn_radius=2.0",
+                      "--agent", "std_ceiling=null", "algorithm.learning_rate=5e-4", "--env", "sim.solver=mujoco"],
+                     capsys, monkeypatch)
+    assert twice["agent"]["algorithm"]["learning_rate"] == 5e-4 and "std_ceiling" not in twice["agent"]
+    assert twice["env"]["spawn_radius"] == 2.0 and twice["env"]["sim"]["solver"] == "mujoco"
     off = _printed(["--teacher", "none", "--curriculum", "none", "--eval_every", "0"], capsys, monkeypatch)
     assert off["imitation"] is None and off["curriculum"] is None and off["validation"] is None
     assert off["scenario"] == "robust" and off["agent"]["algorithm"]["learning_rate"] == 1e-4
@@ -112,13 +120,23 @@ def _same(a, b):
     return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
 
 
-def test_each_committed_recipe_resolves_to_the_config_in_its_checkpoint():
-    """The manifest's recipe entries: ``train_command`` is the short recipe form, and the recipe with that command's
-    options resolves to the env config (at the kept iteration: the curriculum applied) and the agent config the
-    checkpoint stores, key by key. Keys the stored file lacks (added since) must hold today's defaults; a resumed
-    run stores the iterations left after the resume; rsl_rl's own additions (multi_gpu) are not the recipe's."""
-    entries = {k: e for k, e in json.load(open(MANIFEST))["checkpoints"].items() if "recipe" in e}
-    assert "rpo_full_robust" in entries
+ENTRY_RECORDED_ENV_KEYS = ("obs_frame",)
+"""Env keys a manifest entry records itself where its checkpoint's env config predates them."""
+
+STORED_CLASS_NAMES = {"PPO": "rl.algorithm:LandingPPO"}
+"""Algorithm class names stored before the project's subclass of rsl_rl's PPO (the same update, with the loss-term
+and update-callback extension points) -> today's name."""
+
+
+def test_every_manifest_command_resolves_to_the_config_in_its_checkpoint():
+    """Every manifest entry's ``train_command`` is a recipe command, and that recipe with the command's options
+    resolves to the env config (at the kept iteration: the curriculum applied) and the agent config the checkpoint
+    stores, key by key. Env keys the stored file lacks (added since) hold the entry's recorded value
+    (:data:`ENTRY_RECORDED_ENV_KEYS`) or today's default; agent keys it lacks must be ones the command leaves at the
+    algorithm's default; a resumed run stores the iterations left after the resume; rsl_rl's own additions
+    (multi_gpu) are not the recipe's."""
+    entries = json.load(open(MANIFEST))["checkpoints"]
+    assert "rpo_full_robust" in entries and entries["rpo_full_mdp"]["recipe"] == "paper"
     defaults = _flat(LandingEnvCfg().to_dict())
     for name, e in entries.items():
         argv = e["train_command"].split()
@@ -130,16 +148,24 @@ def test_each_committed_recipe_resolves_to_the_config_in_its_checkpoint():
         env = _flat(recipes.resolve_env_cfg(opts, e["checkpoint_iteration"]).to_dict())
         stored = _flat(ckpt["env_cfg"])
         for key, value in env.items():
-            want = stored[key] if key in stored else defaults[key]
+            if key in stored:
+                want = stored[key]
+            else:
+                want = e[key] if key in ENTRY_RECORDED_ENV_KEYS else defaults[key]
             assert _same(value, want), f"{name}: env {key} resolves to {value!r}, the checkpoint has {want!r}"
         assert set(stored) <= set(env), f"{name}: stored env keys the recipe lacks: {set(stored) - set(env)}"
         agent = _flat(json.loads(json.dumps(recipes.resolve_agent_cfg(opts, recipes.resolve_env_cfg(opts)))))
         if "resumed_at_iteration" in e:
             agent["max_iterations"] = opts.max_iterations - e["resumed_at_iteration"] - 1
         stored = {k: v for k, v in _flat(ckpt["agent_cfg"]).items() if k != "multi_gpu"}
-        assert set(agent) == set(stored), f"{name}: agent keys differ: {set(agent) ^ set(stored)}"
+        if "algorithm.class_name" in stored:
+            stored["algorithm.class_name"] = STORED_CLASS_NAMES.get(stored["algorithm.class_name"],
+                                                                    stored["algorithm.class_name"])
+        assert set(stored) <= set(agent), f"{name}: stored agent keys the recipe lacks: {set(stored) - set(agent)}"
+        base = _flat(json.loads(json.dumps(make_agent_cfg(opts.algo))))
         for key, value in agent.items():
-            assert _same(value, stored[key]), f"{name}: agent {key} resolves to {value!r}, stored {stored[key]!r}"
+            want = stored[key] if key in stored else base.get(key)
+            assert _same(value, want), f"{name}: agent {key} resolves to {value!r}, stored {want!r}"
 
 
 def test_a_run_folder_stands_for_its_validation_pick(tmp_path, capsys):

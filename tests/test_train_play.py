@@ -31,6 +31,7 @@ from rl.checkpoint import SMALL_FORMAT, build_actor, load_checkpoint, read_check
 from rl.episode_stats import LandingStatsEnv
 from rl import evaluate as rl_evaluate
 from rl import selection, training
+from rl.recipes import PAPER
 from rl.cli import common, pick_checkpoint, play, train
 from tasks.evaluation import failure_table, per_trial_rows, trial_metrics, wilson_interval
 
@@ -210,7 +211,7 @@ def test_training_artefacts(trained):
     on_disk = json.load(open(os.path.join(log_dir, "summary.json")))
     assert on_disk == json.loads(json.dumps(summary))
     assert summary["iterations"] == 12 and summary["env_steps"] == 256 * 16 * 12 and not summary["interrupted"]
-    assert summary["agent_overrides"] == {"save_interval": 5} and summary["init_from"] is None
+    assert summary["agent_overrides"] == {**PAPER.agent, "save_interval": 5} and summary["init_from"] is None
     assert summary["obs_frame"] == env_cfg["obs_frame"] == "heading"
     assert summary["steps_per_s"] > 0 and summary["final_window"]["episodes"] > 0
     for key in ("success_rate", "crash_rate", "out_of_range_rate", "time_out_rate"):

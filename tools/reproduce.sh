@@ -6,6 +6,7 @@
 #   NUM_ENVS=64 ITERS=2 FT_ITERS=1 TRIALS=8 SCENARIOS="flicker_0.3" ABLATION=0 bash tools/reproduce.sh  # smoke
 #   ROBUST_ONLY=1 bash tools/reproduce.sh        # only the one-policy recipe (below)
 #
+# The paper protocol without its std ceiling (`--agent std_ceiling=null`; docs/recipes/paper.md).
 # Environment knobs: OUT (default logs/reproduce), NUM_ENVS, ITERS (MDP iterations), FT_ITERS
 # (fine-tuning iterations), TRIALS, SEED (training seed), EVAL_SEED (held-out trial seed), SCENARIOS
 # (POMDP rows; default the nine non-mdp rows of the reference table), ABLATION (1: also the ablation
@@ -44,16 +45,9 @@ TEACHER_ITERS=${TEACHER_ITERS:-500}
 TEACHER_ARGS=${TEACHER_ARGS:-"--teacher lee_ekf:gated --bc action_std=0.05 rl_coef=300 critic_warmup=50 teacher_join_descent=true \
 teacher_join_speed=0.2 teacher_join_speed_gain=0.5 \
 --agent algorithm.learning_rate=1e-4 algorithm.desired_kl=0.002"}
-# ppo on the teacher recipe: its action-std floor (0.3) lowered to the recipe's exploration std; the override joins
-# TEACHER_ARGS's own --agent list, which must end it (a second --agent would replace the first)
-PPO_TEACHER_AGENT=("actor.distribution_cfg.std_range=(0.001, 2.0)")
-agent_tail=${TEACHER_ARGS##*--agent }
-if [ "$agent_tail" = "$TEACHER_ARGS" ]; then
-  PPO_TEACHER_AGENT=(--agent "${PPO_TEACHER_AGENT[@]}")
-elif [ "$ROBUST_TEACHER" = 1 ] && [[ "$agent_tail" == *" --"* ]]; then
-  echo "tools/reproduce.sh: TEACHER_ARGS must end with its --agent list (got: $TEACHER_ARGS)" >&2
-  exit 2
-fi
+# ppo on the teacher recipe: its action-std floor (0.3) lowered to the recipe's exploration std (repeated --agent
+# lists add up)
+PPO_TEACHER_AGENT=(--agent "actor.distribution_cfg.std_range=(0.001, 2.0)")
 BONUS=${BONUS:-800}
 BONUS_ITERS=${BONUS_ITERS:-500}
 CURRICULUM=""
@@ -72,8 +66,8 @@ mkdir -p "$OUT/checkpoints"
 train() {  # algo scenario [--init_from CKPT]
   local algo=$1 scen=$2; shift 2
   local iters=$ITERS; [ "$scen" = mdp ] || iters=$FT_ITERS
-  python tools/train.py --recipe paper --eval_every 0 --num_envs "$NUM_ENVS" --algo "$algo" --scenario "$scen" \
-    --max_iterations "$iters" --seed "$SEED" --device "$DEVICE" --log_dir "$OUT/logs/${algo}_${scen}" "$@"
+  python tools/train.py --recipe paper --eval_every 0 --agent std_ceiling=null --num_envs "$NUM_ENVS" --algo "$algo" \
+    --scenario "$scen" --max_iterations "$iters" --seed "$SEED" --device "$DEVICE" --log_dir "$OUT/logs/${algo}_${scen}" "$@"
   local best=policy_small.pt
   if [ "$scen" != mdp ] && [ "$PICK" -gt 0 ]; then
     python tools/pick_checkpoint.py --log_dir "$OUT/logs/${algo}_${scen}" --scenario "$scen" --trials "$PICK" \
@@ -89,8 +83,8 @@ evaluate() {  # algo scenario
 
 robust() {  # algo seed [name iterations extra train args...]
   local name=${3:-"$1_robust_s$2"} iters=${4:-$ROBUST_ITERS}
-  python tools/train.py --recipe paper --eval_every 0 --num_envs "$NUM_ENVS" --algo "$1" --scenario robust \
-    --task soft_landing \
+  python tools/train.py --recipe paper --eval_every 0 --agent std_ceiling=null --num_envs "$NUM_ENVS" --algo "$1" \
+    --scenario robust --task soft_landing \
     --max_iterations "$iters" --seed "$2" --device "$DEVICE" --log_dir "$OUT/logs/$name" "${@:5}"
   local kept=policy_small.pt
   [ -f "$OUT/logs/$name/policy_best.pt" ] && kept=policy_best.pt  # chosen on validation trials (--eval_every)

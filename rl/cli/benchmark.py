@@ -7,8 +7,10 @@ where a training iteration's time goes.
     uav-warp-benchmark --train --algos ppo,rpo_full --num_envs 4096,16384 --out docs/benchmarks/train_profile.json
     uav-warp-benchmark --train --algos rpo_full --num_envs 4096 --agent fused_optimizer=true   # a speed option
     uav-warp-benchmark --train --algos ppo,rpo_full --num_envs 4096 --graph_update   # eager vs CUDA-graph update
+    uav-warp-benchmark --validation checkpoints/rpo_full_robust.pt   # a run's validation: envs rebuilt vs kept
 
-See :mod:`tasks.benchmark` (simulator) and :mod:`rl.profile` (``--train``) for what is timed.
+See :mod:`tasks.benchmark` (simulator), :mod:`rl.profile` (``--train``) and :mod:`rl.validation_time`
+(``--validation``) for what is timed.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ def build_parser() -> CliParser:
                          "forward/backward, optimizer, logging) instead of the simulator")
     ap.add_argument("--algos", default="ppo,rpo_full",
                     help="with --train: comma-separated algos (default ppo,rpo_full)")
-    ap.add_argument("--agent", nargs="+", default=[], metavar="KEY=VALUE",
+    ap.add_argument("--agent", nargs="+", action="extend", default=[], metavar="KEY=VALUE",
                     help="with --train: agent config overrides (dotted keys, as uav-warp-train --agent), e.g. the "
                          "speed options --agent fused_optimizer=true torch_compile_mode=default")
     ap.add_argument("--graph_update", action="store_true",
@@ -39,6 +41,13 @@ def build_parser() -> CliParser:
     ap.add_argument("--iterations", type=int, default=3,
                     help="with --train: timed iterations after one warm-up iteration; the median is reported "
                          "(default 3)")
+    ap.add_argument("--validation", default=None, metavar="CHECKPOINT",
+                    help="time one validation of this policy as a training run makes it (--eval_trials trials of each "
+                         "of --eval_scenarios, seed 11), with its envs built every time and kept between evaluations "
+                         "(rl.validation_time), --repeats times each")
+    ap.add_argument("--eval_scenarios", default="mdp,flicker_0.3,flicker_0.5,noise_0.2",
+                    help="with --validation: comma-separated scenarios (default: the robust recipe's)")
+    ap.add_argument("--eval_trials", type=int, default=100, help="with --validation: trials per scenario (default 100)")
     ap.add_argument("--steps", type=int, default=200, help="control steps per timed run (default 200)")
     ap.add_argument("--warmup", type=int, default=20, help="untimed steps first (default 20)")
     ap.add_argument("--repeats", type=int, default=3, help="timed runs; the median is reported (default 3)")
@@ -46,7 +55,7 @@ def build_parser() -> CliParser:
     ap.add_argument("--scenarios", default="mdp",
                     help="comma-separated scenarios; the env step of each after the first is also timed and compared "
                          "with the first (default mdp)")
-    ap.add_argument("--compare_env", nargs="+", default=[], metavar="KEY=VALUE",
+    ap.add_argument("--compare_env", nargs="+", action="extend", default=[], metavar="KEY=VALUE",
                     help="also time the first scenario with these env overrides (LandingEnvCfg fields, dotted for "
                          "nested ones), alternately with it, e.g. --compare_env sim.deterministic_contacts=true")
     ap.add_output("--out", kind="file", default=None, help="write the results as JSON here")
@@ -74,6 +83,10 @@ def main(argv=None) -> dict:
     compare = _compare(ap, args.compare_env, scenarios[0])
     if args.agent and not args.train:
         ap.error("--agent applies to --train only")
+    if args.validation is not None:
+        if args.train or compare:
+            ap.error("--validation times evaluations; --train and --compare_env do not apply to it")
+        return _validation(ap, args, device, argv)
     if args.train:
         if compare:
             ap.error("--compare_env times the env step; it does not apply to --train")
@@ -101,6 +114,37 @@ def _compare(ap, items: list[str], scenario: str) -> tuple[str, dict] | None:
 
     overrides = check_env_overrides(parse_overrides(items, "--compare_env", ap), "--compare_env", ap)
     return f"{scenario} + {' '.join(items)}", overrides
+
+
+def _validation(ap, args, device, argv) -> dict:
+    from rl.checkpoint import CheckpointError, load_checkpoint
+    from rl.validation_time import time_validation
+    from tasks.benchmark import device_name
+
+    if args.repeats < 1:
+        ap.error(f"--repeats must be >= 1 (got {args.repeats})")
+    if args.eval_trials < 1:
+        ap.error(f"--eval_trials must be >= 1 (got {args.eval_trials})")
+    from tasks.scenarios import expand_scenarios
+
+    try:
+        scenarios = expand_scenarios(args.eval_scenarios)
+    except ValueError as e:
+        ap.error(f"--eval_scenarios: {e}")
+    try:
+        load_checkpoint(args.validation)
+    except CheckpointError as e:
+        ap.error(f"--validation: {e}")
+    result = time_validation(args.validation, scenarios, trials=args.eval_trials, device=str(device),
+                             repeats=args.repeats, log=lambda m: print(m, flush=True))
+    result.update(device=device_name(device),
+                  command="uav-warp-benchmark " + " ".join(argv if argv is not None else sys.argv[1:]))
+    print(f"\ndevice: {result['device']}: one validation ({len(scenarios)} x {args.eval_trials} trials) "
+          f"{result['fresh_median_s']:.2f} s with its envs built, {result['kept_median_s']:.2f} s with them kept "
+          f"(x{result['kept_over_fresh']:.2f}; same results: {result['same_results']})")
+    if args.out:
+        write_text(args.out, json.dumps(result, indent=2))
+    return result
 
 
 def _train_profile(ap, args, counts, device, argv) -> dict:

@@ -39,7 +39,7 @@ def build_parser() -> CliParser:
     p.add_output("--out", default=None, help="output dir (default <checkpoint dir or run folder>/play)")
     p.add_argument("--episode_length_s", type=float, default=None,
                    help="episode limit in s (default: the checkpoint's, else 20)")
-    p.add_argument("--env", nargs="+", default=[], metavar="KEY=VALUE",
+    p.add_argument("--env", nargs="+", action="extend", default=[], metavar="KEY=VALUE",
                    help="env overrides of the evaluation envs (LandingEnvCfg fields, dotted for nested ones), e.g. "
                         "--env obs_frame=world sim.solver=mujoco")
     p.add_output("--usd", kind="file", default=None, help="record the first trials to this USD stage (.usdc, or .usda)")

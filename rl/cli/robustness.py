@@ -31,7 +31,7 @@ def build_parser() -> CliParser:
     p.add_argument("--trials", type=int, default=100, help="held-out trials per point (default 100)")
     p.add_argument("--seed", type=int, default=1, help="trial seed (default 1)")
     p.add_argument("--device", default="auto", help="cpu, cuda[:i] or auto (default)")
-    p.add_argument("--env", nargs="+", default=[], metavar="KEY=VALUE",
+    p.add_argument("--env", nargs="+", action="extend", default=[], metavar="KEY=VALUE",
                    help="env overrides for every point (not the fields the sweep sets), e.g. episode_length_s=10")
     p.add_output("--out", required=True, help="output folder")
     p.add_argument("--merge", nargs="+", default=None, metavar="JSON",

@@ -5,7 +5,8 @@ Examples::
     uav-warp-train                                          # the default recipe (robust), 4096 envs
     uav-warp-train --print_config                           # what it would train, as JSON; builds nothing
     uav-warp-train --recipe paper                           # the reference paper's MDP stage
-    uav-warp-train --recipe paper --scenario flicker_0.3 --init_from checkpoints/rpo_full_mdp.pt   # a per-row fine-tune
+    uav-warp-train --recipe paper --scenario flicker_0.3 --init_from checkpoints/rpo_full_mdp.pt --max_iterations 500
+                                                            # a per-row fine-tune
     uav-warp-train --recipe paper --algo ppo --num_envs 1024 --max_iterations 200 --run_name baseline
     uav-warp-train --num_envs 1024 --device cpu --max_iterations 300 --eval_start 100   # a shorter robust run
     uav-warp-train --teacher none --curriculum none --eval_every 0   # the robust recipe without its three parts
@@ -74,7 +75,7 @@ def build_parser() -> CliParser:
     p.add_argument("--episode_length_s", type=float, default=None, help="episode limit in s (default: the env's, 20)")
     p.add_argument("--distributed", action="store_true",
                    help="multi-GPU via torchrun: one process and one env batch per GPU, rsl_rl averages gradients")
-    p.add_argument("--env", nargs="+", default=[], metavar="KEY=VALUE",
+    p.add_argument("--env", nargs="+", action="extend", default=[], metavar="KEY=VALUE",
                    help="env overrides on top of the recipe's (LandingEnvCfg fields, dotted for nested ones), e.g. "
                         "--env spawn_radius=2.0 sim.solver=mujoco quadrotor.mass=2.2 (values: JSON / Python literals, "
                         "else strings)")
@@ -82,12 +83,12 @@ def build_parser() -> CliParser:
                    help="clone this controller into the actor before RL (behaviour cloning, rl.imitation) and "
                         "optionally keep imitating it during RL (--bc rl_coef=...): lee_ekf:gated, lee_ekf:naive, "
                         "lee_ekf, or none (default: the recipe's)")
-    p.add_argument("--bc", nargs="+", default=[], metavar="KEY=VALUE",
+    p.add_argument("--bc", nargs="+", action="extend", default=[], metavar="KEY=VALUE",
                    help="teacher settings on top of the recipe's (rl.imitation.ImitationCfg fields), e.g. --bc "
                         "iterations=100 steps_per_iteration=64 epochs=4 learning_rate=1e-3 action_std=0.2 "
                         "critic_warmup=20; rl_coef=10 keeps the teacher's imitation term in the RL loss "
                         "(rl_coef_decay_iterations=N fades it out); iterations=0 skips the cloning")
-    p.add_argument("--agent", nargs="+", default=[], metavar="KEY=VALUE",
+    p.add_argument("--agent", nargs="+", action="extend", default=[], metavar="KEY=VALUE",
                    help="agent config overrides on top of the recipe's (rl.configs.AgentCfg fields, dotted keys), "
                         "e.g. --agent algorithm.learning_rate=3e-4 actor.distribution_cfg.init_std=0.3 "
                         "num_steps_per_env=24")
