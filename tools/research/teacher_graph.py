@@ -1,0 +1,185 @@
+"""The Lee-EKF teacher's per-step calls on static buffers, replayed as CUDA graphs, against the eager teacher.
+
+    python tools/research/teacher_graph.py --num_envs 4096 --steps 300 --device cuda:0 --out teacher_graph.json
+
+The robust recipe keeps its teacher (``lee_ekf:gated`` with the recipe's planner) in the RL loss, so the teacher runs
+on every rollout step (:class:`rl.imitation.TeacherLabelEnv`): ``applied(actions)`` before the env step, then
+``reset(dones)`` and ``act(obs)`` after it. Eagerly that is several hundred small torch ops per step, launch-bound on
+a GPU. :class:`GraphedTeacher` runs the same calls with every tensor of the controller (and of its filter, planner,
+sample-hold detector and Lee controller) at a fixed address: before the first call each tensor attribute gets a
+static slot of its own; after each call the attributes the controller rebound are copied into their slots and
+pointed back at them, inside the captured graph. On CUDA (``rl.graph_update.Graphs``) the first two calls of each
+kind run eagerly on a side stream, the third is captured, later ones replay; on the CPU the same code runs eagerly.
+
+The script flies one env with the teacher's own actions, feeds the same observations, dones and applied actions
+to an eager teacher and to a graphed one, and reports the largest action difference over the steps and the time per
+step of each (the mean over ``--steps`` after ``--warmup`` untimed steps, the device synchronised).
+"""
+
+from __future__ import annotations
+
+import os, sys  # noqa: E401 - run from a checkout: the repository root on the path, so that the packages import
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
+
+import argparse
+import json
+import time
+from typing import Any
+
+import torch
+
+CONTROL_PACKAGE = "uav_warp.control"
+"""Objects of this package inside the controller hold its state (their tensor attributes get static slots)."""
+
+
+def tensor_attributes(controller) -> list[tuple[Any, str]]:
+    """(owner, name) of every tensor attribute of ``controller`` and of the :data:`CONTROL_PACKAGE` objects it
+    holds, recursively."""
+    out, seen, todo = [], set(), [controller]
+    while todo:
+        obj = todo.pop()
+        if id(obj) in seen:
+            continue
+        seen.add(id(obj))
+        for name, value in vars(obj).items():
+            if torch.is_tensor(value):
+                out.append((obj, name))
+            elif type(value).__module__.startswith(CONTROL_PACKAGE) and hasattr(value, "__dict__"):
+                todo.append(value)
+    return out
+
+
+class GraphedTeacher:
+    """``applied`` and ``reset`` + ``act`` of a :class:`uav_warp.control.LeeEkfController` on static buffers (see
+    the module docstring)."""
+
+    def __init__(self, controller, num_actions: int = 4) -> None:
+        from rl.graph_update import Graphs
+
+        self.ctrl = controller
+        self.device = controller.device
+        self.graphs = Graphs(self.device)
+        # one slot per attribute (attributes that share a tensor get one each: the controller rebinds, it does not
+        # write through an alias)
+        self.slots = [(owner, name, getattr(owner, name).clone()) for owner, name in tensor_attributes(controller)]
+        self._bind()
+        n = controller.num_envs
+        self.obs = torch.zeros(n, controller.layout.dim, device=self.device)
+        self.dones = torch.zeros(n, dtype=torch.bool, device=self.device)
+        self.actions_in = torch.zeros(n, num_actions, device=self.device)
+        self.actions_out = torch.zeros(n, num_actions, device=self.device)
+
+    def bound(self) -> bool:
+        """Whether every tensor attribute is its static slot (what a replayed graph reads and writes)."""
+        return all(getattr(owner, name) is slot for owner, name, slot in self.slots)
+
+    def _bind(self) -> None:
+        for owner, name, slot in self.slots:
+            setattr(owner, name, slot)
+
+    def _store(self) -> None:
+        for owner, name, slot in self.slots:
+            value = getattr(owner, name)
+            if value is not slot:
+                slot.copy_(value)
+                setattr(owner, name, slot)
+
+    def _step_applied(self) -> None:
+        self.ctrl.applied(self.actions_in)
+        self._store()
+
+    def _step_reset_act(self) -> None:
+        self.ctrl.reset(self.dones)
+        self.actions_out.copy_(self.ctrl.act(self.obs))
+        self._store()
+
+    def applied(self, actions: torch.Tensor) -> None:
+        self.actions_in.copy_(actions)
+        self.graphs.run("applied", self._step_applied)
+
+    def reset_act(self, dones: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
+        """``reset(dones)`` then ``act(obs)`` (``obs``: the policy observation tensor); the actions (a static
+        buffer: copy it to keep it past the next call)."""
+        self.dones.copy_(dones.bool())
+        self.obs.copy_(obs)
+        self.graphs.run("reset_act", self._step_reset_act)
+        return self.actions_out
+
+
+def _sync(device: torch.device) -> None:
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+
+
+def compare(num_envs: int = 256, steps: int = 100, warmup: int = 10, device: str = "cpu", seed: int = 0,
+            scenario: str = "robust", env_overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Fly ``steps + warmup`` steps of ``scenario`` (the robust recipe's env, ``env_overrides`` on top) with the
+    eager teacher's actions; both teachers see the same inputs. Returns the largest action difference, the episodes
+    that ended, and the seconds per step of each teacher."""
+    from rl.imitation import make_teacher
+    from rl.recipes import ROBUST
+    from tasks import make_env
+
+    dev = torch.device(device)
+    overrides = {**ROBUST.train_options(device=device).env_overrides, **(env_overrides or {})}
+    env = make_env(scenario=scenario, num_envs=num_envs, device=device, seed=seed, **overrides)
+    planner = ROBUST.imitation.planner_params()
+    eager = make_teacher(env, ROBUST.imitation.teacher, planner)
+    graphed = GraphedTeacher(make_teacher(env, ROBUST.imitation.teacher, planner))
+    group = eager.obs_group
+    obs = env.get_observations()[group][:, : eager.layout.dim]
+    dones = torch.ones(num_envs, dtype=torch.bool, device=dev)
+    times = {"eager": 0.0, "graphed": 0.0}
+    worst = 0.0
+    ended = torch.zeros((), dtype=torch.long, device=dev)
+    for k in range(warmup + steps):
+        timed = k >= warmup
+        _sync(dev)
+        t0 = time.perf_counter()
+        eager.reset(dones)
+        a = eager.act(obs)
+        _sync(dev)
+        t1 = time.perf_counter()
+        b = graphed.reset_act(dones, obs).clone()
+        _sync(dev)
+        t2 = time.perf_counter()
+        worst = max(worst, float((a - b).abs().max()))
+        actions = a.float().clamp(-1.0, 1.0)
+        eager.applied(actions)
+        graphed.applied(actions)
+        if timed:
+            times["eager"] += t1 - t0
+            times["graphed"] += t2 - t1
+        out, _, dones, _ = env.step(actions)
+        obs = out[group][:, : eager.layout.dim]
+        dones = dones.bool()
+        ended += dones.sum()
+    per = {k: v / steps for k, v in times.items()}
+    return {"num_envs": num_envs, "steps": steps, "warmup": warmup, "device": str(dev), "scenario": scenario,
+            "teacher": ROBUST.imitation.teacher, "max_abs_action_diff": worst, "episodes_ended": int(ended),
+            "eager_s_per_step": per["eager"], "graphed_s_per_step": per["graphed"],
+            "graphed_over_eager": per["graphed"] / per["eager"] if per["eager"] > 0 else None,
+            "slots": len(graphed.slots), "slots_bound": graphed.bound(), "cuda_graphs": len(graphed.graphs.graphs)}
+
+
+def main(argv=None) -> dict[str, Any]:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--num_envs", type=int, default=4096)
+    ap.add_argument("--steps", type=int, default=300)
+    ap.add_argument("--warmup", type=int, default=10)
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--scenario", default="robust")
+    ap.add_argument("--out", default=None, help="write the result as JSON here")
+    args = ap.parse_args(argv)
+    if args.num_envs < 1 or args.steps < 1 or args.warmup < 0:
+        ap.error("--num_envs and --steps must be >= 1, --warmup >= 0")
+    result = compare(args.num_envs, args.steps, args.warmup, args.device, scenario=args.scenario)
+    print(json.dumps(result, indent=1))
+    if args.out:
+        with open(args.out, "w") as f:
+            json.dump(result, f, indent=1)
+    return result
+
+
+if __name__ == "__main__":
+    main()
