@@ -6,7 +6,8 @@ on held-out trials of a *validation* seed (the published tables use test seed 1;
 keeps the one with the highest score; ties go to the later iteration. The score is the count of ``metric``
 (``successes``, the paper's landings, or ``safe_landings``) summed over the validation scenarios (one, or several
 for a policy meant for all of them). An ``incumbent`` policy competes on the same trials and is kept only when it
-scores strictly more.
+scores strictly more. The trial envs are built for the first candidate and restored to their initial state for the
+others (:class:`rl.evaluate.TrialEnvCache`).
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from rl.checkpoint import load_checkpoint, small_copy
-from rl.evaluate import evaluate
+from rl.evaluate import TrialEnvCache, evaluate
 from rl.names import METRICS
 from uav_warp.atomic import write_json
 
@@ -54,10 +55,11 @@ def pick_checkpoint(log_dir: str | Path, scenario: str | list[str], trials: int 
     log_dir = Path(log_dir)
     paths = dict(candidates(log_dir, every, min_iteration))
     per_scenario: dict[str, dict[str, int]] = {}
+    envs = TrialEnvCache()  # every candidate flies the same trials: the envs are built once
 
     def score(path: str, label: str) -> int:
         res = evaluate(path, scenarios, trials=trials, seed=seed, device=device, env_overrides=env_overrides,
-                       log=lambda msg: None)
+                       log=lambda msg: None, env_cache=envs)
         counts = {s: int(res["scenarios"][s][metric]) for s in scenarios}
         per_scenario[label] = counts
         n = sum(counts.values())

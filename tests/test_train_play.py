@@ -367,7 +367,8 @@ def test_play_writes_valid_json(trained, tmp_path, capsys):
 @pytest.mark.slow
 def test_pick_checkpoint_keeps_the_best_validated_iteration(trained, tmp_path):
     """pick_checkpoint evaluates iterations 5, 10 and the last (11), keeps the most successful (later on ties)
-    as a small checkpoint holding exactly that iteration's actor, and its recorded count reproduces."""
+    as a small checkpoint holding exactly that iteration's actor, and its recorded count reproduces on freshly
+    built envs (the candidates after the first fly the kept envs of the first)."""
     summary, runner, log_dir = trained
     work = tmp_path / "run"
     shutil.copytree(log_dir, work)
@@ -398,7 +399,7 @@ def test_pick_checkpoint_keeps_an_incumbent_that_validates_strictly_better(train
     incumbent = os.path.join(ROOT, "checkpoints", "rpo_mdp.pt")
     calls = []
 
-    def fake_evaluate(path, scenarios, trials, seed, device, env_overrides, log):
+    def fake_evaluate(path, scenarios, trials, seed, device, env_overrides, log, env_cache):
         calls.append((os.path.basename(path), tuple(scenarios), trials, seed))
         return {"scenarios": {scenarios[0]: {"successes": held if path == incumbent else 3}}}
 
@@ -426,7 +427,7 @@ def test_pick_checkpoint_can_sum_safe_landings_over_several_scenarios(trained, t
              11: {"mdp": (7, 6), "flicker_0.5": (5, 1)}}
     calls = []
 
-    def fake_evaluate(path, scenarios, trials, seed, device, env_overrides, log):
+    def fake_evaluate(path, scenarios, trials, seed, device, env_overrides, log, env_cache):
         it = int(os.path.basename(path)[len("model_"):-3])
         calls.append((it, tuple(scenarios)))
         return {"scenarios": {s: {"successes": table[it][s][0], "safe_landings": table[it][s][1]}
