@@ -18,18 +18,15 @@ import statistics
 import time
 from typing import Any
 
-import torch
-
 from rl.evaluate import TrialEnvCache, evaluate
+from tasks.benchmark import sync_device
 
 
-def _timed(run) -> tuple[float, dict]:
-    if torch.cuda.is_available():
-        torch.cuda.synchronize()
+def _timed(run, device: str) -> tuple[float, dict]:
+    sync_device(device)
     t0 = time.perf_counter()
     result = run()
-    if torch.cuda.is_available():
-        torch.cuda.synchronize()
+    sync_device(device)
     return time.perf_counter() - t0, result
 
 
@@ -42,14 +39,14 @@ def time_validation(checkpoint: str, scenarios: list[str], trials: int = 100, se
     cache = TrialEnvCache()
     run = lambda env_cache=None: evaluate(checkpoint, scenarios, trials=trials, seed=seed, device=device,  # noqa: E731
                                           log=lambda m: None, env_cache=env_cache)
-    first_s, first = _timed(lambda: run(cache))  # builds the kept envs (and, on a fresh machine, the kernels)
+    first_s, first = _timed(lambda: run(cache), device)  # builds the kept envs (and, on a fresh machine, the kernels)
     log(f"[validation] first evaluation (builds the kept envs): {first_s:.2f} s")
     times: dict[str, list[float]] = {"fresh": [], "kept": []}
     same = True
     reference = json.dumps(first["scenarios"], sort_keys=True, default=str)
     for _ in range(repeats):
         for mode in ("fresh", "kept"):
-            dt, result = _timed(lambda: run(cache if mode == "kept" else None))
+            dt, result = _timed(lambda: run(cache if mode == "kept" else None), device)
             times[mode].append(round(dt, 3))
             same &= json.dumps(result["scenarios"], sort_keys=True, default=str) == reference
             log(f"[validation] {mode}: {dt:.2f} s")

@@ -68,7 +68,9 @@ def raw_quadrotor_kernel(
     rot[e] = wp.normalize(q)
 
 
-def _sync(device: torch.device) -> None:
+def sync_device(device: torch.device | str) -> None:
+    """Wait for the work queued on ``device`` (a CUDA device; nothing to wait for on the CPU), before a timer reads."""
+    device = torch.device(device)
     if device.type == "cuda":
         torch.cuda.synchronize(device)
 
@@ -77,11 +79,11 @@ def _time(fn, steps: int, repeats: int, device) -> float:
     """Median seconds per call of ``fn`` over ``repeats`` runs of ``steps`` calls."""
     out = []
     for _ in range(repeats):
-        _sync(device)
+        sync_device(device)
         t = time.perf_counter()
         for _ in range(steps):
             fn()
-        _sync(device)
+        sync_device(device)
         out.append((time.perf_counter() - t) / steps)
     return statistics.median(out)
 

@@ -106,11 +106,6 @@ class GraphedTeacher:
         return self.actions_out
 
 
-def _sync(device: torch.device) -> None:
-    if device.type == "cuda":
-        torch.cuda.synchronize(device)
-
-
 def compare(num_envs: int = 256, steps: int = 100, warmup: int = 10, device: str = "cpu", seed: int = 0,
             scenario: str = "robust", env_overrides: dict[str, Any] | None = None) -> dict[str, Any]:
     """Fly ``steps + warmup`` steps of ``scenario`` (the robust recipe's env, ``env_overrides`` on top) with the
@@ -119,6 +114,7 @@ def compare(num_envs: int = 256, steps: int = 100, warmup: int = 10, device: str
     from rl.imitation import make_teacher
     from rl.recipes import ROBUST
     from tasks import make_env
+    from tasks.benchmark import sync_device
 
     dev = torch.device(device)
     overrides = {**ROBUST.train_options(device=device).env_overrides, **(env_overrides or {})}
@@ -134,14 +130,14 @@ def compare(num_envs: int = 256, steps: int = 100, warmup: int = 10, device: str
     ended = torch.zeros((), dtype=torch.long, device=dev)
     for k in range(warmup + steps):
         timed = k >= warmup
-        _sync(dev)
+        sync_device(dev)
         t0 = time.perf_counter()
         eager.reset(dones)
         a = eager.act(obs)
-        _sync(dev)
+        sync_device(dev)
         t1 = time.perf_counter()
         b = graphed.reset_act(dones, obs).clone()
-        _sync(dev)
+        sync_device(dev)
         t2 = time.perf_counter()
         worst = max(worst, float((a - b).abs().max()))
         actions = a.float().clamp(-1.0, 1.0)
