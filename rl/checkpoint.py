@@ -65,20 +65,21 @@ def save_small_checkpoint(
     infos: dict[str, Any] | None = None,
 ) -> str:
     """Write a small checkpoint (CPU tensors, JSON-able configs) and return its path."""
-    return _write_small(path, actor.state_dict(), critic.state_dict(), agent_cfg, env_cfg, iteration, infos)
+    return save_small_state(path, actor.state_dict(), critic.state_dict(), agent_cfg, env_cfg, iteration, infos)
 
 
 def small_copy(checkpoint: dict[str, Any], path: str, infos: dict[str, Any] | None = None) -> str:
     """Write a loaded checkpoint (:func:`load_checkpoint`'s dict, full or small) as a small one at ``path``."""
     if checkpoint["agent_cfg"] is None:
         raise ValueError(f"{checkpoint['path']}: no agent config (params/agent.json) to store in a small checkpoint")
-    return _write_small(path, checkpoint["actor_state_dict"], checkpoint["critic_state_dict"],
+    return save_small_state(path, checkpoint["actor_state_dict"], checkpoint["critic_state_dict"],
                         checkpoint["agent_cfg"], checkpoint["env_cfg"], checkpoint["iter"], infos)
 
 
-def _write_small(path: str, actor_state: dict[str, torch.Tensor], critic_state: dict[str, torch.Tensor],
-                 agent_cfg: dict[str, Any], env_cfg: dict[str, Any] | None, iteration: int,
-                 infos: dict[str, Any] | None) -> str:
+def save_small_state(path: str, actor_state: dict[str, torch.Tensor], critic_state: dict[str, torch.Tensor],
+                     agent_cfg: dict[str, Any], env_cfg: dict[str, Any] | None, iteration: int,
+                     infos: dict[str, Any] | None = None) -> str:
+    """:func:`save_small_checkpoint` from the models' state dicts."""
     payload = {
         "format": SMALL_FORMAT,
         "actor_state_dict": _cpu_state(actor_state),

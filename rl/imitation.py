@@ -53,15 +53,22 @@ observation of the same step. No model reads it (``obs_groups`` name ``policy`` 
 rollout storage keeps it with the other groups, which is how the labels reach the update."""
 
 
-def make_teacher(env, teacher: str, planner: PlannerParams | None = None):
+def make_teacher(env, teacher: str, planner: PlannerParams | None = None, graphed: bool = False):
     """The controller ``teacher`` (a name of :data:`rl.evaluate.CONTROLLERS`, not ``policy``) for ``env``;
-    ``planner`` replaces a Lee-EKF teacher's planner parameters (:meth:`ImitationCfg.planner_params`)."""
+    ``planner`` replaces a Lee-EKF teacher's planner parameters (:meth:`ImitationCfg.planner_params`); ``graphed``:
+    on static buffers, its calls replayed as CUDA graphs on a CUDA device (:class:`rl.teacher_graph.GraphedTeacher`)."""
     from rl.evaluate import CONTROLLERS, lee_ekf_controller
 
     if planner is None:
-        return CONTROLLERS[teacher](env, None, str(env.device))
-    mode = teacher.split(":", 1)[1] if ":" in teacher else "naive"
-    return lee_ekf_controller(env, mode, planner_params=planner)
+        ctrl = CONTROLLERS[teacher](env, None, str(env.device))
+    else:
+        mode = teacher.split(":", 1)[1] if ":" in teacher else "naive"
+        ctrl = lee_ekf_controller(env, mode, planner_params=planner)
+    if graphed:
+        from rl.teacher_graph import GraphedTeacher
+
+        return GraphedTeacher(ctrl)
+    return ctrl
 
 
 def _mask(hidden, keep: torch.Tensor):
@@ -104,7 +111,7 @@ def clone_teacher(actor, env, cfg: ImitationCfg, log: Callable[[str], None] = pr
     recurrent state cleared and its std at ``cfg.action_std``."""
     cfg.validate()
     device = env.device
-    teacher = make_teacher(env, cfg.teacher, cfg.planner_params())
+    teacher = make_teacher(env, cfg.teacher, cfg.planner_params(), cfg.graphed(device))
     optimizer = torch.optim.Adam([p for p in actor.parameters() if p.requires_grad], lr=cfg.learning_rate)
     obs = env.reset()
     teacher.reset()
@@ -213,11 +220,12 @@ class TeacherLabelEnv(VecEnvWrapper):
         env: The raw landing env (the teacher is built on its config).
         teacher: Controller name of :data:`rl.evaluate.CONTROLLERS` (not ``policy``).
         planner: The teacher planner's parameters (:meth:`ImitationCfg.planner_params`; None: its defaults).
+        graphed: Run the teacher on :class:`rl.teacher_graph.GraphedTeacher` (``ImitationCfg.graph_teacher``).
     """
 
-    def __init__(self, env, teacher: str, planner: PlannerParams | None = None) -> None:
+    def __init__(self, env, teacher: str, planner: PlannerParams | None = None, graphed: bool = False) -> None:
         super().__init__(env)
-        self.teacher = make_teacher(env, teacher, planner)
+        self.teacher = make_teacher(env, teacher, planner, graphed)
         self._obs = None  # the last observation, labelled
 
     def _labelled(self, obs):

@@ -11,14 +11,20 @@ evaluations takes the same training steps as one without. The validation envs ar
 and restored to their initial state for every later one (:class:`rl.evaluate.TrialEnvCache`): every evaluation flies
 the same trials, without building them again.
 
+On a CUDA device (``EvalCfg.background``, ``--eval_background``) the evaluations run in a process of their own
+(:class:`rl.eval_worker.EvalWorker`): the learning loop hands over a CPU copy of the weights and goes on, each result
+is recorded (and ``policy_best.pt`` written from the copy) when it comes back, and the run's last iteration waits
+for all of them. The records are the same as in-process evaluations give; only the times differ.
+
 Per evaluation the run records (``evaluations.json`` in the log dir, the summary's ``evaluation`` entry, and
 TensorBoard ``Eval/<scenario>/success_rate``, ``Eval/<scenario>/safe_landing_rate``, ``Eval/successes``,
 ``Eval/safe_landings``):
 
 * ``iteration``, ``env_steps`` (training env steps so far);
 * ``train_time_s``: wall time since the start of this process's learning loop (after any behaviour cloning)
-  *without* the evaluations' own time — the time a run without them would have taken to get there (rsl_rl's
-  console "learning time" of an evaluated iteration includes the evaluation);
+  *without* the time the loop spent on evaluations — the time a run without them would have taken to get there
+  (rsl_rl's console "learning time" of an evaluated iteration includes an in-process evaluation);
+* ``eval_time_s``: the evaluation's own wall time (in the worker, for a background one);
 * ``unix_time``: the wall clock (seconds since the epoch) when the evaluation and any ``policy_best.pt`` it
   wrote were done — the time from a command's start to its pick is this minus the command's start;
 * per scenario every metric ``uav-warp-play`` reports (``play.json``: landings, safe landings, failure modes,
@@ -69,6 +75,14 @@ class PeriodicEvaluator(UpdateCallback):
 
         self.env_cache = TrialEnvCache()
         """The validation envs, built at the first evaluation and restored to their initial state for each later one."""
+        device = torch.device(runner.device)
+        self.background = cfg.background if cfg.background is not None else device.type == "cuda"
+        """Whether the evaluations run in a process of their own (:class:`rl.eval_worker.EvalWorker`)."""
+        self.worker = None
+        self.wait_time_s = 0.0
+        """Time the learning loop spent on evaluations: all of it in the foreground; handing the weights over and
+        waiting for the last results in the background."""
+        self._submitted: dict[int, dict[str, Any]] = {}  # background: iteration -> what its record needs
 
     # -- hooking into the run --------------------------------------------------------------------
 
@@ -77,13 +91,36 @@ class PeriodicEvaluator(UpdateCallback):
         update); starts the clock of ``train_time_s``."""
         require_extension_points(self.runner.alg, "--eval_every")
         self.runner.alg.callbacks.append(self)
+        if self.background and self.worker is None:
+            from rl.eval_worker import EvalWorker
+
+            self.worker = EvalWorker(self.cfg, self.runner.device)  # starts up while the first iterations run
         self.t_start = time.perf_counter()
 
     def on_update_end(self, alg, losses: dict[str, float]) -> None:
         it = self.next_iteration
         self.next_iteration += 1
+        if self.worker is None:
+            if self.due(it):
+                self.evaluate(it)
+            return
+        t0 = time.perf_counter()
         if self.due(it):
-            self.evaluate(it)
+            self.submit(it)
+        self._collect(wait=it == self.last_iteration)  # the run's last iteration waits for every result
+        self.wait_time_s += time.perf_counter() - t0
+
+    def finish(self, wait: bool = True) -> None:
+        """End the run's evaluations: in the background, record the results (``wait``: all submitted; else those
+        already back, as an interrupted run does) and stop the worker. Idempotent."""
+        if self.worker is not None:
+            try:
+                t0 = time.perf_counter()
+                self._collect(wait=wait)
+                self.wait_time_s += time.perf_counter() - t0
+            finally:
+                self.worker.close()
+                self.worker = None
 
     def due(self, iteration: int) -> bool:
         if iteration == self.last_iteration:
@@ -92,41 +129,77 @@ class PeriodicEvaluator(UpdateCallback):
 
     # -- one evaluation --------------------------------------------------------------------------
 
-    def evaluate(self, iteration: int) -> dict[str, Any]:
-        """Evaluate the current actor as iteration ``iteration``'s policy; record, log and keep the best."""
-        from rl.evaluate import evaluate
+    def _policy(self, iteration: int) -> dict[str, Any]:
+        """The current actor as iteration ``iteration``'s policy, in the form :func:`rl.evaluate.evaluate` takes
+        (its state dicts are the live parameters: evaluate copies them, a background submission copies them)."""
         from rl.checkpoint import env_cfg_dict
 
-        t0 = time.perf_counter()
-        train_time = t0 - self.t_start - self.eval_time_s
         alg = self.runner.alg
-        # The evaluation's actor loads (copies) these weights; training does not run while it flies.
-        policy = {"kind": "memory", "path": f"<training iteration {iteration}>",
-                  "actor_state_dict": alg._raw_actor.state_dict(),
-                  "critic_state_dict": alg._raw_critic.state_dict(),
-                  "agent_cfg": self.runner.cfg, "env_cfg": env_cfg_dict(self.env), "iter": iteration}
+        return {"kind": "memory", "path": f"<training iteration {iteration}>",
+                "actor_state_dict": alg._raw_actor.state_dict(),
+                "critic_state_dict": alg._raw_critic.state_dict(),
+                "agent_cfg": self.runner.cfg, "env_cfg": env_cfg_dict(self.env), "iter": iteration}
+
+    def _train_time(self, now: float) -> float:
+        return now - self.t_start - (self.eval_time_s if self.worker is None else self.wait_time_s)
+
+    def _env_steps(self) -> int:
+        return getattr(self.runner.env, "_steps", 0) * self.env.num_envs
+
+    def evaluate(self, iteration: int) -> dict[str, Any]:
+        """Evaluate the current actor as iteration ``iteration``'s policy in this process; record, log and keep
+        the best."""
+        from rl.evaluate import evaluate
+
+        t0 = time.perf_counter()
+        train_time = self._train_time(t0)
+        policy = self._policy(iteration)
         device = torch.device(self.runner.device)
         with torch.random.fork_rng(devices=[device] if device.type == "cuda" else []):
             result = evaluate(policy, list(self.cfg.scenarios), trials=self.cfg.trials, seed=self.cfg.seed,
                               device=str(device), log=lambda msg: None, env_cache=self.env_cache)
+        record = self._record(iteration, result, train_time, self._env_steps(), policy)
+        record["eval_time_s"] = time.perf_counter() - t0
+        record["unix_time"] = time.time()
+        self.eval_time_s += record["eval_time_s"]
+        self._log(record, self.best is record)
+        return record
+
+    def submit(self, iteration: int) -> None:
+        """Hand the current actor to the background worker as iteration ``iteration``'s policy."""
+        from rl.eval_worker import cpu_policy
+
+        policy = cpu_policy(self._policy(iteration))
+        self.worker.submit(iteration, policy)
+        self._submitted[iteration] = {"train_time_s": self._train_time(time.perf_counter()),
+                                      "env_steps": self._env_steps(), "policy": policy}
+
+    def _collect(self, wait: bool) -> None:
+        """Record the background results that are back (``wait``: all that were submitted)."""
+        for iteration, result, seconds in self.worker.results(wait=wait):
+            sub = self._submitted.pop(iteration)
+            record = self._record(iteration, result, sub["train_time_s"], sub["env_steps"], sub["policy"])
+            record["eval_time_s"] = seconds
+            record["unix_time"] = time.time()
+            self.eval_time_s += seconds
+            self._log(record, self.best is record)
+
+    def _record(self, iteration: int, result: dict[str, Any], train_time: float, env_steps: int,
+                policy: dict[str, Any]) -> dict[str, Any]:
+        """Append the record of ``result`` (:func:`rl.evaluate.evaluate`'s) and keep ``policy`` as
+        ``policy_best.pt`` if it is the best so far."""
         per = result["scenarios"]  # per scenario: uav-warp-play's metrics (play.json)
-        steps = getattr(self.runner.env, "_steps", 0) * self.env.num_envs
-        record = {"iteration": iteration, "env_steps": steps, "train_time_s": train_time,
+        record = {"iteration": iteration, "env_steps": env_steps, "train_time_s": train_time,
                   "successes": sum(int(p["successes"]) for p in per.values()),
                   "safe_landings": sum(int(p["safe_landings"]) for p in per.values()),
                   "trials": self.cfg.trials * len(per), "per_scenario": per}
         self.records.append(record)
-        best = self.best
-        if self.log_dir is not None and best is record:
-            from rl.checkpoint import save_small_checkpoint
+        if self.log_dir is not None and self.best is record:
+            from rl.checkpoint import save_small_state
 
-            save_small_checkpoint(os.path.join(self.log_dir, "policy_best.pt"), alg._raw_actor, alg._raw_critic,
-                                  self.runner.cfg, policy["env_cfg"], iteration,
-                                  infos={"eval": {**self.cfg.to_dict(), "record": record}})
-        record["eval_time_s"] = time.perf_counter() - t0
-        record["unix_time"] = time.time()
-        self.eval_time_s += record["eval_time_s"]
-        self._log(record, best is record)
+            save_small_state(os.path.join(self.log_dir, "policy_best.pt"), policy["actor_state_dict"],
+                             policy["critic_state_dict"], self.runner.cfg, policy["env_cfg"], iteration,
+                             infos={"eval": {**self.cfg.to_dict(), "record": record}})
         return record
 
     @property
@@ -152,7 +225,8 @@ class PeriodicEvaluator(UpdateCallback):
                 "best_iteration": None if best is None else best["iteration"],
                 "first_reached_iteration": None if first is None else first["iteration"],
                 "first_reached_train_time_s": None if first is None else first["train_time_s"],
-                "eval_time_s": self.eval_time_s}
+                "eval_time_s": self.eval_time_s, "background": self.background, "wait_time_s": self.wait_time_s
+                if self.background else self.eval_time_s}
 
     # -- output ----------------------------------------------------------------------------------
 
@@ -179,7 +253,7 @@ class PeriodicEvaluator(UpdateCallback):
             return []
         with open(path) as f:
             old = json.load(f)
-        same = all(old.get(k) == v for k, v in self.cfg.to_dict().items() if k != "every")
+        same = all(old.get(k) == v for k, v in self.cfg.to_dict().items() if k not in ("every", "background"))
         return [r for r in old.get("records", []) if r["iteration"] < start_iteration] if same else []
 
 

@@ -38,6 +38,12 @@ class EvalCfg:
     target: float = 0.98
     """Success rate (paper metric) every scenario must reach for ``first_reached``, in [0, 1]."""
 
+    background: bool | None = None
+    """Run the evaluations in a process of their own while the learning loop goes on (:mod:`rl.eval_worker`):
+    the same results, the pick written when its result is back (the last evaluation is waited for). None (the
+    default): on for a CUDA device, off on the CPU (two processes on a few cores slow each other); true or false
+    forces it. Emitted only when set."""
+
     def validate(self) -> None:
         if self.every < 1:
             raise ValueError(f"--eval_every must be >= 1 (got {self.every})")
@@ -51,10 +57,14 @@ class EvalCfg:
             raise ValueError(f"--eval_metric must be one of {', '.join(METRICS)} (got {self.metric!r})")
         if not 0.0 <= self.target <= 1.0:
             raise ValueError(f"--eval_target must be in [0, 1] (got {self.target})")
+        if self.background is not None and not isinstance(self.background, bool):
+            raise ValueError(f"--eval_background must be auto, on or off (got {self.background!r})")
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["scenarios"] = list(self.scenarios)
+        if d["background"] is None:
+            del d["background"]  # configs stored before the option read the same
         return d
 
 

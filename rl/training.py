@@ -170,7 +170,8 @@ def make_runner(args: TrainOptions, log_dir: str | None, logger_cfg: Any = "tens
     rollout_env = env
     if args.imitation is not None and args.imitation.rl_coef > 0.0:
         # the teacher labels the RL rollouts
-        rollout_env = TeacherLabelEnv(env, args.imitation.teacher, args.imitation.planner_params())
+        rollout_env = TeacherLabelEnv(env, args.imitation.teacher, args.imitation.planner_params(),
+                                      args.imitation.graphed(args.device))
     stats_env = LandingStatsEnv(rollout_env, agent_cfg["num_steps_per_env"])
     runner = LandingRunner(stats_env, agent_cfg, log_dir=log_dir, device=args.device, verbose=args.verbose)
     try:
@@ -260,6 +261,8 @@ def train(args: TrainOptions):
     t0 = time.time()
     try:
         runner.learn(num_learning_iterations=args.max_iterations, init_at_random_ep_len=not runner.resumed_exactly)
+        if evaluator is not None:
+            evaluator.finish(wait=True)
         checkpoint = os.path.join(log_dir, f"model_{runner.current_learning_iteration}.pt")
     except KeyboardInterrupt:
         interrupted = True
@@ -267,6 +270,9 @@ def train(args: TrainOptions):
         if dist["is_main"]:
             runner.save(checkpoint)
         print(f"\n[train] interrupted: saved {checkpoint}")
+    finally:
+        if evaluator is not None:
+            evaluator.finish(wait=False)  # interrupted or failed: the validations that are back
     wall = time.time() - t0
     writer = runner.logger.writer
     if writer is not None:

@@ -88,6 +88,41 @@ def test_evaluations_change_nothing_in_the_training(evaluated_run):
 
 
 @pytest.mark.slow
+def test_background_evaluations_record_what_in_process_ones_do(evaluated_run, tmp_path):
+    """--eval_background on (a worker process): the same records, the same policy_best.pt, the same training."""
+    foreground, _ = evaluated_run
+    summary, _ = training.train(train.parse_args(_argv(tmp_path / "bg", extra=["--agent", "save_interval=1",
+                                                                                "--eval_background", "on"])))
+    ev, ref = summary["evaluation"], foreground["evaluation"]
+    assert ev["background"] is True and ref["background"] is False
+    times = ("train_time_s", "eval_time_s", "unix_time")
+    strip = lambda rs: [{k: v for k, v in r.items() if k not in times} for r in rs]  # noqa: E731
+    assert strip(ev["records"]) == strip(json.loads(json.dumps(ref["records"])))
+    assert ev["best_iteration"] == ref["best_iteration"] and ev["wait_time_s"] > 0.0 and ev["eval_time_s"] > 0.0
+    for name in ("policy_best.pt", "policy_small.pt"):
+        a = read_checkpoint_file(os.path.join(summary["log_dir"], name))
+        b = read_checkpoint_file(os.path.join(foreground["log_dir"], name))
+        assert a["iter"] == b["iter"]
+        for key in ("actor_state_dict", "critic_state_dict"):
+            assert all(torch.equal(a[key][k], b[key][k]) for k in a[key])
+    assert "background" not in json.load(open(os.path.join(foreground["log_dir"], "params", "evaluation.json")))
+
+
+def test_a_failed_background_evaluation_raises_with_the_workers_traceback():
+    from rl.eval_worker import EvalWorker, EvalWorkerError
+
+    worker = EvalWorker(EvalCfg(every=1, scenarios=("mdp",), trials=2), "cpu")
+    try:
+        worker.submit(7, {"kind": "memory", "path": "<broken>", "actor_state_dict": {}, "critic_state_dict": {},
+                          "agent_cfg": {}, "env_cfg": {}, "iter": 7})
+        with pytest.raises(EvalWorkerError, match="iteration 7 failed in the worker process:\n(.|\n)*Traceback"):
+            worker.results(wait=True)
+    finally:
+        worker.close()
+    assert not worker.process.is_alive()
+
+
+@pytest.mark.slow
 def test_a_resumed_run_keeps_its_earlier_evaluations(evaluated_run, tmp_path):
     first, _ = evaluated_run
     log_dir = tmp_path / "run"
@@ -110,6 +145,8 @@ def test_a_resumed_run_keeps_its_earlier_evaluations(evaluated_run, tmp_path):
     (["--eval_every", "10", "--eval_scenarios", "fog"], "--eval_scenarios"),
     (["--eval_seed", "3"], "--eval_seed"),
     (["--eval_scenarios", "mdp"], "--eval_scenarios"),
+    (["--eval_every", "10", "--eval_background", "yes"], "--eval_background"),
+    (["--eval_every", "0", "--eval_background", "on"], "--eval_background"),
 ])
 def test_bad_evaluation_options_name_the_option(capsys, argv, option):
     with pytest.raises(SystemExit) as exc:

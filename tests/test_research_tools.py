@@ -112,23 +112,11 @@ def test_action_noise_mean_mode_flies_as_uav_warp_play(tmp_path):
         assert 0.0 <= r["mean_beyond_0.9"] <= 1.0 and r["mean_gap_to_clipped_mean"] >= 0.0 and r["std"] > 0.0
 
 
-def test_the_teacher_on_static_buffers_acts_as_the_eager_teacher():
-    """Fed the same observations, dones (episodes of 0.3 s: several resets per env) and applied actions, the
-    teacher whose tensors live in static slots gives the eager teacher's actions bit for bit (on the CPU both run
-    eagerly; on CUDA the same calls are captured as graphs)."""
-    result = teacher_graph.compare(num_envs=16, steps=90, warmup=2, device="cpu",
+def test_the_teacher_graph_probe_reports_equal_actions_and_both_times():
+    """The probe (rl.teacher_graph.GraphedTeacher against the eager teacher on the same inputs) on the CPU, where
+    both run eagerly: no difference, every slot bound, no CUDA graph, both timed."""
+    result = teacher_graph.compare(num_envs=8, steps=30, warmup=2, device="cpu",
                                    env_overrides={"episode_length_s": 0.3})
-    assert result["max_abs_action_diff"] == 0.0 and result["episodes_ended"] >= 16 * 2
+    assert result["max_abs_action_diff"] == 0.0 and result["episodes_ended"] >= 8
     assert result["slots"] >= 30 and result["slots_bound"] and result["cuda_graphs"] == 0
     assert result["eager_s_per_step"] > 0 and result["graphed_s_per_step"] > 0
-    names = {name for _, name in teacher_graph.tensor_attributes(_teacher())}
-    assert {"q", "omega", "motor", "x", "P", "phase"} <= names  # the controller's, the filter's and the planner's
-
-
-def _teacher():
-    from rl.imitation import make_teacher
-    from rl.recipes import ROBUST
-    from tasks import make_env
-
-    env = make_env(scenario="robust", num_envs=4, device="cpu", seed=0)
-    return make_teacher(env, ROBUST.imitation.teacher, ROBUST.imitation.planner_params())

@@ -7,7 +7,7 @@
 # (all seeds at once, one process each), then `python tools/play.py` of the run folder (its policy_best.pt) on
 # PLAY_SCENARIOS (default: table2 for every recipe but paper, mdp for paper) at each test seed of TEST_SEEDS
 # (default "1 2"; empty: no plays), 100 trials each. Per run: train.log, wall.txt (seconds from the command's start
-# to the end of training) and play_seed<k>/play.json; OUT_DIR/$TAG/done.txt when every seed has finished. The
+# to the end of training, and the start's unix time) and play_seed<k>/play.json; OUT_DIR/$TAG/done.txt when every seed has finished. The
 # plays here run on the GPU; the tables in docs/results.md are CPU plays of the same files.
 set -u
 cd "$(dirname "$0")/.."
@@ -30,7 +30,7 @@ one_seed() {
   local t0
   t0=$(date +%s)
   python tools/train.py --recipe "$RECIPE" --seed "$s" --device "$DEV" --log_dir "$r" "$@" > "$r/train.log" 2>&1
-  echo "rc $? wall_s $(( $(date +%s) - t0 ))" > "$r/wall.txt"
+  echo "rc $? wall_s $(( $(date +%s) - t0 )) start_unix $t0" > "$r/wall.txt"
   for k in $TEST_SEEDS; do
     python tools/play.py --checkpoint "$r" --scenarios "$PLAY_SCENARIOS" --trials 100 --seed "$k" --device "$DEV" \
       --out "$r/play_seed$k" --quiet > "$r/play_seed$k.log" 2>&1

@@ -111,6 +111,9 @@ def build_parser() -> CliParser:
     p.add_argument("--eval_target", type=float, default=None,
                    help="success rate every scenario must reach to report the training time to first reach it "
                         "(default: the recipe's, 0.98)")
+    p.add_argument("--eval_background", default=None, choices=("auto", "on", "off"),
+                   help="run the validations in a process of their own beside the learning loop (rl.eval_worker): "
+                        "auto (the default) on a CUDA device, off on the CPU; the same results either way")
     p.add_argument("--curriculum", nargs="+", default=None, metavar="ITER:KEY=VALUE",
                    help="env options that change at a learning iteration of the run (rl.curriculum), replacing the "
                         "recipe's stages, e.g. --curriculum 500:soft_landing.safe_landing_bonus=800 or 200:wind.speed="
@@ -187,8 +190,8 @@ def parse_evaluation(a: argparse.Namespace, base: EvalCfg | None, parser: argpar
     if a.eval_every is not None and a.eval_every < 0:
         parser.error(f"--eval_every must be >= 0 (got {a.eval_every})")
     if a.eval_every == 0 or (a.eval_every is None and base is None):
-        if given:
-            parser.error(f"--eval_{next(iter(given))} needs --eval_every >= 1")
+        if given or a.eval_background is not None:
+            parser.error(f"--eval_{next(iter(given), 'background')} needs --eval_every >= 1")
         return None
     if "scenarios" in given:
         from tasks.scenarios import expand_scenarios
@@ -201,6 +204,8 @@ def parse_evaluation(a: argparse.Namespace, base: EvalCfg | None, parser: argpar
             parser.error("--eval_scenarios: give at least one scenario")
     if a.eval_every is not None:
         given["every"] = a.eval_every
+    if a.eval_background is not None:
+        given["background"] = {"auto": None, "on": True, "off": False}[a.eval_background]
     cfg = dataclasses.replace(base if base is not None else EvalCfg(every=a.eval_every, scenarios=()), **given)
     try:
         dataclasses.replace(cfg, scenarios=cfg.scenarios or ("mdp",)).validate()

@@ -2,18 +2,10 @@
 
     python tools/research/teacher_graph.py --num_envs 4096 --steps 300 --device cuda:0 --out teacher_graph.json
 
-The robust recipe keeps its teacher (``lee_ekf:gated`` with the recipe's planner) in the RL loss, so the teacher runs
-on every rollout step (:class:`rl.imitation.TeacherLabelEnv`): ``applied(actions)`` before the env step, then
-``reset(dones)`` and ``act(obs)`` after it. Eagerly that is several hundred small torch ops per step, launch-bound on
-a GPU. :class:`GraphedTeacher` runs the same calls with every tensor of the controller (and of its filter, planner,
-sample-hold detector and Lee controller) at a fixed address: before the first call each tensor attribute gets a
-static slot of its own; after each call the attributes the controller rebound are copied into their slots and
-pointed back at them, inside the captured graph. On CUDA (``rl.graph_update.Graphs``) the first two calls of each
-kind run eagerly on a side stream, the third is captured, later ones replay; on the CPU the same code runs eagerly.
-
-The script flies one env with the teacher's own actions, feeds the same observations, dones and applied actions
-to an eager teacher and to a graphed one, and reports the largest action difference over the steps and the time per
-step of each (the mean over ``--steps`` after ``--warmup`` untimed steps, the device synchronised).
+Flies one env of the robust recipe with the eager teacher's actions, feeds the same observations, dones and applied
+actions to an eager teacher and to :class:`rl.teacher_graph.GraphedTeacher` (what ``ImitationCfg.graph_teacher``
+trains with), and reports the largest action difference over the steps and the time per step of each (the mean
+over ``--steps`` after ``--warmup`` untimed steps, the device synchronised).
 """
 
 from __future__ import annotations
@@ -28,82 +20,7 @@ from typing import Any
 
 import torch
 
-CONTROL_PACKAGE = "uav_warp.control"
-"""Objects of this package inside the controller hold its state (their tensor attributes get static slots)."""
-
-
-def tensor_attributes(controller) -> list[tuple[Any, str]]:
-    """(owner, name) of every tensor attribute of ``controller`` and of the :data:`CONTROL_PACKAGE` objects it
-    holds, recursively."""
-    out, seen, todo = [], set(), [controller]
-    while todo:
-        obj = todo.pop()
-        if id(obj) in seen:
-            continue
-        seen.add(id(obj))
-        for name, value in vars(obj).items():
-            if torch.is_tensor(value):
-                out.append((obj, name))
-            elif type(value).__module__.startswith(CONTROL_PACKAGE) and hasattr(value, "__dict__"):
-                todo.append(value)
-    return out
-
-
-class GraphedTeacher:
-    """``applied`` and ``reset`` + ``act`` of a :class:`uav_warp.control.LeeEkfController` on static buffers (see
-    the module docstring)."""
-
-    def __init__(self, controller, num_actions: int = 4) -> None:
-        from rl.graph_update import Graphs
-
-        self.ctrl = controller
-        self.device = controller.device
-        self.graphs = Graphs(self.device)
-        # one slot per attribute (attributes that share a tensor get one each: the controller rebinds, it does not
-        # write through an alias)
-        self.slots = [(owner, name, getattr(owner, name).clone()) for owner, name in tensor_attributes(controller)]
-        self._bind()
-        n = controller.num_envs
-        self.obs = torch.zeros(n, controller.layout.dim, device=self.device)
-        self.dones = torch.zeros(n, dtype=torch.bool, device=self.device)
-        self.actions_in = torch.zeros(n, num_actions, device=self.device)
-        self.actions_out = torch.zeros(n, num_actions, device=self.device)
-
-    def bound(self) -> bool:
-        """Whether every tensor attribute is its static slot (what a replayed graph reads and writes)."""
-        return all(getattr(owner, name) is slot for owner, name, slot in self.slots)
-
-    def _bind(self) -> None:
-        for owner, name, slot in self.slots:
-            setattr(owner, name, slot)
-
-    def _store(self) -> None:
-        for owner, name, slot in self.slots:
-            value = getattr(owner, name)
-            if value is not slot:
-                slot.copy_(value)
-                setattr(owner, name, slot)
-
-    def _step_applied(self) -> None:
-        self.ctrl.applied(self.actions_in)
-        self._store()
-
-    def _step_reset_act(self) -> None:
-        self.ctrl.reset(self.dones)
-        self.actions_out.copy_(self.ctrl.act(self.obs))
-        self._store()
-
-    def applied(self, actions: torch.Tensor) -> None:
-        self.actions_in.copy_(actions)
-        self.graphs.run("applied", self._step_applied)
-
-    def reset_act(self, dones: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
-        """``reset(dones)`` then ``act(obs)`` (``obs``: the policy observation tensor); the actions (a static
-        buffer: copy it to keep it past the next call)."""
-        self.dones.copy_(dones.bool())
-        self.obs.copy_(obs)
-        self.graphs.run("reset_act", self._step_reset_act)
-        return self.actions_out
+from rl.teacher_graph import GraphedTeacher, tensor_attributes  # noqa: E402,F401 - tensor_attributes: tests
 
 
 def compare(num_envs: int = 256, steps: int = 100, warmup: int = 10, device: str = "cpu", seed: int = 0,
@@ -136,7 +53,8 @@ def compare(num_envs: int = 256, steps: int = 100, warmup: int = 10, device: str
         a = eager.act(obs)
         sync_device(dev)
         t1 = time.perf_counter()
-        b = graphed.reset_act(dones, obs).clone()
+        graphed.reset(dones)
+        b = graphed.act(obs)
         sync_device(dev)
         t2 = time.perf_counter()
         worst = max(worst, float((a - b).abs().max()))
