@@ -39,9 +39,15 @@ def cpu_policy(policy: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _serve(jobs, results, eval_cfg: dict[str, Any], device: str, warp_log_level: int) -> None:
-    """The worker process: evaluate each ``(iteration, policy)`` of ``jobs`` until ``None`` comes."""
+def _main(jobs, results, eval_cfg: dict[str, Any], device: str, warp_log_level: int) -> None:
+    """The worker process."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the learning loop's: it stops this process
+    serve(jobs, results, eval_cfg, device, warp_log_level)
+
+
+def serve(jobs, results, eval_cfg: dict[str, Any], device: str, warp_log_level: int) -> None:
+    """Evaluate each ``(iteration, policy)`` of ``jobs`` until ``None`` comes, putting ``(status, iteration,
+    result or traceback, seconds)`` on ``results``; stops at the first error."""
     try:
         import warp as wp
 
@@ -78,7 +84,7 @@ class EvalWorker:
         self._results = ctx.Queue()
         self.pending: list[int] = []
         """Iterations submitted whose result has not come back, oldest first."""
-        self.process = ctx.Process(target=_serve, args=(self.jobs, self._results, eval_cfg.to_dict(), str(device),
+        self.process = ctx.Process(target=_main, args=(self.jobs, self._results, eval_cfg.to_dict(), str(device),
                                                              wp.config.log_level),
                                    name="uav-warp-validation", daemon=True)
         self.process.start()
@@ -120,4 +126,4 @@ class EvalWorker:
                 self.process.join(timeout=5.0)
 
 
-__all__ = ["EvalWorker", "EvalWorkerError", "cpu_policy"]
+__all__ = ["EvalWorker", "EvalWorkerError", "cpu_policy", "serve"]

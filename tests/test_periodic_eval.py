@@ -109,17 +109,30 @@ def test_background_evaluations_record_what_in_process_ones_do(evaluated_run, tm
 
 
 def test_a_failed_background_evaluation_raises_with_the_workers_traceback():
-    from rl.eval_worker import EvalWorker, EvalWorkerError
+    """The worker's loop (run here in-process) reports a failed evaluation with its traceback and stops; the learning
+    loop's side raises it naming the iteration."""
+    import queue
 
-    worker = EvalWorker(EvalCfg(every=1, scenarios=("mdp",), trials=2), "cpu")
-    try:
-        worker.submit(7, {"kind": "memory", "path": "<broken>", "actor_state_dict": {}, "critic_state_dict": {},
-                          "agent_cfg": {}, "env_cfg": {}, "iter": 7})
-        with pytest.raises(EvalWorkerError, match="iteration 7 failed in the worker process:\n(.|\n)*Traceback"):
-            worker.results(wait=True)
-    finally:
-        worker.close()
-    assert not worker.process.is_alive()
+    from rl.eval_worker import EvalWorker, EvalWorkerError, serve
+
+    jobs, results = queue.Queue(), queue.Queue()
+    for job in ((7, {"kind": "memory", "path": "<broken>", "actor_state_dict": {}, "critic_state_dict": {},
+                     "agent_cfg": {}, "env_cfg": {}, "iter": 7}), None):
+        jobs.put(job)
+    serve(jobs, results, EvalCfg(every=1, scenarios=("mdp",), trials=2).to_dict(), "cpu", 0)
+    status, iteration, message, _ = results.get_nowait()
+    assert (status, iteration) == ("error", 7) and "Traceback" in message and results.empty()
+    assert jobs.get_nowait() is None  # it stopped at the error, before the next job
+
+    worker = EvalWorker.__new__(EvalWorker)  # the learning loop's side, without a process
+    worker._results, worker.pending = queue.Queue(), [7]
+    worker.process = type("Done", (), {"is_alive": lambda self: False, "exitcode": 1})()
+    worker._results.put((status, iteration, message, 0.0))
+    with pytest.raises(EvalWorkerError, match="iteration 7 failed in the worker process:\n(.|\n)*Traceback"):
+        worker.results(wait=True)
+    worker._results, worker.pending = queue.Queue(), [8]
+    with pytest.raises(EvalWorkerError, match="exited \\(code 1\\) with iterations \\[8\\] not evaluated"):
+        worker.results(wait=True)
 
 
 @pytest.mark.slow
