@@ -141,7 +141,7 @@ class PeriodicEvaluator(UpdateCallback):
                 "agent_cfg": self.runner.cfg, "env_cfg": env_cfg_dict(self.env), "iter": iteration}
 
     def _train_time(self, now: float) -> float:
-        return now - self.t_start - (self.eval_time_s if self.worker is None else self.wait_time_s)
+        return now - self.t_start - (self.wait_time_s if self.background else self.eval_time_s)
 
     def _env_steps(self) -> int:
         return getattr(self.runner.env, "_steps", 0) * self.env.num_envs
