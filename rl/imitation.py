@@ -111,7 +111,7 @@ def clone_teacher(actor, env, cfg: ImitationCfg, log: Callable[[str], None] = pr
     recurrent state cleared and its std at ``cfg.action_std``."""
     cfg.validate()
     device = env.device
-    teacher = make_teacher(env, cfg.teacher, cfg.planner_params(), cfg.graphed(device))
+    teacher = make_teacher(env, cfg.teacher, cfg.planner_params(), cfg.graph_teacher)
     optimizer = torch.optim.Adam([p for p in actor.parameters() if p.requires_grad], lr=cfg.learning_rate)
     obs = env.reset()
     teacher.reset()

@@ -11,7 +11,7 @@ evaluations takes the same training steps as one without. The validation envs ar
 and restored to their initial state for every later one (:class:`rl.evaluate.TrialEnvCache`): every evaluation flies
 the same trials, without building them again.
 
-On a CUDA device (``EvalCfg.background``, ``--eval_background``) the evaluations run in a process of their own
+With ``EvalCfg.background`` (``--eval_background on``; for a CUDA device) the evaluations run in a process of their own
 (:class:`rl.eval_worker.EvalWorker`): the learning loop hands over a CPU copy of the weights and goes on, each result
 is recorded (and ``policy_best.pt`` written from the copy) when it comes back, and the run's last iteration waits
 for all of them. The records are the same as in-process evaluations give; only the times differ.
@@ -75,8 +75,7 @@ class PeriodicEvaluator(UpdateCallback):
 
         self.env_cache = TrialEnvCache()
         """The validation envs, built at the first evaluation and restored to their initial state for each later one."""
-        device = torch.device(runner.device)
-        self.background = cfg.background if cfg.background is not None else device.type == "cuda"
+        self.background = bool(cfg.background)
         """Whether the evaluations run in a process of their own (:class:`rl.eval_worker.EvalWorker`)."""
         self.worker = None
         self.wait_time_s = 0.0

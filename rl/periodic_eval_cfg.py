@@ -38,11 +38,11 @@ class EvalCfg:
     target: float = 0.98
     """Success rate (paper metric) every scenario must reach for ``first_reached``, in [0, 1]."""
 
-    background: bool | None = None
+    background: bool = False
     """Run the evaluations in a process of their own while the learning loop goes on (:mod:`rl.eval_worker`):
-    the same results, the pick written when its result is back (the last evaluation is waited for). None (the
-    default): on for a CUDA device, off on the CPU (two processes on a few cores slow each other); true or false
-    forces it. Emitted only when set."""
+    the same records, each written (and the pick kept) when its result is back; the last evaluation is waited for.
+    Meant for a CUDA device, where the validation's small envs and the training share the card; on a CPU of a few
+    cores the two processes slow each other. Emitted only when set."""
 
     def validate(self) -> None:
         if self.every < 1:
@@ -57,13 +57,13 @@ class EvalCfg:
             raise ValueError(f"--eval_metric must be one of {', '.join(METRICS)} (got {self.metric!r})")
         if not 0.0 <= self.target <= 1.0:
             raise ValueError(f"--eval_target must be in [0, 1] (got {self.target})")
-        if self.background is not None and not isinstance(self.background, bool):
-            raise ValueError(f"--eval_background must be auto, on or off (got {self.background!r})")
+        if not isinstance(self.background, bool):
+            raise ValueError(f"--eval_background must be on or off (got {self.background!r})")
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["scenarios"] = list(self.scenarios)
-        if d["background"] is None:
+        if not d["background"]:
             del d["background"]  # configs stored before the option read the same
         return d
 

@@ -171,7 +171,7 @@ def make_runner(args: TrainOptions, log_dir: str | None, logger_cfg: Any = "tens
     if args.imitation is not None and args.imitation.rl_coef > 0.0:
         # the teacher labels the RL rollouts
         rollout_env = TeacherLabelEnv(env, args.imitation.teacher, args.imitation.planner_params(),
-                                      args.imitation.graphed(args.device))
+                                      args.imitation.graph_teacher)
     stats_env = LandingStatsEnv(rollout_env, agent_cfg["num_steps_per_env"])
     runner = LandingRunner(stats_env, agent_cfg, log_dir=log_dir, device=args.device, verbose=args.verbose)
     try:

@@ -158,7 +158,7 @@ def test_a_resumed_run_keeps_its_earlier_evaluations(evaluated_run, tmp_path):
     (["--eval_every", "10", "--eval_scenarios", "fog"], "--eval_scenarios"),
     (["--eval_seed", "3"], "--eval_seed"),
     (["--eval_scenarios", "mdp"], "--eval_scenarios"),
-    (["--eval_every", "10", "--eval_background", "yes"], "--eval_background"),
+    (["--eval_every", "10", "--eval_background", "auto"], "--eval_background"),
     (["--eval_every", "0", "--eval_background", "on"], "--eval_background"),
 ])
 def test_bad_evaluation_options_name_the_option(capsys, argv, option):

@@ -103,9 +103,11 @@ def test_action_noise_mean_mode_flies_as_uav_warp_play(tmp_path):
     from rl.evaluate import evaluate
 
     ckpt = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "checkpoints", "rpo_full_mdp.pt")
-    res = action_noise.main(["--checkpoint", ckpt, "--trials", "6", "--seed", "3", "--out", str(tmp_path / "n.json")])
-    play = evaluate(ckpt, ["mdp"], trials=6, seed=3, device="cpu", log=lambda m: None)["scenarios"]["mdp"]
-    assert res["modes"]["mean"]["landed"] == play["successes"]
+    res = action_noise.main(["--checkpoint", ckpt, "--trials", "6", "--seed", "3", "--episode_length_s", "8",
+                             "--out", str(tmp_path / "n.json")])
+    play = evaluate(ckpt, ["mdp"], trials=6, seed=3, device="cpu", log=lambda m: None,
+                    env_overrides={"episode_length_s": 8.0})["scenarios"]["mdp"]
+    assert res["modes"]["mean"]["landed"] == play["successes"] > 0  # landings within the 8 s time-out
     assert res["modes"]["mean"]["safe"] == play["safe_landings"]
     assert json.loads((tmp_path / "n.json").read_text())["modes"].keys() == set(action_noise.MODES)
     for r in res["modes"].values():

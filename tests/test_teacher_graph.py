@@ -52,9 +52,8 @@ def test_the_labelling_env_and_the_option_choose_the_graphed_teacher():
     env = _env(4)
     assert isinstance(TeacherLabelEnv(env, "lee_ekf:gated", graphed=True).teacher, GraphedTeacher)
     assert not isinstance(TeacherLabelEnv(env, "lee_ekf:gated").teacher, GraphedTeacher)
-    auto = ImitationCfg()
-    assert auto.graphed("cuda:0") and not auto.graphed("cpu") and "graph_teacher" not in auto.to_dict()
-    forced = imitation_cfg("lee_ekf:gated", graph_teacher=False)
-    assert not forced.graphed("cuda:0") and forced.to_dict()["graph_teacher"] is False
+    assert "graph_teacher" not in ImitationCfg().to_dict()  # off by default; stored configs read the same
+    forced = imitation_cfg("lee_ekf:gated", graph_teacher=True)
+    assert forced.graph_teacher is True and forced.to_dict()["graph_teacher"] is True
     with pytest.raises(ValueError, match="graph_teacher"):
         imitation_cfg("lee_ekf:gated", graph_teacher=3).validate()

@@ -111,9 +111,9 @@ def build_parser() -> CliParser:
     p.add_argument("--eval_target", type=float, default=None,
                    help="success rate every scenario must reach to report the training time to first reach it "
                         "(default: the recipe's, 0.98)")
-    p.add_argument("--eval_background", default=None, choices=("auto", "on", "off"),
-                   help="run the validations in a process of their own beside the learning loop (rl.eval_worker): "
-                        "auto (the default) on a CUDA device, off on the CPU; the same results either way")
+    p.add_argument("--eval_background", default=None, choices=("on", "off"),
+                   help="on: run the validations in a process of their own beside the learning loop, for a CUDA "
+                        "device (rl.eval_worker; the same results); default: the recipe's, off")
     p.add_argument("--curriculum", nargs="+", default=None, metavar="ITER:KEY=VALUE",
                    help="env options that change at a learning iteration of the run (rl.curriculum), replacing the "
                         "recipe's stages, e.g. --curriculum 500:soft_landing.safe_landing_bonus=800 or 200:wind.speed="
@@ -205,7 +205,7 @@ def parse_evaluation(a: argparse.Namespace, base: EvalCfg | None, parser: argpar
     if a.eval_every is not None:
         given["every"] = a.eval_every
     if a.eval_background is not None:
-        given["background"] = {"auto": None, "on": True, "off": False}[a.eval_background]
+        given["background"] = a.eval_background == "on"
     cfg = dataclasses.replace(base if base is not None else EvalCfg(every=a.eval_every, scenarios=()), **given)
     try:
         dataclasses.replace(cfg, scenarios=cfg.scenarios or ("mdp",)).validate()

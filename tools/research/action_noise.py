@@ -67,16 +67,18 @@ class NoiseProbe:
         return (mu + std * torch.randn_like(mu)).clamp(-1.0, 1.0)
 
 
-def probe(checkpoint: str, scenario: str = "mdp", trials: int = 100, seed: int = 11,
-          device: str = "cpu") -> dict[str, Any]:
-    """Each mode's figures on the same ``trials`` held-out trials of ``seed`` (as ``uav-warp-play`` draws them)."""
+def probe(checkpoint: str, scenario: str = "mdp", trials: int = 100, seed: int = 11, device: str = "cpu",
+          episode_length_s: float | None = None) -> dict[str, Any]:
+    """Each mode's figures on the same ``trials`` held-out trials of ``seed`` (as ``uav-warp-play`` draws them);
+    ``episode_length_s``: a shorter time-out than the checkpoint's env [s] (None: its own)."""
     from rl.checkpoint import load_checkpoint, policy_path
     from rl.evaluate import stored_env_overrides
     from tasks import make_env
     from tasks.evaluation import run_trials, trial_metrics
 
     ckpt = load_checkpoint(policy_path(checkpoint), map_location=device)
-    overrides = stored_env_overrides(ckpt["env_cfg"], {}, lambda msg: None)
+    given = {} if episode_length_s is None else {"episode_length_s": float(episode_length_s)}
+    overrides = stored_env_overrides(ckpt["env_cfg"], given, lambda msg: None)
     out: dict[str, Any] = {"checkpoint": ckpt["path"], "scenario": scenario, "trials": trials, "seed": seed,
                            "device": device, "modes": {}}
     for mode in MODES:
@@ -100,9 +102,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--trials", type=int, default=100)
     ap.add_argument("--seed", type=int, default=11, help="held-out trial seed (11: the validation seed)")
     ap.add_argument("--device", default="cpu")
+    ap.add_argument("--episode_length_s", type=float, default=None, help="time-out [s] (default: the checkpoint's)")
     ap.add_argument("--out", default=None, help="write the figures as JSON here")
     a = ap.parse_args(argv)
-    res = probe(a.checkpoint, a.scenario, a.trials, a.seed, a.device)
+    if a.episode_length_s is not None and not a.episode_length_s > 0:
+        ap.error(f"--episode_length_s must be > 0 (got {a.episode_length_s})")
+    res = probe(a.checkpoint, a.scenario, a.trials, a.seed, a.device, a.episode_length_s)
     for mode, r in res["modes"].items():
         print(f"{mode:>12}: landed {r['landed']}/{a.trials}, safe {r['safe']}; std {r['std']:.2f}, mean beyond 0.9 "
               f"{r['mean_beyond_0.9']:.2f}, gap to the clipped mean {r['mean_gap_to_clipped_mean']:.3f}")
