@@ -79,8 +79,8 @@ class PeriodicEvaluator(UpdateCallback):
         """Whether the evaluations run in a process of their own (:class:`rl.eval_worker.EvalWorker`)."""
         self.worker = None
         self.wait_time_s = 0.0
-        """Time the learning loop spent on evaluations: all of it in the foreground; handing the weights over and
-        waiting for the last results in the background."""
+        """Time the learning loop spent on evaluations: all of it in-process; handing the weights over and waiting
+        for the last results in the background."""
         self._submitted: dict[int, dict[str, Any]] = {}  # background: iteration -> what its record needs
 
     # -- hooking into the run --------------------------------------------------------------------
@@ -140,7 +140,7 @@ class PeriodicEvaluator(UpdateCallback):
                 "agent_cfg": self.runner.cfg, "env_cfg": env_cfg_dict(self.env), "iter": iteration}
 
     def _train_time(self, now: float) -> float:
-        return now - self.t_start - (self.wait_time_s if self.background else self.eval_time_s)
+        return now - self.t_start - self.wait_time_s
 
     def _env_steps(self) -> int:
         return getattr(self.runner.env, "_steps", 0) * self.env.num_envs
@@ -158,10 +158,9 @@ class PeriodicEvaluator(UpdateCallback):
             result = evaluate(policy, list(self.cfg.scenarios), trials=self.cfg.trials, seed=self.cfg.seed,
                               device=str(device), log=lambda msg: None, env_cache=self.env_cache)
         record = self._record(iteration, result, train_time, self._env_steps(), policy)
-        record["eval_time_s"] = time.perf_counter() - t0
-        record["unix_time"] = time.time()
-        self.eval_time_s += record["eval_time_s"]
-        self._log(record, self.best is record)
+        seconds = time.perf_counter() - t0
+        self.wait_time_s += seconds  # before the record is written: evaluations.json holds it
+        self._done(record, seconds)
         return record
 
     def submit(self, iteration: int) -> None:
@@ -178,10 +177,14 @@ class PeriodicEvaluator(UpdateCallback):
         for iteration, result, seconds in self.worker.results(wait=wait):
             sub = self._submitted.pop(iteration)
             record = self._record(iteration, result, sub["train_time_s"], sub["env_steps"], sub["policy"])
-            record["eval_time_s"] = seconds
-            record["unix_time"] = time.time()
-            self.eval_time_s += seconds
-            self._log(record, self.best is record)
+            self._done(record, seconds)
+
+    def _done(self, record: dict[str, Any], seconds: float) -> None:
+        """Stamp ``record`` with its evaluation's ``seconds`` and the wall clock, count them, and log it."""
+        record["eval_time_s"] = seconds
+        record["unix_time"] = time.time()
+        self.eval_time_s += seconds
+        self._log(record, self.best is record)
 
     def _record(self, iteration: int, result: dict[str, Any], train_time: float, env_steps: int,
                 policy: dict[str, Any]) -> dict[str, Any]:
@@ -224,8 +227,7 @@ class PeriodicEvaluator(UpdateCallback):
                 "best_iteration": None if best is None else best["iteration"],
                 "first_reached_iteration": None if first is None else first["iteration"],
                 "first_reached_train_time_s": None if first is None else first["train_time_s"],
-                "eval_time_s": self.eval_time_s, "background": self.background, "wait_time_s": self.wait_time_s
-                if self.background else self.eval_time_s}
+                "eval_time_s": self.eval_time_s, "background": self.background, "wait_time_s": self.wait_time_s}
 
     # -- output ----------------------------------------------------------------------------------
 

@@ -20,9 +20,6 @@ from typing import Any
 
 import torch
 
-from rl.teacher_graph import GraphedTeacher, tensor_attributes  # noqa: E402,F401 - tensor_attributes: tests
-
-
 def compare(num_envs: int = 256, steps: int = 100, warmup: int = 10, device: str = "cpu", seed: int = 0,
             scenario: str = "robust", env_overrides: dict[str, Any] | None = None) -> dict[str, Any]:
     """Fly ``steps + warmup`` steps of ``scenario`` (the robust recipe's env, ``env_overrides`` on top) with the
@@ -38,7 +35,7 @@ def compare(num_envs: int = 256, steps: int = 100, warmup: int = 10, device: str
     env = make_env(scenario=scenario, num_envs=num_envs, device=device, seed=seed, **overrides)
     planner = ROBUST.imitation.planner_params()
     eager = make_teacher(env, ROBUST.imitation.teacher, planner)
-    graphed = GraphedTeacher(make_teacher(env, ROBUST.imitation.teacher, planner))
+    graphed = make_teacher(env, ROBUST.imitation.teacher, planner, graphed=True)  # rl.teacher_graph.GraphedTeacher
     group = eager.obs_group
     obs = env.get_observations()[group][:, : eager.layout.dim]
     dones = torch.ones(num_envs, dtype=torch.bool, device=dev)
