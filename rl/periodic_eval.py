@@ -75,9 +75,8 @@ class PeriodicEvaluator(UpdateCallback):
 
         self.env_cache = TrialEnvCache()
         """The validation envs, built at the first evaluation and restored to their initial state for each later one."""
-        self.background = bool(cfg.background)
-        """Whether the evaluations run in a process of their own (:class:`rl.eval_worker.EvalWorker`)."""
         self.worker = None
+        """The process the evaluations run in with ``cfg.background`` (:class:`rl.eval_worker.EvalWorker`)."""
         self.wait_time_s = 0.0
         """Time the learning loop spent on evaluations: all of it in-process; handing the weights over and waiting
         for the last results in the background."""
@@ -90,7 +89,7 @@ class PeriodicEvaluator(UpdateCallback):
         update); starts the clock of ``train_time_s``."""
         require_extension_points(self.runner.alg, "--eval_every")
         self.runner.alg.callbacks.append(self)
-        if self.background and self.worker is None:
+        if self.cfg.background and self.worker is None:
             from rl.eval_worker import EvalWorker
 
             self.worker = EvalWorker(self.cfg, self.runner.device)  # starts up while the first iterations run
@@ -227,7 +226,7 @@ class PeriodicEvaluator(UpdateCallback):
                 "best_iteration": None if best is None else best["iteration"],
                 "first_reached_iteration": None if first is None else first["iteration"],
                 "first_reached_train_time_s": None if first is None else first["train_time_s"],
-                "eval_time_s": self.eval_time_s, "background": self.background, "wait_time_s": self.wait_time_s}
+                "eval_time_s": self.eval_time_s, "background": self.cfg.background, "wait_time_s": self.wait_time_s}
 
     # -- output ----------------------------------------------------------------------------------
 
