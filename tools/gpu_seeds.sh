@@ -7,8 +7,8 @@
 # (all seeds at once, one process each), then `python tools/play.py` of the run folder (its policy_best.pt) on
 # PLAY_SCENARIOS (default: table2 for every recipe but paper, mdp for paper) at each test seed of TEST_SEEDS
 # (default "1 2"; empty: no plays), 100 trials each. Per run: train.log, wall.txt (seconds from the command's start
-# to the end of training, and the start's unix time) and play_seed<k>/play.json; OUT_DIR/$TAG/done.txt when every seed has finished. The
-# plays here run on the GPU; the tables in docs/results.md are CPU plays of the same files.
+# to the end of training, and the start's unix time) and play_seed<k>/play.json; OUT_DIR/$TAG/done.txt when every
+# seed has finished. The plays here run on the GPU; the tables in docs/results.md are CPU plays of the same files.
 set -u
 cd "$(dirname "$0")/.."
 O=${1:?usage: tools/gpu_seeds.sh OUT_DIR [uav-warp-train options]}
