@@ -53,10 +53,11 @@ observation of the same step. No model reads it (``obs_groups`` name ``policy`` 
 rollout storage keeps it with the other groups, which is how the labels reach the update."""
 
 
-def make_teacher(env, teacher: str, planner: PlannerParams | None = None, graphed: bool = False):
+def make_teacher(env, teacher: str, planner: PlannerParams | None = None, graphed: bool | None = None):
     """The controller ``teacher`` (a name of :data:`rl.evaluate.CONTROLLERS`, not ``policy``) for ``env``;
     ``planner`` replaces a Lee-EKF teacher's planner parameters (:meth:`ImitationCfg.planner_params`); ``graphed``:
-    on static buffers, its calls replayed as CUDA graphs on a CUDA device (:class:`rl.teacher_graph.GraphedTeacher`)."""
+    on static buffers, its calls replayed as CUDA graphs on a CUDA device (:class:`rl.teacher_graph.GraphedTeacher`;
+    None: on where ``env`` runs on a CUDA device)."""
     from rl.evaluate import CONTROLLERS, lee_ekf_controller
 
     if planner is None:
@@ -64,6 +65,8 @@ def make_teacher(env, teacher: str, planner: PlannerParams | None = None, graphe
     else:
         mode = teacher.split(":", 1)[1] if ":" in teacher else "naive"
         ctrl = lee_ekf_controller(env, mode, planner_params=planner)
+    if graphed is None:
+        graphed = torch.device(env.device).type == "cuda"
     if graphed:
         from rl.teacher_graph import GraphedTeacher
 
@@ -220,10 +223,11 @@ class TeacherLabelEnv(VecEnvWrapper):
         env: The raw landing env (the teacher is built on its config).
         teacher: Controller name of :data:`rl.evaluate.CONTROLLERS` (not ``policy``).
         planner: The teacher planner's parameters (:meth:`ImitationCfg.planner_params`; None: its defaults).
-        graphed: Run the teacher on :class:`rl.teacher_graph.GraphedTeacher` (``ImitationCfg.graph_teacher``).
+        graphed: Run the teacher on :class:`rl.teacher_graph.GraphedTeacher` (``ImitationCfg.graph_teacher``; None:
+            on a CUDA device).
     """
 
-    def __init__(self, env, teacher: str, planner: PlannerParams | None = None, graphed: bool = False) -> None:
+    def __init__(self, env, teacher: str, planner: PlannerParams | None = None, graphed: bool | None = None) -> None:
         super().__init__(env)
         self.teacher = make_teacher(env, teacher, planner, graphed)
         self._obs = None  # the last observation, labelled

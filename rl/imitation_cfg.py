@@ -65,10 +65,11 @@ class ImitationCfg:
     in [0, 0.35) (0: the settle radius for the join, the hold radius for the descent's pause, both 0.15 m; wider:
     a UAV hovering off-centre by up to this much is labelled with a descent that centres on the way down)."""
 
-    graph_teacher: bool = False
+    graph_teacher: bool | None = None
     """Run the teacher's per-step calls on static buffers, each one CUDA-graph replay on a CUDA device
-    (:mod:`rl.teacher_graph`): the same actions without the eager teacher's hundreds of launches per step (on the
-    CPU the same code runs eagerly). Emitted only when set."""
+    (:mod:`rl.teacher_graph`): the same actions without the eager teacher's hundreds of launches per step. None (the
+    default): on for a CUDA device, off on the CPU (where the same code runs eagerly and gains nothing); true or
+    false forces it. Emitted only when set."""
 
     def validate(self) -> None:
         """``ValueError`` naming the field and its range."""
@@ -106,8 +107,8 @@ class ImitationCfg:
             raise ValueError("teacher_join_radius > 0 needs teacher_join_descent=true")
         if self.iterations == 0 and not self.rl_coef > 0.0:
             raise ValueError("iterations=0 (no cloning) needs rl_coef > 0, else the teacher is not used")
-        if not isinstance(self.graph_teacher, bool):
-            raise ValueError(f"graph_teacher must be true or false (got {self.graph_teacher!r})")
+        if self.graph_teacher is not None and not isinstance(self.graph_teacher, bool):
+            raise ValueError(f"graph_teacher must be true, false or None (got {self.graph_teacher!r})")
         if self.action_std is not None and not (isinstance(self.action_std, (int, float))
                                                 and 1e-3 <= self.action_std <= 2.0):
             raise ValueError(f"action_std must be in [0.001, 2] or None (got {self.action_std!r})")
@@ -125,7 +126,7 @@ class ImitationCfg:
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
-        if not d["graph_teacher"]:
+        if d["graph_teacher"] is None:
             del d["graph_teacher"]  # configs stored before the option read the same
         return d
 

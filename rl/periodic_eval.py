@@ -11,10 +11,11 @@ evaluations takes the same training steps as one without. The validation envs ar
 and restored to their initial state for every later one (:class:`rl.evaluate.TrialEnvCache`): every evaluation flies
 the same trials, without building them again.
 
-With ``EvalCfg.background`` (``--eval_background on``; for a CUDA device) the evaluations run in a process of their own
-(:class:`rl.eval_worker.EvalWorker`): the learning loop hands over a CPU copy of the weights and goes on, each result
-is recorded (and ``policy_best.pt`` written from the copy) when it comes back, and the run's last iteration waits
-for all of them. The records are the same as in-process evaluations give; only the times differ.
+With ``EvalCfg.background`` (by default on a CUDA device; ``--eval_background on|off``) the evaluations run in a
+process of their own (:class:`rl.eval_worker.EvalWorker`): the learning loop hands over a CPU copy of the weights
+and goes on, each result is recorded (and ``policy_best.pt`` written from the copy) when it comes back, and the
+run's last iteration waits for all of them. The records are the same as in-process evaluations give; only the times
+differ.
 
 Per evaluation the run records (``evaluations.json`` in the log dir, the summary's ``evaluation`` entry, and
 TensorBoard ``Eval/<scenario>/success_rate``, ``Eval/<scenario>/safe_landing_rate``, ``Eval/successes``,
@@ -89,7 +90,7 @@ class PeriodicEvaluator(UpdateCallback):
         update); starts the clock of ``train_time_s``."""
         require_extension_points(self.runner.alg, "--eval_every")
         self.runner.alg.callbacks.append(self)
-        if self.cfg.background and self.worker is None:
+        if self.cfg.in_background(self.runner.device) and self.worker is None:
             from rl.eval_worker import EvalWorker
 
             self.worker = EvalWorker(self.cfg, self.runner.device)  # starts up while the first iterations run
@@ -116,6 +117,7 @@ class PeriodicEvaluator(UpdateCallback):
                 t0 = time.perf_counter()
                 self._collect(wait=wait)
                 self.wait_time_s += time.perf_counter() - t0
+                self._write()  # the last wait came after the last record was written
             finally:
                 self.worker.close()
                 self.worker = None
@@ -226,7 +228,8 @@ class PeriodicEvaluator(UpdateCallback):
                 "best_iteration": None if best is None else best["iteration"],
                 "first_reached_iteration": None if first is None else first["iteration"],
                 "first_reached_train_time_s": None if first is None else first["train_time_s"],
-                "eval_time_s": self.eval_time_s, "background": self.cfg.background, "wait_time_s": self.wait_time_s}
+                "eval_time_s": self.eval_time_s, "background": self.cfg.in_background(self.runner.device),
+                "wait_time_s": self.wait_time_s}
 
     # -- output ----------------------------------------------------------------------------------
 
@@ -239,12 +242,16 @@ class PeriodicEvaluator(UpdateCallback):
                 writer.add_scalar(f"Eval/{s}/safe_landing_rate", p["safe_landing_rate"], it)
             writer.add_scalar("Eval/successes", record["successes"], it)
             writer.add_scalar("Eval/safe_landings", record["safe_landings"], it)
-        if self.log_dir is not None:
-            write_json(os.path.join(self.log_dir, EVALUATIONS_FILE), self.summary(), indent=1)
+        self._write()
         rows = ", ".join(f"{s} {p['successes']}/{p['safe_landings']}" for s, p in record["per_scenario"].items())
         self.log(f"[eval] iteration {it}: landed {record['successes']}/{n}, safe {record['safe_landings']}/{n} "
                  f"({rows}; seed {self.cfg.seed}) after {record['train_time_s']:.1f} s of training"
                  + ("; kept as policy_best.pt" if is_best and self.log_dir is not None else ""))
+
+    def _write(self) -> None:
+        """Write :meth:`summary` as ``evaluations.json`` in the log dir (none: nothing)."""
+        if self.log_dir is not None and self.records:
+            write_json(os.path.join(self.log_dir, EVALUATIONS_FILE), self.summary(), indent=1)
 
     def _previous_records(self, start_iteration: int) -> list[dict[str, Any]]:
         """A resumed run's earlier records (same log dir and settings), so that best and first stay run-wide."""

@@ -38,11 +38,12 @@ class EvalCfg:
     target: float = 0.98
     """Success rate (paper metric) every scenario must reach for ``first_reached``, in [0, 1]."""
 
-    background: bool = False
+    background: bool | None = None
     """Run the evaluations in a process of their own while the learning loop goes on (:mod:`rl.eval_worker`):
     the same records, each written (and the pick kept) when its result is back; the last evaluation is waited for.
-    Meant for a CUDA device, where the validation's small envs and the training share the card; on a CPU of a few
-    cores the two processes slow each other. Emitted only when set."""
+    None (the default): on for a CUDA device, where the validation's small envs and the training share the card;
+    off on the CPU, where on a few cores the two processes slow each other; true or false forces it. Emitted only
+    when set."""
 
     def validate(self) -> None:
         if self.every < 1:
@@ -57,13 +58,20 @@ class EvalCfg:
             raise ValueError(f"--eval_metric must be one of {', '.join(METRICS)} (got {self.metric!r})")
         if not 0.0 <= self.target <= 1.0:
             raise ValueError(f"--eval_target must be in [0, 1] (got {self.target})")
-        if not isinstance(self.background, bool):
+        if self.background is not None and not isinstance(self.background, bool):
             raise ValueError(f"--eval_background must be on or off (got {self.background!r})")
+
+    def in_background(self, device) -> bool:
+        """Whether a run on ``device`` (a torch device or its name) evaluates in the background (``background``; None:
+        on a CUDA device)."""
+        if self.background is not None:
+            return self.background
+        return str(device).startswith("cuda")
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["scenarios"] = list(self.scenarios)
-        if not d["background"]:
+        if d["background"] is None:
             del d["background"]  # configs stored before the option read the same
         return d
 

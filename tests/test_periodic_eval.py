@@ -99,6 +99,10 @@ def test_background_evaluations_record_what_in_process_ones_do(evaluated_run, tm
     strip = lambda rs: [{k: v for k, v in r.items() if k not in times} for r in rs]  # noqa: E731
     assert strip(ev["records"]) == strip(json.loads(json.dumps(ref["records"])))
     assert ev["best_iteration"] == ref["best_iteration"] and ev["wait_time_s"] > 0.0 and ev["eval_time_s"] > 0.0
+    for run in (summary, foreground):  # the file holds the run's final totals, the last wait included
+        saved = json.load(open(os.path.join(run["log_dir"], "evaluations.json")))
+        assert {k: saved[k] for k in ("wait_time_s", "eval_time_s", "background")} == \
+            {k: run["evaluation"][k] for k in ("wait_time_s", "eval_time_s", "background")}
     for name in ("policy_best.pt", "policy_small.pt"):
         a = read_checkpoint_file(os.path.join(summary["log_dir"], name))
         b = read_checkpoint_file(os.path.join(foreground["log_dir"], name))
@@ -167,6 +171,23 @@ def test_bad_evaluation_options_name_the_option(capsys, argv, option):
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert option in err.strip().splitlines()[-1]
+
+
+def test_the_background_default_follows_the_device():
+    """None (the default): background on a CUDA device, in-process on the CPU; on/off force it; only a set value is
+    stored."""
+    cfg = EvalCfg(every=50, scenarios=("mdp",))
+    assert cfg.background is None and "background" not in cfg.to_dict()
+    assert cfg.in_background("cuda:0") and cfg.in_background(torch.device("cuda", 1))
+    assert not cfg.in_background("cpu") and not cfg.in_background(torch.device("cpu"))
+    for value in (True, False):
+        forced = EvalCfg(every=50, scenarios=("mdp",), background=value)
+        assert forced.in_background("cpu") is value and forced.in_background("cuda:0") is value
+        assert forced.to_dict()["background"] is value
+    a = train.parse_args(PAPER_RUN + ["--eval_every", "10"])
+    assert a.evaluation.background is None
+    off = train.parse_args(PAPER_RUN + ["--eval_every", "10", "--eval_background", "off"])
+    assert off.evaluation.background is False
 
 
 def test_the_evaluated_iterations_are_the_multiples_from_the_start_and_the_last():

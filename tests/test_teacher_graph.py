@@ -25,7 +25,7 @@ def test_the_teacher_on_static_buffers_acts_as_the_eager_teacher():
     resets, and every tensor stays in its slot (what a replayed CUDA graph reads and writes)."""
     env = _env()
     planner = ROBUST.imitation.planner_params()
-    eager = make_teacher(env, ROBUST.imitation.teacher, planner)
+    eager = make_teacher(env, ROBUST.imitation.teacher, planner, graphed=False)
     graphed = make_teacher(env, ROBUST.imitation.teacher, planner, graphed=True)
     assert isinstance(graphed, GraphedTeacher) and graphed.graphs.cuda is False
     names = {name for _, name in tensor_attributes(graphed.ctrl)}
@@ -51,9 +51,12 @@ def test_the_teacher_on_static_buffers_acts_as_the_eager_teacher():
 def test_the_labelling_env_and_the_option_choose_the_graphed_teacher():
     env = _env(4)
     assert isinstance(TeacherLabelEnv(env, "lee_ekf:gated", graphed=True).teacher, GraphedTeacher)
-    assert not isinstance(TeacherLabelEnv(env, "lee_ekf:gated").teacher, GraphedTeacher)
-    assert "graph_teacher" not in ImitationCfg().to_dict()  # off by default; stored configs read the same
-    forced = imitation_cfg("lee_ekf:gated", graph_teacher=True)
-    assert forced.graph_teacher is True and forced.to_dict()["graph_teacher"] is True
+    assert not isinstance(TeacherLabelEnv(env, "lee_ekf:gated").teacher, GraphedTeacher)  # by default: CPU, eager
+    assert not isinstance(TeacherLabelEnv(env, "lee_ekf:gated", graphed=False).teacher, GraphedTeacher)
+    assert ImitationCfg().graph_teacher is None  # on a CUDA device, off on the CPU
+    assert "graph_teacher" not in ImitationCfg().to_dict()  # stored configs read the same
+    for value in (True, False):
+        forced = imitation_cfg("lee_ekf:gated", graph_teacher=value)
+        assert forced.graph_teacher is value and forced.to_dict()["graph_teacher"] is value
     with pytest.raises(ValueError, match="graph_teacher"):
         imitation_cfg("lee_ekf:gated", graph_teacher=3).validate()

@@ -112,8 +112,8 @@ def build_parser() -> CliParser:
                    help="success rate every scenario must reach to report the training time to first reach it "
                         "(default: the recipe's, 0.98)")
     p.add_argument("--eval_background", default=None, choices=("on", "off"),
-                   help="on: run the validations in a process of their own beside the learning loop, for a CUDA "
-                        "device (rl.eval_worker; the same results); default: the recipe's, off")
+                   help="on: run the validations in a process of their own beside the learning loop "
+                        "(rl.eval_worker; the same results); default: on for a CUDA device, off on the CPU")
     p.add_argument("--curriculum", nargs="+", default=None, metavar="ITER:KEY=VALUE",
                    help="env options that change at a learning iteration of the run (rl.curriculum), replacing the "
                         "recipe's stages, e.g. --curriculum 500:soft_landing.safe_landing_bonus=800 or 200:wind.speed="

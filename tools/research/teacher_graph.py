@@ -34,7 +34,7 @@ def compare(num_envs: int = 256, steps: int = 100, warmup: int = 10, device: str
     overrides = {**ROBUST.train_options(device=device).env_overrides, **(env_overrides or {})}
     env = make_env(scenario=scenario, num_envs=num_envs, device=device, seed=seed, **overrides)
     planner = ROBUST.imitation.planner_params()
-    eager = make_teacher(env, ROBUST.imitation.teacher, planner)
+    eager = make_teacher(env, ROBUST.imitation.teacher, planner, graphed=False)
     graphed = make_teacher(env, ROBUST.imitation.teacher, planner, graphed=True)  # rl.teacher_graph.GraphedTeacher
     group = eager.obs_group
     obs = env.get_observations()[group][:, : eager.layout.dim]
