@@ -29,6 +29,8 @@ import torch
 import torch.nn as nn
 from rsl_rl.algorithms import PPO
 
+from rl.hidden_state import zero_done_states
+
 
 class UpdateCallback:
     """Extension point of :meth:`LandingPPO.update`; both methods default to doing nothing."""
@@ -116,8 +118,8 @@ class LandingPPO(PPO):
         return super().act(obs)
 
     def process_env_step(self, obs, rewards: torch.Tensor, dones: torch.Tensor, extras: dict) -> None:
-        """rsl_rl's ``PPO.process_env_step`` whose recurrent states of the done envs are zeroed by a masked fill:
-        rsl_rl's boolean-index assignment reads the number of done envs on the host at every step."""
+        """rsl_rl's ``PPO.process_env_step`` whose recurrent states of the done envs are zeroed by a masked fill
+        (:func:`rl.hidden_state.zero_done_states`: rsl_rl's boolean-index assignment syncs with the device)."""
         if self.rnd is not None:
             super().process_env_step(obs, rewards, dones, extras)
             return
@@ -128,12 +130,8 @@ class LandingPPO(PPO):
                 self.transition.values * extras["time_outs"].unsqueeze(1).to(self.device), 1)
         self.storage.add_transition(self.transition)
         self.transition.clear()
-        done = (dones == 1).view(1, -1, 1)
         for model in (self.actor, self.critic):
-            hidden = model.get_hidden_state()
-            for h in (hidden if isinstance(hidden, tuple) else (hidden,)):
-                if h is not None:
-                    h.masked_fill_(done, 0.0)
+            zero_done_states(model, dones)
 
     # -- the update ---------------------------------------------------------------------------------------
 

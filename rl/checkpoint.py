@@ -41,7 +41,11 @@ SMALL_FORMAT = "uav-warp/policy-small/1"
 
 def env_cfg_dict(env) -> dict[str, Any]:
     """The env config as a JSON-able dict (``cfg.to_dict()`` of ``LandingEnvCfg``)."""
-    cfg = env.cfg
+    return cfg_dict(env.cfg)
+
+
+def cfg_dict(cfg) -> dict[str, Any]:
+    """An env config (a ``LandingEnvCfg``, another dataclass or a mapping) as a JSON-able dict."""
     if hasattr(cfg, "to_dict"):
         d = cfg.to_dict()
     elif dataclasses.is_dataclass(cfg):

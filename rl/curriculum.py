@@ -45,6 +45,21 @@ def check_stages(env, cfg: CurriculumCfg) -> None:
             raise ValueError(f"--curriculum {stage.iteration}: {e}") from None
 
 
+def env_cfg_after_update(env, cfg: CurriculumCfg | None, iteration: int) -> dict:
+    """The env config (``env_cfg_dict`` form) ``env`` holds right after the update of learning iteration
+    ``iteration`` of a run with ``cfg`` (None: no curriculum), worked out from its current config without changing
+    it: :class:`Curriculum` applies a stage after the update before the stage's iteration, so the stages of
+    iterations up to ``iteration + 1`` are in. What a validation after that update evaluates with (a background
+    worker builds its envs from it ahead of time)."""
+    from rl.checkpoint import cfg_dict
+
+    env_cfg = env.cfg
+    for stage in (cfg.stages if cfg is not None else ()):
+        if stage.iteration <= iteration + 1:
+            env_cfg = env.live_cfg(stage.env, env_cfg)
+    return cfg_dict(env_cfg)
+
+
 class Curriculum(UpdateCallback):
     """Runs ``cfg`` on ``env`` (the raw landing env) in a run whose first update is ``first_update`` (0, or the
     iteration a resumed run continues at; :func:`apply_stages_until` with it first)."""
@@ -79,4 +94,5 @@ def add_curriculum(alg, env, cfg: CurriculumCfg, first_update: int, log: Callabl
         alg.callbacks.append(Curriculum(env, cfg, first_update, log))
 
 
-__all__ = ["Curriculum", "CurriculumCfg", "CurriculumStage", "add_curriculum", "apply_stages_until", "check_stages"]
+__all__ = ["Curriculum", "CurriculumCfg", "CurriculumStage", "add_curriculum", "apply_stages_until", "check_stages",
+           "env_cfg_after_update"]

@@ -3,8 +3,9 @@
 :class:`EvalWorker` starts one process (``spawn``: it builds its own CUDA context, Warp and validation envs) that
 takes policies from a queue, evaluates each with :func:`rl.evaluate.evaluate` exactly as an in-process validation
 does (the same trials of the same seed, on kept envs: :class:`rl.evaluate.TrialEnvCache`) and sends the results
-back in the order the policies came. The learning loop hands over a CPU copy of the weights and goes on; a
-validation costs it the copy, not the flight. On a GPU both processes share the card: the validation's small
+back in the order the policies came. It builds those envs as soon as it starts, from the env config the first
+validation will have, so that they are ready by then. The learning loop hands over a CPU copy of the weights and
+goes on; a validation costs it the copy, not the flight. On a GPU both processes share the card: the validation's small
 envs are launch-bound, and so is much of the training, so they overlap.
 
 Errors in the worker come back as :class:`EvalWorkerError` (with the worker's traceback) at the next
@@ -39,15 +40,19 @@ def cpu_policy(policy: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _main(jobs, results, eval_cfg: dict[str, Any], device: str, warp_log_level: int) -> None:
+def _main(jobs, results, eval_cfg: dict[str, Any], device: str, warp_log_level: int,
+          env_cfg: dict[str, Any] | None) -> None:
     """The worker process."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the learning loop's: it stops this process
-    serve(jobs, results, eval_cfg, device, warp_log_level)
+    serve(jobs, results, eval_cfg, device, warp_log_level, env_cfg)
 
 
-def serve(jobs, results, eval_cfg: dict[str, Any], device: str, warp_log_level: int) -> None:
+def serve(jobs, results, eval_cfg: dict[str, Any], device: str, warp_log_level: int,
+          env_cfg: dict[str, Any] | None = None) -> None:
     """Evaluate each ``(iteration, policy)`` of ``jobs`` until ``None`` comes, putting ``(status, iteration,
-    result or traceback, seconds)`` on ``results``; stops at the first error."""
+    result or traceback, seconds)`` on ``results``; stops at the first error. ``env_cfg``: the env config the
+    first policy will come with; its validation envs are built before the first job is taken (a policy with another
+    config gets envs of its own)."""
     try:
         import warp as wp
 
@@ -55,6 +60,8 @@ def serve(jobs, results, eval_cfg: dict[str, Any], device: str, warp_log_level: 
         from rl.evaluate import TrialEnvCache, evaluate
 
         cache = TrialEnvCache()
+        if env_cfg is not None:
+            cache.prepare(env_cfg, list(eval_cfg["scenarios"]), eval_cfg["trials"], eval_cfg["seed"], device)
     except BaseException:  # noqa: BLE001 - reported to the learning loop, which raises it
         results.put(("error", None, traceback.format_exc(), 0.0))
         return
@@ -76,7 +83,8 @@ def serve(jobs, results, eval_cfg: dict[str, Any], device: str, warp_log_level: 
 class EvalWorker:
     """One validation process for a run's :class:`rl.periodic_eval_cfg.EvalCfg` on ``device``."""
 
-    def __init__(self, eval_cfg, device: str) -> None:
+    def __init__(self, eval_cfg, device: str, env_cfg: dict[str, Any] | None = None) -> None:
+        """Start the process; ``env_cfg``: see :func:`serve` (its envs are built while the learning loop runs)."""
         import warp as wp
 
         ctx = torch.multiprocessing.get_context("spawn")
@@ -85,7 +93,7 @@ class EvalWorker:
         self.pending: list[int] = []
         """Iterations submitted whose result has not come back, oldest first."""
         self.process = ctx.Process(target=_main, args=(self.jobs, self._results, eval_cfg.to_dict(), str(device),
-                                                             wp.config.log_level),
+                                                             wp.config.log_level, env_cfg),
                                    name="uav-warp-validation", daemon=True)
         self.process.start()
 
@@ -111,7 +119,9 @@ class EvalWorker:
                 break
             if status == "error":
                 self.close()
-                raise EvalWorkerError(f"validation of iteration {iteration} failed in the worker process:\n{payload}")
+                what = "the validation process failed to start" if iteration is None else \
+                    f"validation of iteration {iteration} failed in the worker process"
+                raise EvalWorkerError(f"{what}:\n{payload}")
             self.pending.remove(iteration)
             out.append((iteration, payload, seconds))
         return out

@@ -21,6 +21,7 @@ from typing import Any
 import torch
 
 from rl.checkpoint import build_actor, load_checkpoint, require_agent_cfg
+from rl.hidden_state import zero_done_states
 from tasks import LandingEnvCfg, make_env
 from tasks.evaluation import Controller, TrialObserver, per_trial_rows, run_trials, trial_metrics
 from tasks.evaluation.observers import PlotObserver, UsdObserver, VideoObserver
@@ -44,7 +45,7 @@ class PolicyController:
         self.device = device
 
     def reset(self, dones: torch.Tensor | None = None) -> None:
-        self.actor.reset(dones)
+        zero_done_states(self.actor, dones)
 
     def __call__(self, obs) -> torch.Tensor:
         return self.actor(obs.to(self.device))
@@ -282,6 +283,14 @@ class TrialEnvCache:
         torch.manual_seed(seed)
         env.load_state_dict(state)
         return env
+
+    def prepare(self, env_cfg: dict[str, Any] | None, scenarios: list[str], trials: int, seed: int,
+                device: str) -> None:
+        """Build the envs that :func:`evaluate` of a policy trained with ``env_cfg`` (its checkpoint's stored env
+        config) will ask this cache for, ahead of the first evaluation."""
+        overrides = stored_env_overrides(env_cfg, None, log=lambda msg: None)
+        for scenario in expand_scenarios(scenarios) if isinstance(scenarios, str) else scenarios:
+            self.env(scenario, trials, seed, device, overrides)
 
 
 def check_video(video: str | None, video_trials: int) -> None:

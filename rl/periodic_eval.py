@@ -90,11 +90,18 @@ class PeriodicEvaluator(UpdateCallback):
         update); starts the clock of ``train_time_s``."""
         require_extension_points(self.runner.alg, "--eval_every")
         self.runner.alg.callbacks.append(self)
+        self.start_worker()  # if not started yet: it starts up while the first iterations run
+        self.t_start = time.perf_counter()
+
+    def start_worker(self, env_cfg: dict[str, Any] | None = None) -> None:
+        """With ``cfg.background`` on this run's device, start the worker process (once; nothing otherwise).
+        ``env_cfg``: the env config the first evaluation will have (:meth:`first_due`;
+        :func:`rl.curriculum.env_cfg_after_update`), from which the worker builds its validation envs at once, so
+        that they are ready when the first policy comes (e.g. while a teacher is cloned before the learning loop)."""
         if self.cfg.in_background(self.runner.device) and self.worker is None:
             from rl.eval_worker import EvalWorker
 
-            self.worker = EvalWorker(self.cfg, self.runner.device)  # starts up while the first iterations run
-        self.t_start = time.perf_counter()
+            self.worker = EvalWorker(self.cfg, self.runner.device, env_cfg)
 
     def on_update_end(self, alg, losses: dict[str, float]) -> None:
         it = self.next_iteration
@@ -121,6 +128,12 @@ class PeriodicEvaluator(UpdateCallback):
             finally:
                 self.worker.close()
                 self.worker = None
+
+    def first_due(self) -> int:
+        """The first iteration from :attr:`next_iteration` on that :meth:`due` selects."""
+        every = self.cfg.every
+        first = max(self.next_iteration, self.cfg.start)
+        return min(-(-first // every) * every, self.last_iteration)
 
     def due(self, iteration: int) -> bool:
         if iteration == self.last_iteration:

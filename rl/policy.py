@@ -25,6 +25,7 @@ from tensordict import TensorDict
 
 from rl.checkpoint import build_actor, load_checkpoint, require_agent_cfg
 from rl.evaluate import stored_env_overrides
+from rl.hidden_state import zero_done_states
 
 
 class Policy:
@@ -64,7 +65,7 @@ class Policy:
     def reset(self, dones: torch.Tensor | None = None) -> None:
         """Zero the recurrent state of the envs where ``dones`` is set (all of them for ``None``)."""
         if self._actor is not None:
-            self._actor.reset(dones)
+            zero_done_states(self._actor, dones)
 
 
 def load_policy(path: str, device: str | torch.device = "cpu") -> Policy:

@@ -36,7 +36,7 @@ import torch
 from rl.checkpoint import (SMALL_FORMAT, CheckpointError, env_cfg_dict, load_checkpoint, read_checkpoint_file,
                            save_small_checkpoint)
 from rl.algorithm import UpdateCallback, require_extension_points
-from rl.curriculum import add_curriculum, apply_stages_until, check_stages
+from rl.curriculum import add_curriculum, apply_stages_until, check_stages, env_cfg_after_update
 from rl.std_ceiling import add_std_ceiling
 from rl.episode_stats import LandingStatsEnv
 from rl.periodic_eval import PeriodicEvaluator
@@ -181,6 +181,35 @@ def make_runner(args: TrainOptions, log_dir: str | None, logger_cfg: Any = "tens
     return runner, env, agent_cfg
 
 
+def _before_learning(args: TrainOptions, runner, env, agent_cfg: dict, log_dir: str, dist: dict) -> dict | None:
+    """Clone the teacher (``--bc``) and add the learning loop's callbacks (the teacher's term, the action-std
+    ceiling, the curriculum); returns the summary's ``imitation`` entry (None without a teacher)."""
+    imitation = None
+    if args.imitation is not None:
+        if dist["is_main"]:
+            write_json(os.path.join(log_dir, "params", "imitation.json"), args.imitation.to_dict())
+        cfg = args.imitation
+        if args.resume:
+            print("[train] --resume: the teacher was cloned at the start of the resumed run; not cloned again")
+        elif cfg.iterations > 0:
+            imitation = clone_teacher(runner.alg._raw_actor, env, cfg)
+        else:  # RL with the teacher's term only (e.g. from an --init_from clone)
+            if cfg.action_std is not None:
+                set_action_std(runner.alg._raw_actor, float(cfg.action_std))
+            imitation = {**cfg.to_dict(), "env_steps": 0, "wall_time_s": 0.0}
+        if hasattr(runner.env, "restart_teacher"):  # a TeacherLabelEnv under the stats wrapper
+            runner.env.restart_teacher()
+        add_imitation(runner.alg, cfg, runner.current_learning_iteration)
+
+    add_std_ceiling(runner.alg, agent_cfg.get("std_ceiling"), runner.current_learning_iteration)
+
+    if args.curriculum is not None:
+        if dist["is_main"]:
+            write_json(os.path.join(log_dir, "params", "curriculum.json"), args.curriculum.to_dict())
+        add_curriculum(runner.alg, env, args.curriculum, runner.current_learning_iteration)
+    return imitation
+
+
 def train(args: TrainOptions):
     """Run one training; returns ``(summary, runner)`` (``summary`` is None on ranks other than 0)."""
     resumed_iter = check_resumable(args.resume, args.device) if args.resume else None
@@ -220,35 +249,19 @@ def train(args: TrainOptions):
         write_json(os.path.join(log_dir, "params", "agent.json"), runner.cfg)
         write_json(os.path.join(log_dir, "params", "config.json"), resolved_config(args))
 
-    imitation = None
-    if args.imitation is not None:
-        if dist["is_main"]:
-            write_json(os.path.join(log_dir, "params", "imitation.json"), args.imitation.to_dict())
-        cfg = args.imitation
-        if args.resume:
-            print("[train] --resume: the teacher was cloned at the start of the resumed run; not cloned again")
-        elif cfg.iterations > 0:
-            imitation = clone_teacher(runner.alg._raw_actor, env, cfg)
-        else:  # RL with the teacher's term only (e.g. from an --init_from clone)
-            if cfg.action_std is not None:
-                set_action_std(runner.alg._raw_actor, float(cfg.action_std))
-            imitation = {**cfg.to_dict(), "env_steps": 0, "wall_time_s": 0.0}
-        if hasattr(runner.env, "restart_teacher"):  # a TeacherLabelEnv under the stats wrapper
-            runner.env.restart_teacher()
-        add_imitation(runner.alg, cfg, runner.current_learning_iteration)
-
-    add_std_ceiling(runner.alg, agent_cfg.get("std_ceiling"), runner.current_learning_iteration)
-
-    if args.curriculum is not None:
-        if dist["is_main"]:
-            write_json(os.path.join(log_dir, "params", "curriculum.json"), args.curriculum.to_dict())
-        add_curriculum(runner.alg, env, args.curriculum, runner.current_learning_iteration)
-
     evaluator = None
     if args.evaluation is not None and dist["is_main"]:
         evaluator = PeriodicEvaluator(runner, env, args.evaluation, runner.current_learning_iteration,
                                       runner.current_learning_iteration + args.max_iterations - 1, log_dir)
         write_json(os.path.join(log_dir, "params", "evaluation.json"), args.evaluation.to_dict())
+        # a background worker builds its validation envs while the teacher is cloned and the first iterations run
+        evaluator.start_worker(env_cfg_after_update(env, args.curriculum, evaluator.first_due()))
+    try:
+        imitation = _before_learning(args, runner, env, agent_cfg, log_dir, dist)
+    except BaseException:
+        if evaluator is not None:
+            evaluator.finish(wait=False)
+        raise
 
     updates = UpdateCounter()  # completed policy updates (exact even when interrupted mid-iteration)
     require_extension_points(runner.alg, "uav-warp-train")

@@ -35,21 +35,35 @@ class TrialObserver(Protocol):
         """Once all trials ended, with :func:`run_trials`' records."""
 
 
+CHECK_EVERY_CUDA = 25
+"""Env steps between :func:`run_trials`' checks whether every trial has ended, on a CUDA device (each check reads a
+count on the host; in between the steps queue without waiting for the device). On the CPU it checks every step."""
+
+
 @torch.inference_mode()
 def run_trials(env, controller: Controller, max_steps: int | None = None,
                observers: tuple[TrialObserver, ...] = (),
-               progress: Callable[[int, int], None] | None = None) -> dict[str, torch.Tensor]:
+               progress: Callable[[int, int], None] | None = None,
+               check_every: int | None = None) -> dict[str, torch.Tensor]:
     """Run until every env has finished its first episode; return the per-env records of that episode.
 
     Returns a dict of (num_envs,) float tensors (NaN where a quantity is undefined) for :data:`RECORD_KEYS`,
     plus ``finished`` (1 where the first episode ended within ``max_steps``), the start conditions
     ``start_distance_xy`` and ``start_height`` (the UAV relative to the deck target: horizontal distance and
-    height above it [m]) and ``episode_s`` (length of the first episode [s]). ``progress(done, total)`` is
-    called whenever more trials have ended.
+    height above it [m]) and ``episode_s`` (length of the first episode [s]).
+
+    The records are taken on the device at every step; every ``check_every`` steps (default: every step on the CPU
+    or with observers, :data:`CHECK_EVERY_CUDA` on CUDA) the count of ended trials is read on the host, the loop
+    stops once it is ``num_envs``, and ``progress(done, total)`` is called if it grew. The records do not depend on
+    ``check_every``: the steps after the last trial's end change none of them.
     """
     n = env.num_envs
     device = env.device
     max_steps = int(max_steps if max_steps is not None else int(env.max_episode_length) + 2)
+    if check_every is None:
+        check_every = 1 if observers or torch.device(device).type != "cuda" else CHECK_EVERY_CUDA
+    if isinstance(check_every, bool) or not isinstance(check_every, int) or check_every < 1:
+        raise ValueError(f"check_every must be an int >= 1 (got {check_every!r})")
     out = {k: torch.full((n,), float("nan"), device=device) for k in RECORD_KEYS}
     recorded = torch.zeros(n, dtype=torch.bool, device=device)
     obs = env.get_observations()
@@ -60,6 +74,7 @@ def run_trials(env, controller: Controller, max_steps: int | None = None,
     controller.reset()
     for o in observers:
         o.start(env, obs)
+    reported = 0
     for step in range(max_steps):
         actions = controller(obs)
         obs, _, dones, _ = env.step(actions.to(device))
@@ -68,17 +83,22 @@ def run_trials(env, controller: Controller, max_steps: int | None = None,
         new = ep["done"].bool() & ~recorded
         for o in observers:
             o.step(env, obs, ~(recorded | new))
-        if bool(new.any()):
-            for k in RECORD_KEYS:
-                if k in ep:
-                    out[k][new] = ep[k][new].float()
-            out["episode_s"][new] = (step + 1) * env.cfg.sim.dt
-            recorded |= new
+        for k in RECORD_KEYS:  # where, not a boolean index: no host sync
+            if k in ep:
+                out[k] = torch.where(new, ep[k].float(), out[k])
+        out["episode_s"] = torch.where(new, (step + 1) * env.cfg.sim.dt, out["episode_s"])
+        recorded |= new
+        if (step + 1) % check_every == 0:
             done = int(recorded.sum())
-            if progress is not None:
+            if progress is not None and done > reported:
                 progress(done, n)
+            reported = done
             if done == n:
                 break
+    if progress is not None and reported < n:  # the trials that ended since the last check
+        done = int(recorded.sum())
+        if done > reported:
+            progress(done, n)
     out["finished"] = recorded.float()
     for o in observers:
         o.finish(out)
