@@ -22,6 +22,7 @@ from __future__ import annotations
 from typing import Callable
 
 from rl.algorithm import UpdateCallback, require_extension_points
+from rl.checkpoint import cfg_dict
 from rl.curriculum_cfg import CurriculumCfg, CurriculumStage  # noqa: F401 - re-exported
 
 
@@ -51,8 +52,6 @@ def env_cfg_after_update(env, cfg: CurriculumCfg | None, iteration: int) -> dict
     it: :class:`Curriculum` applies a stage after the update before the stage's iteration, so the stages of
     iterations up to ``iteration + 1`` are in. What a validation after that update evaluates with (a background
     worker builds its envs from it ahead of time)."""
-    from rl.checkpoint import cfg_dict
-
     env_cfg = env.cfg
     for stage in (cfg.stages if cfg is not None else ()):
         if stage.iteration <= iteration + 1:

@@ -289,7 +289,7 @@ class TrialEnvCache:
         """Build the envs that :func:`evaluate` of a policy trained with ``env_cfg`` (its checkpoint's stored env
         config) will ask this cache for, ahead of the first evaluation."""
         overrides = stored_env_overrides(env_cfg, None, log=lambda msg: None)
-        for scenario in expand_scenarios(scenarios) if isinstance(scenarios, str) else scenarios:
+        for scenario in scenarios:
             self.env(scenario, trials, seed, device, overrides)
 
 

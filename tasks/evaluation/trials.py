@@ -53,9 +53,9 @@ def run_trials(env, controller: Controller, max_steps: int | None = None,
     height above it [m]) and ``episode_s`` (length of the first episode [s]).
 
     The records are taken on the device at every step; every ``check_every`` steps (default: every step on the CPU
-    or with observers, :data:`CHECK_EVERY_CUDA` on CUDA) the count of ended trials is read on the host, the loop
-    stops once it is ``num_envs``, and ``progress(done, total)`` is called if it grew. The records do not depend on
-    ``check_every``: the steps after the last trial's end change none of them.
+    or with observers, :data:`CHECK_EVERY_CUDA` on CUDA) and at the last one the count of ended trials is read on the
+    host, the loop stops once it is ``num_envs``, and ``progress(done, total)`` is called if it grew. The records do
+    not depend on ``check_every``: the steps after the last trial's end change none of them.
     """
     n = env.num_envs
     device = env.device
@@ -88,17 +88,13 @@ def run_trials(env, controller: Controller, max_steps: int | None = None,
                 out[k] = torch.where(new, ep[k].float(), out[k])
         out["episode_s"] = torch.where(new, (step + 1) * env.cfg.sim.dt, out["episode_s"])
         recorded |= new
-        if (step + 1) % check_every == 0:
+        if (step + 1) % check_every == 0 or step == max_steps - 1:
             done = int(recorded.sum())
             if progress is not None and done > reported:
                 progress(done, n)
             reported = done
             if done == n:
                 break
-    if progress is not None and reported < n:  # the trials that ended since the last check
-        done = int(recorded.sum())
-        if done > reported:
-            progress(done, n)
     out["finished"] = recorded.float()
     for o in observers:
         o.finish(out)
